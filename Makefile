@@ -1,0 +1,57 @@
+# A thin front: CMake builds the daemon, pip installs the host tool into .venv. Every target is idempotent.
+.DEFAULT_GOAL := all
+.PHONY: all deps build venv test unit integration lint demo bench clean
+
+BUILD     ?= build
+VENV      ?= .venv
+PY        := $(VENV)/bin/python
+CMAKE_FLAGS ?=
+DEMO_DIR  ?= /tmp/ranged-demo
+# CI builds with warnings as errors.
+ifeq ($(CI),true)
+CMAKE_FLAGS += -DRANGED_WERROR=ON
+endif
+
+all: build venv
+
+deps: $(BUILD)/.deps-ok
+
+$(BUILD)/.deps-ok: tools/install-deps
+	@tools/install-deps
+	@mkdir -p $(BUILD) && touch $@
+
+$(BUILD)/build.ninja: $(BUILD)/.deps-ok firmware/CMakeLists.txt
+	cmake -S firmware -B $(BUILD) -G Ninja $(CMAKE_FLAGS)
+
+build: $(BUILD)/build.ninja
+	@cmake --build $(BUILD)
+
+venv: $(VENV)/.installed
+
+$(VENV)/.installed: host/pyproject.toml $(BUILD)/.deps-ok
+	@test -x $(PY) || python3 -m venv $(VENV)
+	$(VENV)/bin/pip install --quiet --disable-pip-version-check -e 'host[test]'
+	@touch $@
+
+unit: build
+	cd $(BUILD) && ctest --output-on-failure
+
+lint: venv
+	$(VENV)/bin/ruff check host tests/integration
+
+integration: all
+	$(VENV)/bin/pytest -q -c host/pyproject.toml --rootdir . tests/integration
+
+test: all
+	@$(MAKE) --no-print-directory unit
+	@$(MAKE) --no-print-directory lint
+	@$(MAKE) --no-print-directory integration
+
+demo: all
+	$(PY) tools/demo.py --build $(BUILD) --dir $(DEMO_DIR)
+
+bench: all
+	$(PY) tools/bench.py --build $(BUILD)
+
+clean:
+	rm -rf $(BUILD)

@@ -1,0 +1,76 @@
+# ranged: the daemon, its unit tests and its benchmarks. CMake is the truth; the top-level Makefile is a front.
+cmake_minimum_required(VERSION 3.18)
+project(ranged VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo)
+endif()
+
+option(RANGED_WERROR "Treat warnings as errors (CI)" OFF)
+option(RANGED_TESTS "Build the GoogleTest unit tests" ON)
+option(RANGED_BENCH "Build the benchmark" ON)
+
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs videoio video calib3d)
+find_package(PkgConfig REQUIRED)
+find_package(Threads REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+pkg_check_modules(TOMLPP REQUIRED IMPORTED_TARGET tomlplusplus)
+
+set(RANGED_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion
+    -Wnon-virtual-dtor -Wold-style-cast -Wcast-align -Woverloaded-virtual
+    -Wdouble-promotion -Wformat=2 -Wimplicit-fallthrough)
+if(RANGED_WERROR)
+  list(APPEND RANGED_WARNINGS -Werror)
+endif()
+
+# The config schema is one file read by the daemon (embedded here) and by rangecfg (the same file).
+set(SCHEMA_JSON ${CMAKE_CURRENT_SOURCE_DIR}/schema/config.json)
+set(SCHEMA_CPP ${CMAKE_CURRENT_BINARY_DIR}/generated/config_schema.cpp)
+add_custom_command(
+  OUTPUT ${SCHEMA_CPP}
+  COMMAND ${CMAKE_COMMAND} -DIN=${SCHEMA_JSON} -DOUT=${SCHEMA_CPP} -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/embed_schema.cmake
+  DEPENDS ${SCHEMA_JSON} ${CMAKE_CURRENT_SOURCE_DIR}/cmake/embed_schema.cmake
+  COMMENT "Embedding the config schema")
+
+file(GLOB_RECURSE RANGED_LIB_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+list(REMOVE_ITEM RANGED_LIB_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/main.cpp)
+
+add_library(ranged_core STATIC ${RANGED_LIB_SOURCES} ${SCHEMA_CPP})
+target_include_directories(ranged_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_compile_options(ranged_core PRIVATE ${RANGED_WARNINGS})
+target_compile_definitions(ranged_core PUBLIC RANGED_VERSION="${PROJECT_VERSION}")
+target_link_libraries(ranged_core PUBLIC ${OpenCV_LIBS} PkgConfig::TOMLPP nlohmann_json::nlohmann_json Threads::Threads)
+# Library headers are not ours to fix: include them as system headers so our warning level applies to our code.
+target_include_directories(ranged_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+
+add_executable(ranged src/main.cpp)
+target_compile_options(ranged PRIVATE ${RANGED_WARNINGS})
+target_link_libraries(ranged PRIVATE ranged_core)
+# The daemon lands at build/ranged (the project's top-level build folder).
+set_target_properties(ranged PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+
+if(RANGED_BENCH)
+  file(GLOB BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench/*.cpp)
+  add_executable(ranged_bench ${BENCH_SOURCES})
+  target_compile_options(ranged_bench PRIVATE ${RANGED_WARNINGS})
+  target_link_libraries(ranged_bench PRIVATE ranged_core)
+  set_target_properties(ranged_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+endif()
+
+if(RANGED_TESTS)
+  find_package(GTest REQUIRED)
+  enable_testing()
+  file(GLOB UNIT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/../tests/unit/*.cpp)
+  add_executable(ranged_unit ${UNIT_SOURCES})
+  target_compile_options(ranged_unit PRIVATE ${RANGED_WARNINGS})
+  target_link_libraries(ranged_unit PRIVATE ranged_core GTest::gtest GTest::gtest_main)
+  set_target_properties(ranged_unit PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+  include(GoogleTest)
+  gtest_discover_tests(ranged_unit WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/..)
+endif()
+
+install(TARGETS ranged RUNTIME DESTINATION bin)
+install(FILES ${SCHEMA_JSON} DESTINATION share/ranged RENAME config.schema.json)

@@ -1,0 +1,156 @@
+// ranged_bench: runs one pipeline over a recording and prints per-stage timings and per-frame results as JSON.
+// tools/bench.py runs it for each pipeline (pinned to one core) and prints the tables beside their baselines.
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/video/background_segm.hpp>
+
+#include "capture/source.hpp"
+#include "config/config.hpp"
+#include "vision/calibration.hpp"
+#include "vision/mono_ranger.hpp"
+#include "vision/motion_counter.hpp"
+#include "vision/paper_pipeline.hpp"
+
+using namespace ranged;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+double pct(std::vector<double> v, double p) {
+    if (v.empty()) return 0;
+    std::sort(v.begin(), v.end());
+    const size_t i = std::min(v.size() - 1, static_cast<size_t>(std::ceil(p * static_cast<double>(v.size())) - 1));
+    return v[i];
+}
+
+int usage() {
+    std::fprintf(stderr,
+                 "usage: ranged_bench --pipeline mono|paper|motion|mog2 --source URI [-c CONFIG] [--calibration FILE]\n"
+                 "                    [--warmup N]\n");
+    return 2;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    std::string pipeline, uri, config_path, calib_path;
+    int warmup = 5;
+    for (int i = 1; i < argc; ++i) {
+        const std::string a = argv[i];
+        auto next = [&]() -> std::string { return i + 1 < argc ? argv[++i] : ""; };
+        if (a == "--pipeline") pipeline = next();
+        else if (a == "--source") uri = next();
+        else if (a == "-c") config_path = next();
+        else if (a == "--calibration") calib_path = next();
+        else if (a == "--warmup") warmup = std::stoi(next());
+        else return usage();
+    }
+    if (pipeline.empty() || uri.empty()) return usage();
+    cv::setNumThreads(1);  // one core: the number a Pi's single processing thread would see
+
+    Config cfg;
+    if (!config_path.empty()) {
+        auto r = load_config(config_path);
+        if (!r.ok()) {
+            for (const auto& p : r.problems) std::fprintf(stderr, "%s\n", p.format().c_str());
+            return 2;
+        }
+        cfg = r.config;
+    }
+    std::optional<MonoCalibration> cal;
+    if (!calib_path.empty()) {
+        MonoCalibration c;
+        std::string err;
+        if (!load_mono_calibration(calib_path, c, err)) {
+            std::fprintf(stderr, "%s\n", err.c_str());
+            return 2;
+        }
+        cal = c;
+    }
+    std::string err;
+    auto src = make_source(uri, SourceOptions{}, err);
+    if (!src || !src->open(err)) {
+        std::fprintf(stderr, "%s\n", err.c_str());
+        return 2;
+    }
+
+    MonoRanger ranger(cfg.objects);
+    ranger.set_calibration(cal);
+    MotionCounter motion(cfg.lines);
+    auto mog2 = cv::createBackgroundSubtractorMOG2(500, 16.0, true);
+    const double focal = cal ? cal->fx() : 600.0;
+    const double size_m = cfg.objects.empty() ? 0.2 : cfg.objects[0].size_m;
+
+    std::map<std::string, std::vector<double>> stages;
+    std::vector<double> total;
+    nlohmann::json frames = nlohmann::json::array();
+    cv::Size size;
+    for (int64_t n = 0;; ++n) {
+        Frame f;
+        const ReadStatus st = src->read(f);
+        if (st == ReadStatus::EndOfStream) break;
+        if (st != ReadStatus::Ok) continue;
+        size = f.image.size();
+        const auto t0 = Clock::now();
+        nlohmann::json rec;
+        rec["frame"] = f.index;
+        std::map<std::string, double> ms;
+        if (pipeline == "mono") {
+            MonoTimings mt;
+            auto objs = ranger.process(f.image, &mt);
+            ms["detect"] = mt.detect_ms;
+            ms["measure"] = mt.measure_ms;
+            rec["distance_m"] = objs.empty() || !objs[0].distance_m ? nlohmann::json(nullptr) : nlohmann::json(*objs[0].distance_m);
+            rec["objects"] = objs.size();
+        } else if (pipeline == "paper") {
+            auto r = paper_mono_pipeline(f.image, focal, size_m);
+            ms["paper"] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+            rec["distance_m"] = r.distance_m ? nlohmann::json(*r.distance_m) : nlohmann::json(nullptr);
+        } else if (pipeline == "motion") {
+            auto counts = motion.process(f.image);
+            ms["motion"] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+            nlohmann::json c = nlohmann::json::array();
+            for (const auto& l : counts) c.push_back({{"name", l.name}, {"in", l.in}, {"out", l.out}});
+            rec["lines"] = c;
+        } else if (pipeline == "mog2") {
+            cv::Mat fg;
+            mog2->apply(f.image, fg);
+            ms["mog2"] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+        } else {
+            return usage();
+        }
+        const double t = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+        if (n >= warmup) {
+            total.push_back(t);
+            for (const auto& [k, v] : ms) stages[k].push_back(v);
+        }
+        frames.push_back(rec);
+    }
+    rusage ru{};
+    getrusage(RUSAGE_SELF, &ru);
+    nlohmann::ordered_json out;
+    out["pipeline"] = pipeline;
+    out["width"] = size.width;
+    out["height"] = size.height;
+    out["frames_timed"] = total.size();
+    out["median_ms"] = pct(total, 0.5);
+    out["p99_ms"] = pct(total, 0.99);
+    out["fps"] = total.empty() ? 0.0 : 1000.0 / pct(total, 0.5);
+    out["peak_rss_mb"] = static_cast<double>(ru.ru_maxrss) / 1024.0;
+    nlohmann::ordered_json st = nlohmann::ordered_json::object();
+    for (const auto& [k, v] : stages) st[k] = {{"median_ms", pct(v, 0.5)}, {"p99_ms", pct(v, 0.99)}};
+    out["stages"] = st;
+    out["frames"] = frames;
+    std::printf("%s\n", out.dump().c_str());
+    return 0;
+}

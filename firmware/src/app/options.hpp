@@ -1,0 +1,29 @@
+// The command line of DESIGN section 3.
+#pragma once
+
+#include <optional>
+#include <string>
+
+namespace ranged {
+
+struct Options {
+    std::string config_path = "/etc/ranged/ranged.toml";
+    bool config_given = false;
+    std::string source, left, right;
+    std::optional<std::string> jsonl;
+    bool fast = false;
+    std::optional<long> frames;
+    bool console = false;
+    bool check_config = false;
+    bool print_register_map = false;
+    bool print_fault_table = false;
+    bool print_config_schema = false;
+    bool version = false;
+    bool help = false;
+};
+
+// Parses argv; false with a message naming the argument when it is wrong.
+bool parse_options(int argc, char** argv, Options& out, std::string& error);
+const char* usage_text();
+
+}  // namespace ranged

@@ -1,0 +1,251 @@
+// The frame loop: capture -> vision -> zones -> sinks, on one processing thread, timed on frame timestamps.
+#include "app/pipeline.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <numeric>
+#include <sstream>
+
+#include "capture/capture_thread.hpp"
+#include "capture/mailbox.hpp"
+#include "capture/source.hpp"
+#include "common/log.hpp"
+#include "io/console_sink.hpp"
+#include "io/jsonl_sink.hpp"
+#include "io/serial_sink.hpp"
+#include "vision/calibration.hpp"
+#include "vision/image_health.hpp"
+#include "vision/mono_ranger.hpp"
+#include "vision/motion_counter.hpp"
+#include "zones/zone_logic.hpp"
+
+namespace ranged {
+
+namespace {
+
+std::atomic<bool> g_stop{false};
+
+using Clock = std::chrono::steady_clock;
+
+double ms_between(Clock::time_point a, Clock::time_point b) {
+    return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+double percentile(std::vector<double> v, double p) {
+    if (v.empty()) return 0;
+    std::sort(v.begin(), v.end());
+    const size_t i = std::min(v.size() - 1, static_cast<size_t>(std::ceil(p * static_cast<double>(v.size())) - 1));
+    return v[i];
+}
+
+std::string fmt(double x, int digits = 2) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%.*f", digits, x);
+    return b;
+}
+
+}  // namespace
+
+void request_stop() { g_stop = true; }
+
+std::vector<ConfigProblem> check_referenced_files(const Config& c) {
+    std::vector<ConfigProblem> out;
+    if (c.camera && !c.camera->calibration.empty()) {
+        MonoCalibration cal;
+        std::string err;
+        if (!load_mono_calibration(c.camera->calibration, cal, err)) out.push_back({c.file, c.line_of("camera.calibration"), "camera.calibration", err, true});
+    }
+    if (c.stereo && !c.stereo->calibration.empty()) {
+        std::error_code ec;
+        if (!std::filesystem::is_regular_file(c.stereo->calibration, ec))
+            out.push_back({c.file, c.line_of("stereo.calibration"), "stereo.calibration", c.stereo->calibration + ": calibration file not found", true});
+    }
+    if (!c.state.path.empty()) {
+        std::error_code ec;
+        if (std::filesystem::exists(c.state.path, ec) && !std::filesystem::is_directory(c.state.path, ec))
+            out.push_back({c.file, c.line_of("state.path"), "state.path", c.state.path + ": exists and is not a folder"});
+    }
+    return out;
+}
+
+int run_daemon(const Config& config, const Options& opt) {
+    if (config.stereo || !opt.left.empty()) {
+        log::error("stereo ranging is not part of this build yet; use a [camera] config");
+        return 2;
+    }
+    const std::string uri = opt.source.empty() ? config.camera->source : opt.source;
+    SourceOptions so;
+    so.default_fps = config.camera->fps;
+    std::string error;
+    auto source = make_source(uri, so, error);
+    if (!source || !source->open(error)) {
+        log::error(error);
+        return 2;
+    }
+
+    // Calibration: a problem here is a fault (outputs off, no ranging), not a refusal to start,
+    // so counting and the other outputs keep working while the technician fixes it.
+    std::optional<MonoCalibration> calibration;
+    std::string calibration_error;
+    if (!config.camera->calibration.empty()) {
+        MonoCalibration cal;
+        if (load_mono_calibration(config.camera->calibration, cal, calibration_error)) {
+            calibration = cal;
+        } else {
+            log::error(calibration_error + " (fault no_calibration: no ranging)");
+        }
+    }
+    const bool needs_ranging = !config.objects.empty();
+    MonoRanger ranger(config.objects);
+    std::optional<MotionCounter> motion;
+    if (config.motion.enabled) motion.emplace(config.lines);
+    std::vector<ZoneLogic> zones;
+    for (const auto& z : config.zones) zones.emplace_back(z);
+    ImageHealth health(config.faults);
+
+    const bool lossless = !source->live();
+    std::vector<std::unique_ptr<Sink>> sinks;
+    try {
+        std::optional<std::string> jsonl = opt.jsonl ? opt.jsonl : config.jsonl_path;
+        if (jsonl) sinks.push_back(std::make_unique<JsonlSink>(*jsonl, lossless));
+        if (config.serial) sinks.push_back(std::make_unique<SerialSink>(*config.serial, lossless));
+    } catch (const std::exception& e) {
+        log::error(e.what());
+        return 2;
+    }
+    if (opt.console) sinks.push_back(std::make_unique<ConsoleSink>());
+
+    const double frame_period_ms = 1000.0 / source->fps();
+    const int lag = ranger.filter_lag_frames();
+    int confirm = 0;
+    for (const auto& z : config.zones) confirm = std::max(confirm, z.on_delay_frames);
+    // Worst case, DESIGN section 7: capture latency + confirmation frames x period + processing + output.
+    const double response_ms = frame_period_ms /*capture*/ + (confirm + lag) * frame_period_ms + frame_period_ms;
+    {
+        std::ostringstream os;
+        os << "ranged " << RANGED_VERSION << ": mono, source " << source->describe() << ", "
+           << (calibration ? "calibration " + calibration->file + " (" + fmt(calibration->reprojection_error_px, 3) +
+                                 " px" + (calibration->calibration_time.empty() ? "" : ", " + calibration->calibration_time) + ")"
+               : config.camera->focal_px ? "focal_px " + fmt(*config.camera->focal_px, 1)
+                                         : std::string("no calibration"))
+           << ", " << config.objects.size() << " object classes, " << config.zones.size() << " zones, "
+           << config.lines.size() << " lines; worst-case response " << fmt(response_ms, 0) << " ms ("
+           << confirm << " confirmation + " << lag << " filter frames at " << fmt(source->fps(), 1) << " fps)";
+        log::info(os.str());
+    }
+
+    Mailbox<Frame> mailbox(lossless ? MailboxPolicy::Lossless : MailboxPolicy::Newest);
+    CaptureThread capture(*source, mailbox, lossless && !opt.fast, opt.frames.value_or(0));
+
+    std::vector<double> proc_ms;
+    std::map<std::string, std::vector<double>> stage_ms;
+    uint64_t processed = 0, measured_frames = 0;
+    uint64_t corrupt_seen = 0;
+    bool calibration_checked = false;
+    bool ever_good = false;
+    Report last;
+    const auto t_start = Clock::now();
+    int exit_code = 0;
+
+    while (!g_stop) {
+        Frame frame;
+        const TakeStatus st = mailbox.take(frame, std::chrono::milliseconds(config.faults.stale_ms));
+        if (st == TakeStatus::Closed) break;
+        if (st == TakeStatus::Timeout) {
+            // No frame for stale_ms: every output goes to its safe state until frames return.
+            Report idle = last;
+            idle.has_frame = false;
+            idle.faults |= fault_bit(Fault::StaleFrames);
+            for (auto& z : idle.zones) z.output_on = false;
+            log::rate_limited(log::Level::Warn, "stale", "no frame for " + std::to_string(config.faults.stale_ms) + " ms (fault stale_frames)");
+            for (auto& s : sinks) s->publish_idle(idle);
+            continue;
+        }
+        const auto t0 = Clock::now();
+        Report r;
+        r.frame = frame.index;
+        r.time_s = frame.time_s;
+
+        if (!calibration_checked) {
+            calibration_checked = true;
+            const cv::Size size = frame.image.size();
+            if (!calibration && config.camera->focal_px) calibration = focal_only_calibration(*config.camera->focal_px, size);
+            if (calibration && calibration->image_size != size) {
+                log::error(calibration->file + ": calibrated for " + std::to_string(calibration->image_size.width) + "x" +
+                           std::to_string(calibration->image_size.height) + " but the camera gives " +
+                           std::to_string(size.width) + "x" + std::to_string(size.height) + " (fault no_calibration)");
+                calibration.reset();
+            }
+            ranger.set_calibration(calibration);
+        }
+
+        FaultBits faults = health.check(frame.image);
+        const auto t1 = Clock::now();
+        if (needs_ranging && !calibration) faults |= fault_bit(Fault::NoCalibration);
+        if (capture.stats().corrupt > corrupt_seen) {
+            corrupt_seen = capture.stats().corrupt;
+            faults |= fault_bit(Fault::CorruptFrame);
+        }
+        MonoTimings mt;
+        if (!config.objects.empty()) r.objects = ranger.process(frame.image, &mt);
+        const auto t2 = Clock::now();
+        if (motion) r.lines = motion->process(frame.image);
+        else for (const auto& l : config.lines) r.lines.push_back({l.name, 0, 0});
+        const auto t3 = Clock::now();
+
+        for (const auto& o : r.objects)
+            if (o.distance_m && (!r.nearest_m || *o.distance_m < *r.nearest_m)) r.nearest_m = o.distance_m;
+        for (auto& s : sinks)
+            if (s->stats().failed) faults |= fault_bit(Fault::SinkFailed);
+        r.faults = faults;
+        if (faults == 0) ever_good = true;
+        // Until the first good frame every output stays de-energized (start-up is not "all well").
+        const bool ok = faults == 0 && ever_good;
+        for (auto& z : zones) {
+            const ZoneInput in = zone_input(z.config(), r.objects);
+            r.zones.push_back(z.update(in.distance_m, in.intrusion, r.time_s, ok));
+        }
+        const auto t4 = Clock::now();
+        r.calibration_loaded = calibration.has_value();
+        r.frames_processed = ++processed;
+        if (!r.objects.empty()) ++measured_frames;
+        r.stages = {{"health", ms_between(t0, t1)}, {"detect", mt.detect_ms}, {"measure", mt.measure_ms},
+                    {"motion", ms_between(t2, t3)}, {"zones", ms_between(t3, t4)}};
+        r.latency_ms = static_cast<double>(monotonic_ns() - frame.arrival_ns) / 1e6;
+        for (auto& s : sinks) s->publish(r);
+        const double total = ms_between(t0, Clock::now());
+        proc_ms.push_back(total);
+        for (const auto& sgt : r.stages) stage_ms[sgt.name].push_back(sgt.ms);
+        if (source->live() && total > frame_period_ms)
+            log::rate_limited(log::Level::Warn, "overrun", "processing took " + fmt(total) + " ms, over the frame period");
+        last = r;
+    }
+    if (g_stop) log::info("stop requested: outputs de-energized");
+    capture.stop();
+    for (auto& s : sinks) s->finish();
+
+    const double wall_s = std::chrono::duration<double>(Clock::now() - t_start).count();
+    std::ostringstream os;
+    os << "summary: " << processed << " frames processed in " << fmt(wall_s, 2) << " s ("
+       << fmt(wall_s > 0 ? static_cast<double>(processed) / wall_s : 0, 1) << " fps), " << capture.stats().corrupt
+       << " corrupt frames skipped, " << mailbox.dropped() << " dropped by the newest-frame policy, " << measured_frames
+       << " frames with objects; processing median " << fmt(percentile(proc_ms, 0.5)) << " ms, p99 "
+       << fmt(percentile(proc_ms, 0.99)) << " ms";
+    for (const auto& l : last.lines) os << "; line " << l.name << " in " << l.in << " out " << l.out;
+    for (const auto& s : sinks) {
+        const auto st = s->stats();
+        os << "; " << s->name() << " " << st.written << " written";
+        if (st.dropped) os << ", " << st.dropped << " dropped";
+        if (st.failed) os << ", FAILED";
+    }
+    log::info(os.str());
+    return exit_code;
+}
+
+}  // namespace ranged

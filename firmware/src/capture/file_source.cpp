@@ -1,0 +1,75 @@
+// file: sources. Timestamps come from the frame number and rate, so --fast gives the same records.
+#include "capture/file_source.hpp"
+
+#include <algorithm>
+#include <filesystem>
+#include <system_error>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+namespace ranged {
+
+namespace fs = std::filesystem;
+
+bool FileSource::open(std::string& error) {
+    const bool glob = path_.find_first_of("*?[") != std::string::npos;
+    if (glob) {
+        std::vector<cv::String> found;
+        try {
+            cv::glob(path_, found, false);
+        } catch (const cv::Exception&) {
+            found.clear();
+        }
+        images_.assign(found.begin(), found.end());
+        std::sort(images_.begin(), images_.end());
+        if (images_.empty()) {
+            error = "file:" + path_ + ": no image matches the pattern";
+            return false;
+        }
+        fps_ = default_fps_;
+        return true;
+    }
+    std::error_code ec;
+    if (!fs::is_regular_file(path_, ec)) {
+        error = "file:" + path_ + ": no such file";
+        return false;
+    }
+    if (!video_.open(path_, cv::CAP_FFMPEG) && !video_.open(path_, cv::CAP_ANY)) {
+        // A single still image is a one-frame sequence.
+        if (!cv::imread(path_, cv::IMREAD_COLOR).empty()) {
+            images_.push_back(path_);
+            fps_ = default_fps_;
+            return true;
+        }
+        error = "file:" + path_ + ": not a video or image that can be decoded";
+        return false;
+    }
+    fps_ = video_.get(cv::CAP_PROP_FPS);
+    if (!(fps_ > 0 && fps_ < 1000)) fps_ = default_fps_;
+    return true;
+}
+
+ReadStatus FileSource::read(Frame& frame) {
+    frame.index = next_index_;
+    frame.time_s = static_cast<double>(next_index_) / fps_;
+    if (!images_.empty()) {
+        if (next_index_ >= static_cast<int64_t>(images_.size())) return ReadStatus::EndOfStream;
+        frame.image = cv::imread(images_[static_cast<size_t>(next_index_)], cv::IMREAD_COLOR);
+        ++next_index_;
+        return frame.image.empty() ? ReadStatus::Corrupt : ReadStatus::Ok;
+    }
+    // grab() fails at the end; a grab that works but retrieve() that fails is a damaged frame.
+    if (!video_.grab()) return ReadStatus::EndOfStream;
+    ++next_index_;
+    if (!video_.retrieve(frame.image) || frame.image.empty()) return ReadStatus::Corrupt;
+    if (frame.image.channels() == 1) cv::cvtColor(frame.image, frame.image, cv::COLOR_GRAY2BGR);
+    return ReadStatus::Ok;
+}
+
+std::string FileSource::describe() const {
+    return "file:" + path_ + (images_.empty() ? " (video, " : " (" + std::to_string(images_.size()) + " images, ") +
+           cv::format("%.2f", fps_) + " fps)";
+}
+
+}  // namespace ranged

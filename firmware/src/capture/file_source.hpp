@@ -1,0 +1,29 @@
+// file: sources: a video file, or an image glob read in sorted order.
+#pragma once
+
+#include <opencv2/videoio.hpp>
+#include <vector>
+
+#include "capture/source.hpp"
+
+namespace ranged {
+
+class FileSource : public FrameSource {
+public:
+    FileSource(std::string path, double default_fps) : path_(std::move(path)), default_fps_(default_fps) {}
+    bool open(std::string& error) override;
+    ReadStatus read(Frame& frame) override;
+    bool live() const override { return false; }
+    double fps() const override { return fps_; }
+    std::string describe() const override;
+
+private:
+    std::string path_;
+    double default_fps_;
+    double fps_ = 30.0;
+    std::vector<std::string> images_;  // empty: a video
+    cv::VideoCapture video_;
+    int64_t next_index_ = 0;
+};
+
+}  // namespace ranged

@@ -1,0 +1,23 @@
+// sbs: one side-by-side stereo frame split into left | right.
+#pragma once
+
+#include <memory>
+
+#include "capture/source.hpp"
+
+namespace ranged {
+
+class SideBySideSource : public FrameSource {
+public:
+    explicit SideBySideSource(std::unique_ptr<FrameSource> inner) : inner_(std::move(inner)) {}
+    bool open(std::string& error) override { return inner_->open(error); }
+    ReadStatus read(Frame& frame) override;
+    bool live() const override { return inner_->live(); }
+    double fps() const override { return inner_->fps(); }
+    std::string describe() const override { return "sbs:" + inner_->describe(); }
+
+private:
+    std::unique_ptr<FrameSource> inner_;
+};
+
+}  // namespace ranged

@@ -1,0 +1,39 @@
+// The interface every frame source implements (files, side-by-side splitter, V4L2, libcamera).
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include "capture/frame.hpp"
+
+namespace ranged {
+
+enum class ReadStatus {
+    Ok,
+    EndOfStream,  // a file ended: the daemon reports a summary and exits 0
+    Corrupt,      // this frame could not be decoded; the next may be fine
+    Lost,         // the device is gone; the capture thread re-opens with backoff
+};
+
+class FrameSource {
+public:
+    virtual ~FrameSource() = default;
+    // Opens the source; on failure returns false and says why in `error`.
+    virtual bool open(std::string& error) = 0;
+    // Reads the next frame into `frame` (image, index, time_s).
+    virtual ReadStatus read(Frame& frame) = 0;
+    // A live camera drops stale frames; a recording never does and plays at its recorded rate.
+    virtual bool live() const = 0;
+    // Nominal frame rate, frames per second.
+    virtual double fps() const = 0;
+    virtual std::string describe() const = 0;
+};
+
+struct SourceOptions {
+    double default_fps = 30.0;  // for image sequences, which carry no rate
+};
+
+// Builds a source from a URI (file:, sbs:, v4l2:, libcamera:); nullptr and `error` for an unknown scheme.
+std::unique_ptr<FrameSource> make_source(const std::string& uri, const SourceOptions& options, std::string& error);
+
+}  // namespace ranged

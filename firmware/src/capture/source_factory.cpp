@@ -1,0 +1,31 @@
+// Chooses a source from its URI scheme: adding a camera type is one file and one line here.
+#include <chrono>
+
+#include "capture/file_source.hpp"
+#include "capture/sbs_source.hpp"
+#include "capture/source.hpp"
+
+namespace ranged {
+
+int64_t monotonic_ns() {
+    return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch())
+        .count();
+}
+
+std::unique_ptr<FrameSource> make_source(const std::string& uri, const SourceOptions& options, std::string& error) {
+    auto starts = [&](const char* p) { return uri.rfind(p, 0) == 0; };
+    if (starts("file:")) return std::make_unique<FileSource>(uri.substr(5), options.default_fps);
+    if (starts("sbs:")) {
+        auto inner = make_source(uri.substr(4), options, error);
+        if (!inner) return nullptr;
+        return std::make_unique<SideBySideSource>(std::move(inner));
+    }
+    if (starts("v4l2:") || starts("libcamera:")) {
+        error = uri + ": live camera capture is not built into this version (file: and sbs: sources only)";
+        return nullptr;
+    }
+    error = "\"" + uri + "\": unknown source; expected file:PATH, sbs:URI, v4l2:DEVICE or libcamera:INDEX";
+    return nullptr;
+}
+
+}  // namespace ranged

@@ -1,0 +1,57 @@
+// The one typed result per frame that flows from the measurers to every sink; sinks never know each other.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <opencv2/core/types.hpp>
+
+#include "common/faults.hpp"
+
+namespace ranged {
+
+struct ObjectReport {
+    int id = 0;
+    std::string class_name;
+    std::optional<double> distance_m;  // null when the object is seen but cannot be ranged
+    cv::Rect bbox;                     // pixels of the (left) input image
+    bool cut_off = false;              // touches the image border: its true distance may be nearer
+};
+
+struct LineReport {
+    std::string name;
+    uint32_t in = 0;
+    uint32_t out = 0;
+};
+
+struct ZoneReport {
+    std::string name;
+    bool stop = false;  // kind: stop (else warn)
+    bool alarm = false;
+    std::optional<double> distance_m;
+    bool output_on = false;  // energized: all well
+};
+
+struct StageTiming {
+    const char* name;
+    double ms;
+};
+
+struct Report {
+    bool has_frame = true;  // false: an idle tick (no frame for a while); only state sinks (GPIO, Modbus) use it
+    int64_t frame = 0;
+    double time_s = 0;
+    double latency_ms = 0;
+    std::optional<double> nearest_m;
+    std::vector<ObjectReport> objects;  // nearest first
+    std::vector<LineReport> lines;
+    std::vector<ZoneReport> zones;
+    FaultBits faults = 0;
+    bool calibration_loaded = false;
+    uint64_t frames_processed = 0;
+    std::vector<StageTiming> stages;
+};
+
+}  // namespace ranged

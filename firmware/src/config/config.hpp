@@ -1,0 +1,167 @@
+// The validated, typed configuration. Built only by load_config(); every field has its unit in its name.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace ranged {
+
+struct PointPx {
+    double x = 0;
+    double y = 0;
+};
+
+struct CameraConfig {
+    std::string source;
+    std::string calibration;  // absolute path, empty when focal_px is used or nothing is set
+    std::optional<double> focal_px;
+    double fps = 30.0;
+};
+
+struct StereoConfig {
+    std::string left, right, source;
+    std::string calibration;
+    double fps = 30.0;
+    std::string matcher = "bm";
+    int num_disparities = 96;
+    int min_disparity = 0;
+    int block_size = 15;
+    std::string prefilter_type = "xsobel";
+    int prefilter_size = 9;
+    int prefilter_cap = 31;
+    int uniqueness_ratio = 15;
+    int texture_threshold = 10;
+    int speckle_window_px = 100;
+    int speckle_range = 32;
+};
+
+enum class Dimension { Width, Height, Max };
+enum class DetectMethod { Hsv, Difference };
+
+struct ObjectClass {
+    std::string name;
+    DetectMethod method = DetectMethod::Hsv;
+    std::array<int, 3> hsv_min{0, 0, 0};
+    std::array<int, 3> hsv_max{179, 255, 255};
+    int channel = 2;  // BGR index for method difference: 0 blue, 1 green, 2 red
+    double size_m = 0;
+    Dimension dimension = Dimension::Width;
+    int min_area_px = 40;
+    int max_area_px = 100000000;
+    int max_count = 4;
+    int filter_frames = 3;
+};
+
+enum class ZoneKind { Warn, Stop };
+enum class ZoneSource { Objects, Stereo };
+
+struct ZoneConfig {
+    std::string name;
+    ZoneKind kind = ZoneKind::Stop;
+    double distance_m = 0;
+    double hysteresis_m = 0.05;
+    int on_delay_frames = 2;
+    int hold_ms = 0;
+    bool latch = false;
+    std::vector<std::string> objects;  // empty: every class
+    ZoneSource source = ZoneSource::Objects;
+    std::vector<PointPx> region_px;  // empty: the whole image
+    int min_area_px = 400;
+    std::optional<int> gpio_line;
+};
+
+struct FaultConfig {
+    int stale_ms = 500;
+    int frozen_frames = 30;
+    int dark_level = 12;
+    double saturated_fraction = 0.6;
+};
+
+struct LineConfig {
+    std::string name;
+    PointPx from_px, to_px;
+};
+
+struct MotionConfig {
+    bool enabled = false;
+};
+
+struct SerialConfig {
+    std::string device;
+    int baud = 115200;
+    char parity = 'N';  // N, E, O
+    int stop_bits = 1;
+    std::string format = "ascii";
+    int interval_ms = 0;
+    int queue_lines = 16;
+};
+
+struct ModbusConfig {
+    std::string tcp;  // HOST:PORT, empty: off
+    std::string rtu;  // device, empty: off
+};
+
+struct GpioConfig {
+    std::string chip = "gpiochip0";
+    std::optional<int> fault_line;
+    std::optional<int> heartbeat_line;
+};
+
+struct StateConfig {
+    std::string path;  // empty: no state kept
+    double save_interval_s = 5.0;
+};
+
+struct Config {
+    std::string file;  // the config file, absolute
+    std::optional<CameraConfig> camera;
+    std::optional<StereoConfig> stereo;
+    std::vector<ObjectClass> objects;
+    std::vector<ZoneConfig> zones;
+    FaultConfig faults;
+    MotionConfig motion;
+    std::vector<LineConfig> lines;
+    std::optional<SerialConfig> serial;
+    std::optional<ModbusConfig> modbus;
+    std::optional<GpioConfig> gpio;
+    std::optional<std::string> jsonl_path;
+    StateConfig state;
+    std::map<std::string, int> key_lines;  // "camera.calibration" -> its line, for problems found later
+
+    int line_of(const std::string& key) const {
+        auto it = key_lines.find(key);
+        return it == key_lines.end() ? 0 : it->second;
+    }
+};
+
+// One problem found in a config: printed as FILE:LINE: key: message.
+struct ConfigProblem {
+    std::string file;
+    int line = 0;  // 0 when the problem has no single line (a missing table)
+    std::string key;
+    std::string message;
+    bool in_referenced_file = false;  // the problem is in a file the config names (a calibration), not the config
+
+    std::string format() const;
+};
+
+struct LoadResult {
+    Config config;
+    std::vector<ConfigProblem> problems;  // empty: the config is valid
+    bool ok() const { return problems.empty(); }
+};
+
+// Parses and validates FILE against the schema; collects every problem rather than stopping at the first.
+LoadResult load_config(const std::string& path);
+
+// Same, from text (tests); `name` is the file name used in problems and for relative paths.
+LoadResult load_config_text(const std::string& text, const std::string& name);
+
+// The schema the daemon was built with (firmware/schema/config.json), as JSON text.
+const char* config_schema_json();
+
+}  // namespace ranged

@@ -1,0 +1,680 @@
+// Reads ranged.toml against the embedded schema into typed structs, collecting every problem with its line.
+#include <algorithm>
+#include <cctype>
+#include <cerrno>
+#include <cstring>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+#include <toml++/toml.h>
+
+#include "config/config.hpp"
+
+namespace ranged {
+namespace {
+
+using nlohmann::json;
+namespace fs = std::filesystem;
+
+const json& schema() {
+    static const json s = json::parse(config_schema_json());
+    return s;
+}
+
+int line_of(const toml::node& n) { return static_cast<int>(n.source().begin.line); }
+
+class Checker {
+public:
+    Checker(std::string file, fs::path dir, std::map<std::string, int>& key_lines)
+        : file_(std::move(file)), dir_(std::move(dir)), key_lines_(key_lines) {}
+
+    void problem(int line, const std::string& key, const std::string& message) {
+        problems_.push_back({file_, line, key, message});
+    }
+    std::vector<ConfigProblem>& problems() { return problems_; }
+    const fs::path& dir() const { return dir_; }
+
+    // Checks one value against its schema entry; true when it may be used.
+    bool check_value(const toml::node& v, const json& spec, const std::string& key) {
+        const std::string type = spec.at("type");
+        const int line = line_of(v);
+        if (type == "string" || type == "path" || type == "endpoint" || type == "enum") {
+            if (!v.is_string()) {
+                problem(line, key, "expected a string" + enum_hint(spec));
+                return false;
+            }
+            const std::string s = **v.as_string();
+            if (type == "enum") {
+                for (const auto& allowed : spec.at("values"))
+                    if (allowed.get<std::string>() == s) return true;
+                problem(line, key, "\"" + s + "\" is not one of" + enum_hint(spec));
+                return false;
+            }
+            if (type == "endpoint") return check_endpoint(s, line, key);
+            if ((type == "string" || type == "path") && s.empty()) {
+                problem(line, key, "expected a non-empty string");
+                return false;
+            }
+            if (spec.value("identifier", false) && !is_identifier(s)) {
+                problem(line, key, "\"" + s + "\" must be letters, digits, '_' or '-', starting with a letter");
+                return false;
+            }
+            return true;
+        }
+        if (type == "integer") {
+            if (!v.is_integer()) {
+                problem(line, key, "expected an integer" + range_hint(spec));
+                return false;
+            }
+            return check_number(static_cast<double>(**v.as_integer()), spec, line, key, true);
+        }
+        if (type == "number") {
+            if (!v.is_number()) {
+                problem(line, key, "expected a number" + range_hint(spec));
+                return false;
+            }
+            return check_number(v.value<double>().value_or(0), spec, line, key, false);
+        }
+        if (type == "boolean") {
+            if (!v.is_boolean()) {
+                problem(line, key, "expected true or false");
+                return false;
+            }
+            return true;
+        }
+        if (type == "int_array" || type == "number_array" || type == "string_array") {
+            const auto* arr = v.as_array();
+            if (!arr) {
+                problem(line, key, "expected an array");
+                return false;
+            }
+            if (spec.contains("length") && arr->size() != spec.at("length").get<size_t>()) {
+                problem(line, key, "expected " + std::to_string(spec.at("length").get<int>()) + " items, found " +
+                                       std::to_string(arr->size()));
+                return false;
+            }
+            bool ok = true;
+            for (size_t i = 0; i < arr->size(); ++i) {
+                const auto& item = *arr->get(i);
+                const std::string ik = key + "[" + std::to_string(i) + "]";
+                if (type == "string_array") {
+                    if (!item.is_string()) {
+                        problem(line, ik, "expected a string");
+                        ok = false;
+                    }
+                    continue;
+                }
+                const bool is_int = type == "int_array";
+                if (is_int ? !item.is_integer() : !item.is_number()) {
+                    problem(line, ik, is_int ? "expected an integer" : "expected a number");
+                    ok = false;
+                    continue;
+                }
+                const double x = item.value<double>().value_or(0);
+                const double lo = item_bound(spec, "item_min", i, -1e300);
+                const double hi = item_bound(spec, "item_max", i, 1e300);
+                if (x < lo || x > hi) {
+                    problem(line, ik, "expected " + fmt(lo) + " to " + fmt(hi) + ", found " + fmt(x));
+                    ok = false;
+                }
+            }
+            return ok;
+        }
+        if (type == "point_px") return check_point(v, key);
+        if (type == "polygon_px") {
+            const auto* arr = v.as_array();
+            if (!arr || arr->size() < 3) {
+                problem(line, key, "expected an array of at least 3 points [[x, y], ...]");
+                return false;
+            }
+            bool ok = true;
+            for (size_t i = 0; i < arr->size(); ++i)
+                ok = check_point(*arr->get(i), key + "[" + std::to_string(i) + "]", line) && ok;
+            return ok;
+        }
+        problem(line, key, "schema error: unknown type " + type);
+        return false;
+    }
+
+    // Checks every key of a table: unknown keys, types, then required keys.
+    void check_table(const toml::table& t, const json& table_spec, const std::string& prefix, int table_line) {
+        const json& keys = table_spec.at("keys");
+        for (auto&& [k, v] : t) {
+            const std::string name(k.str());
+            const std::string full = prefix + "." + name;
+            key_lines_[full] = static_cast<int>(k.source().begin.line);
+            if (!keys.contains(name)) {
+                problem(static_cast<int>(k.source().begin.line), full, "unknown key" + suggestion(name, keys));
+                continue;
+            }
+            check_value(v, keys.at(name), full);
+        }
+        for (auto it = keys.begin(); it != keys.end(); ++it) {
+            if (it.value().value("required", false) && !t.contains(it.key()))
+                problem(table_line, prefix + "." + it.key(), "required key is missing");
+        }
+    }
+
+private:
+    static std::string fmt(double x) {
+        std::ostringstream os;
+        os << x;
+        return os.str();
+    }
+    static bool is_identifier(const std::string& s) {
+        if (s.empty() || !std::isalpha(static_cast<unsigned char>(s[0]))) return false;
+        return std::all_of(s.begin(), s.end(), [](char c) {
+            return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-';
+        });
+    }
+    static std::string enum_hint(const json& spec) {
+        if (!spec.contains("values")) return "";
+        std::string out;
+        for (const auto& v : spec.at("values")) out += (out.empty() ? " " : ", ") + v.dump();
+        return out;
+    }
+    static std::string range_hint(const json& spec) {
+        if (spec.contains("values")) return " (one of" + enum_hint(spec) + ")";
+        std::string lo = spec.contains("min") ? fmt(spec["min"].get<double>())
+                                              : spec.contains("min_exclusive")
+                                                    ? "above " + fmt(spec["min_exclusive"].get<double>())
+                                                    : "";
+        std::string hi = spec.contains("max") ? fmt(spec["max"].get<double>()) : "";
+        if (lo.empty() && hi.empty()) return "";
+        return " (" + (lo.empty() ? std::string("up") : lo) + " to " + (hi.empty() ? "any" : hi) + ")";
+    }
+    static double item_bound(const json& spec, const char* name, size_t i, double dflt) {
+        if (!spec.contains(name)) return dflt;
+        const json& b = spec.at(name);
+        if (b.is_array()) return i < b.size() ? b.at(i).get<double>() : dflt;
+        return b.get<double>();
+    }
+    bool check_number(double x, const json& spec, int line, const std::string& key, bool integer) {
+        if (!std::isfinite(x)) {
+            problem(line, key, "expected a finite number");
+            return false;
+        }
+        if (spec.contains("values")) {
+            for (const auto& a : spec.at("values"))
+                if (a.get<double>() == x) return true;
+            problem(line, key, fmt(x) + " is not one of" + enum_hint(spec));
+            return false;
+        }
+        const bool low = (spec.contains("min") && x < spec["min"].get<double>()) ||
+                         (spec.contains("min_exclusive") && x <= spec["min_exclusive"].get<double>());
+        const bool high = spec.contains("max") && x > spec["max"].get<double>();
+        if (low || high) {
+            problem(line, key, "expected" + range_hint(spec) + ", found " + fmt(x));
+            return false;
+        }
+        if (integer && spec.contains("multiple_of")) {
+            const long m = spec["multiple_of"].get<long>();
+            if (static_cast<long>(x) % m != 0) {
+                problem(line, key, "expected a multiple of " + std::to_string(m) + ", found " + fmt(x));
+                return false;
+            }
+        }
+        if (integer && spec.value("odd", false) && static_cast<long>(x) % 2 == 0) {
+            problem(line, key, "expected an odd number, found " + fmt(x));
+            return false;
+        }
+        return true;
+    }
+    bool check_endpoint(const std::string& s, int line, const std::string& key) {
+        const auto colon = s.rfind(':');
+        bool ok = colon != std::string::npos && colon > 0 && colon + 1 < s.size();
+        long port = 0;
+        if (ok) {
+            const std::string p = s.substr(colon + 1);
+            ok = std::all_of(p.begin(), p.end(), [](char c) { return std::isdigit(static_cast<unsigned char>(c)); });
+            if (ok) port = std::stol(p);
+            ok = ok && port >= 1 && port <= 65535;
+        }
+        if (!ok) problem(line, key, "expected HOST:PORT with a port of 1 to 65535, found \"" + s + "\"");
+        return ok;
+    }
+    bool check_point(const toml::node& v, const std::string& key, int line = -1) {
+        if (line < 0) line = line_of(v);
+        const auto* arr = v.as_array();
+        if (!arr || arr->size() != 2 || !arr->get(0)->is_number() || !arr->get(1)->is_number()) {
+            problem(line, key, "expected a point [x, y] in pixels");
+            return false;
+        }
+        if (arr->get(0)->value<double>().value_or(-1) < 0 || arr->get(1)->value<double>().value_or(-1) < 0) {
+            problem(line, key, "pixel coordinates must not be negative");
+            return false;
+        }
+        return true;
+    }
+    static std::string suggestion(const std::string& name, const json& keys) {
+        // A typo in a safety setting must be noticed: name the nearest known key.
+        std::string best;
+        size_t best_d = 3;
+        for (auto it = keys.begin(); it != keys.end(); ++it) {
+            const std::string& k = it.key();
+            std::vector<size_t> prev(k.size() + 1), cur(k.size() + 1);
+            for (size_t j = 0; j <= k.size(); ++j) prev[j] = j;
+            for (size_t i = 1; i <= name.size(); ++i) {
+                cur[0] = i;
+                for (size_t j = 1; j <= k.size(); ++j)
+                    cur[j] = std::min({prev[j] + 1, cur[j - 1] + 1, prev[j - 1] + (name[i - 1] != k[j - 1])});
+                std::swap(prev, cur);
+            }
+            if (prev[k.size()] < best_d) {
+                best_d = prev[k.size()];
+                best = k;
+            }
+        }
+        return best.empty() ? "" : " (did you mean \"" + best + "\"?)";
+    }
+
+    std::string file_;
+    fs::path dir_;
+    std::vector<ConfigProblem> problems_;
+    std::map<std::string, int>& key_lines_;
+};
+
+// Reads validated values, falling back to the schema's defaults.
+class View {
+public:
+    View(const toml::table* t, const json& spec) : t_(t), keys_(spec.at("keys")) {}
+    bool has(const char* k) const { return t_ && t_->contains(k); }
+    const toml::node* node(const char* k) const { return t_ ? t_->get(k) : nullptr; }
+
+    std::string str(const char* k) const {
+        if (auto* n = node(k); n && n->is_string()) return **n->as_string();
+        return keys_.at(k).contains("default") ? keys_.at(k)["default"].get<std::string>() : std::string();
+    }
+    double num(const char* k) const {
+        if (auto* n = node(k); n && n->is_number()) return n->value<double>().value_or(0);
+        return keys_.at(k).contains("default") ? keys_.at(k)["default"].get<double>() : 0.0;
+    }
+    int integer(const char* k) const { return static_cast<int>(std::lround(num(k))); }
+    bool boolean(const char* k) const {
+        if (auto* n = node(k); n && n->is_boolean()) return **n->as_boolean();
+        return keys_.at(k).value("default", false);
+    }
+    std::optional<double> opt_num(const char* k) const {
+        if (auto* n = node(k); n && n->is_number()) return n->value<double>();
+        return std::nullopt;
+    }
+    std::optional<int> opt_int(const char* k) const {
+        if (auto v = opt_num(k)) return static_cast<int>(std::lround(*v));
+        return std::nullopt;
+    }
+    std::vector<double> nums(const char* k) const {
+        std::vector<double> out;
+        if (auto* n = node(k); n && n->is_array())
+            for (auto&& item : *n->as_array()) out.push_back(item.value<double>().value_or(0));
+        return out;
+    }
+    std::vector<std::string> strs(const char* k) const {
+        std::vector<std::string> out;
+        if (auto* n = node(k); n && n->is_array())
+            for (auto&& item : *n->as_array())
+                if (item.is_string()) out.push_back(**item.as_string());
+        return out;
+    }
+    PointPx point(const char* k) const {
+        auto v = nums(k);
+        return v.size() == 2 ? PointPx{v[0], v[1]} : PointPx{};
+    }
+    std::vector<PointPx> polygon(const char* k) const {
+        std::vector<PointPx> out;
+        if (auto* n = node(k); n && n->is_array())
+            for (auto&& p : *n->as_array())
+                if (auto* a = p.as_array(); a && a->size() == 2)
+                    out.push_back({a->get(0)->value<double>().value_or(0), a->get(1)->value<double>().value_or(0)});
+        return out;
+    }
+    std::string path(const char* k, const fs::path& dir) const {
+        if (!has(k)) return "";
+        fs::path p(str(k));
+        return (p.is_absolute() ? p : dir / p).lexically_normal().string();
+    }
+    int line(const char* k) const {
+        auto* n = node(k);
+        return n ? line_of(*n) : 0;
+    }
+
+private:
+    const toml::table* t_;
+    const json& keys_;
+};
+
+std::array<int, 3> to3(const std::vector<double>& v, std::array<int, 3> dflt) {
+    if (v.size() != 3) return dflt;
+    return {static_cast<int>(v[0]), static_cast<int>(v[1]), static_cast<int>(v[2])};
+}
+
+// Rules that span keys: the schema states them in words in docs/config.md and rangecfg applies the same.
+void check_rules(const toml::table& root, Config& c, Checker& chk) {
+    const int root_line = 1;
+    if (!c.camera && !c.stereo) chk.problem(root_line, "camera", "one of [camera] or [stereo] is required");
+    if (c.camera && c.stereo) {
+        chk.problem(line_of(*root.get("stereo")), "stereo", "[camera] and [stereo] exclude each other; keep one");
+    }
+    if (c.stereo) {
+        const auto* st = root.get("stereo")->as_table();
+        const int l = line_of(*root.get("stereo"));
+        const bool pair = !c.stereo->left.empty() || !c.stereo->right.empty();
+        if (!c.stereo->source.empty() && pair)
+            chk.problem(l, "stereo.source", "give either source (side by side) or left and right, not both");
+        else if (c.stereo->source.empty() && (c.stereo->left.empty() || c.stereo->right.empty()))
+            chk.problem(l, c.stereo->left.empty() ? "stereo.left" : "stereo.right",
+                        "stereo needs left and right, or one side-by-side source");
+        if (c.stereo->calibration.empty()) chk.problem(l, "stereo.calibration", "stereo ranging needs a calibration file");
+        (void)st;
+    }
+    if (c.camera) {
+        const auto* cam = root.get("camera");
+        const View v(cam->as_table(), schema()["tables"]["camera"]);
+        if (!c.camera->calibration.empty() && c.camera->focal_px)
+            chk.problem(v.line("focal_px"), "camera.focal_px", "give calibration or focal_px, not both");
+        if (!c.objects.empty() && c.camera->calibration.empty() && !c.camera->focal_px)
+            chk.problem(line_of(*cam), "camera.calibration",
+                        "objects are configured, so ranging needs calibration = FILE or focal_px");
+    }
+
+    auto unique = [&](const char* table, const std::vector<std::string>& names) {
+        std::set<std::string> seen;
+        const auto* arr = root.get(table) ? root.get(table)->as_array() : nullptr;
+        for (size_t i = 0; i < names.size(); ++i) {
+            if (!names[i].empty() && !seen.insert(names[i]).second) {
+                const int l = arr && i < arr->size() ? line_of(*arr->get(i)) : 0;
+                chk.problem(l, std::string(table) + "." + names[i] + ".name", "duplicate name \"" + names[i] + "\"");
+            }
+        }
+    };
+    std::vector<std::string> onames, znames, lnames;
+    for (const auto& o : c.objects) onames.push_back(o.name);
+    for (const auto& z : c.zones) znames.push_back(z.name);
+    for (const auto& l : c.lines) lnames.push_back(l.name);
+    unique("object", onames);
+    unique("zone", znames);
+    unique("line", lnames);
+
+    const auto* oarr = root.get("object") ? root.get("object")->as_array() : nullptr;
+    for (size_t i = 0; i < c.objects.size(); ++i) {
+        const auto& o = c.objects[i];
+        const auto* t = oarr ? oarr->get(i)->as_table() : nullptr;
+        if (!t) continue;
+        const View v(t, schema()["tables"]["object"]);
+        const std::string k = "object." + (o.name.empty() ? std::to_string(i) : o.name);
+        if (o.method == DetectMethod::Hsv) {
+            if (!v.has("hsv_min") || !v.has("hsv_max")) {
+                chk.problem(line_of(*oarr->get(i)), k + (v.has("hsv_min") ? ".hsv_max" : ".hsv_min"),
+                            "method \"hsv\" needs hsv_min and hsv_max");
+            } else {
+                if (o.hsv_min[1] > o.hsv_max[1])
+                    chk.problem(v.line("hsv_min"), k + ".hsv_min", "saturation range is inverted (min above max)");
+                if (o.hsv_min[2] > o.hsv_max[2])
+                    chk.problem(v.line("hsv_min"), k + ".hsv_min", "value range is inverted (min above max)");
+            }
+        } else if (v.has("hsv_min") || v.has("hsv_max")) {
+            chk.problem(v.line(v.has("hsv_min") ? "hsv_min" : "hsv_max"), k + ".hsv_min",
+                        "method \"difference\" takes channel, not HSV ranges");
+        }
+        if (o.min_area_px > o.max_area_px)
+            chk.problem(v.line("min_area_px"), k + ".min_area_px", "min_area_px is above max_area_px");
+    }
+
+    const auto* zarr = root.get("zone") ? root.get("zone")->as_array() : nullptr;
+    std::map<int, std::string> gpio_users;
+    auto claim = [&](int gpio, const std::string& user, int l) {
+        auto [it, fresh] = gpio_users.emplace(gpio, user);
+        if (!fresh) chk.problem(l, user, "gpio line " + std::to_string(gpio) + " is already used by " + it->second);
+    };
+    for (size_t i = 0; i < c.zones.size(); ++i) {
+        const auto& z = c.zones[i];
+        const auto* t = zarr ? zarr->get(i)->as_table() : nullptr;
+        if (!t) continue;
+        const View v(t, schema()["tables"]["zone"]);
+        const std::string k = "zone." + (z.name.empty() ? std::to_string(i) : z.name);
+        for (const auto& on : z.objects)
+            if (std::find(onames.begin(), onames.end(), on) == onames.end())
+                chk.problem(v.line("objects"), k + ".objects", "no [[object]] is named \"" + on + "\"");
+        if (z.source == ZoneSource::Stereo && !c.stereo)
+            chk.problem(v.line("source"), k + ".source", "source \"stereo\" needs a [stereo] camera");
+        if (z.source == ZoneSource::Objects && c.objects.empty())
+            chk.problem(line_of(*zarr->get(i)), k, "the zone watches objects but no [[object]] is configured");
+        if (z.gpio_line) {
+            if (!c.gpio) chk.problem(v.line("gpio_line"), k + ".gpio_line", "gpio_line needs an [outputs.gpio] table");
+            claim(*z.gpio_line, k + ".gpio_line", v.line("gpio_line"));
+        }
+    }
+    if (c.gpio) {
+        const View v(root.at_path("outputs.gpio").as_table(), schema()["tables"]["outputs.gpio"]);
+        if (c.gpio->fault_line) claim(*c.gpio->fault_line, "outputs.gpio.fault_line", v.line("fault_line"));
+        if (c.gpio->heartbeat_line) claim(*c.gpio->heartbeat_line, "outputs.gpio.heartbeat_line", v.line("heartbeat_line"));
+    }
+
+    const auto* larr = root.get("line") ? root.get("line")->as_array() : nullptr;
+    for (size_t i = 0; i < c.lines.size(); ++i) {
+        const auto& l = c.lines[i];
+        if (l.from_px.x == l.to_px.x && l.from_px.y == l.to_px.y)
+            chk.problem(larr ? line_of(*larr->get(i)) : 0, "line." + l.name + ".to_px", "a line needs two different points");
+    }
+    if (!c.lines.empty() && !c.motion.enabled) {
+        chk.problem(larr ? line_of(*larr->get(0)) : 0, "motion.enabled", "counting lines need [motion] enabled = true");
+    }
+}
+
+LoadResult load_from(const std::string& text, const std::string& file) {
+    LoadResult result;
+    const fs::path abs = fs::absolute(fs::path(file)).lexically_normal();
+    result.config.file = abs.string();
+    Checker chk(file, abs.parent_path(), result.config.key_lines);
+
+    toml::table root;
+    try {
+        root = toml::parse(text, file);
+    } catch (const toml::parse_error& e) {
+        chk.problem(static_cast<int>(e.source().begin.line), "(syntax)", std::string(e.description()));
+        result.problems = std::move(chk.problems());
+        return result;
+    }
+
+    const json& tables = schema().at("tables");
+    // First pass: structure and values.
+    for (auto&& [k, v] : root) {
+        const std::string name(k.str());
+        const int l = static_cast<int>(k.source().begin.line);
+        if (name == "outputs") {
+            if (!v.is_table()) {
+                chk.problem(l, name, "expected a table [outputs.*]");
+                continue;
+            }
+            for (auto&& [sk, sv] : *v.as_table()) {
+                const std::string sub = "outputs." + std::string(sk.str());
+                if (!tables.contains(sub)) {
+                    chk.problem(static_cast<int>(sk.source().begin.line), sub,
+                                "unknown table (known: outputs.serial, outputs.modbus, outputs.gpio, outputs.jsonl)");
+                } else if (!sv.is_table()) {
+                    chk.problem(static_cast<int>(sk.source().begin.line), sub, "expected a table [" + sub + "]");
+                } else {
+                    chk.check_table(*sv.as_table(), tables.at(sub), sub, line_of(sv));
+                }
+            }
+            continue;
+        }
+        if (!tables.contains(name)) {
+            chk.problem(l, name, "unknown table");
+            continue;
+        }
+        const json& spec = tables.at(name);
+        if (spec.at("kind") == "table") {
+            if (!v.is_table()) {
+                chk.problem(l, name, "expected a table [" + name + "]");
+                continue;
+            }
+            chk.check_table(*v.as_table(), spec, name, line_of(v));
+        } else {
+            const auto* arr = v.as_array();
+            if (!arr || !arr->is_array_of_tables()) {
+                chk.problem(l, name, "expected one or more [[" + name + "]] tables");
+                continue;
+            }
+            if (arr->size() > spec.value("max_items", 1000u)) {
+                chk.problem(l, name, "at most " + std::to_string(spec.value("max_items", 1000)) + " [[" + name +
+                                         "]] tables are allowed, found " + std::to_string(arr->size()));
+            }
+            for (size_t i = 0; i < arr->size(); ++i) {
+                const auto& t = *arr->get(i)->as_table();
+                std::string label = std::to_string(i);
+                if (auto* n = t.get("name"); n && n->is_string()) label = **n->as_string();
+                chk.check_table(t, spec, name + "." + label, line_of(*arr->get(i)));
+            }
+        }
+    }
+
+    // Second pass: typed structs (values were checked above; invalid ones fall back to defaults).
+    Config& c = result.config;
+    const fs::path& dir = chk.dir();
+    auto table = [&](const char* path) -> const toml::table* {
+        auto n = root.at_path(path);
+        return n ? n.as_table() : nullptr;
+    };
+    if (const auto* t = table("camera")) {
+        const View v(t, tables["camera"]);
+        CameraConfig cam;
+        cam.source = v.str("source");
+        cam.calibration = v.path("calibration", dir);
+        cam.focal_px = v.opt_num("focal_px");
+        cam.fps = v.has("fps") ? v.num("fps") : 30.0;
+        c.camera = cam;
+    }
+    if (const auto* t = table("stereo")) {
+        const View v(t, tables["stereo"]);
+        StereoConfig s;
+        s.left = v.str("left");
+        s.right = v.str("right");
+        s.source = v.str("source");
+        s.calibration = v.path("calibration", dir);
+        s.fps = v.has("fps") ? v.num("fps") : 30.0;
+        s.matcher = v.str("matcher");
+        s.num_disparities = v.integer("num_disparities");
+        s.min_disparity = v.integer("min_disparity");
+        s.block_size = v.integer("block_size");
+        s.prefilter_type = v.str("prefilter_type");
+        s.prefilter_size = v.integer("prefilter_size");
+        s.prefilter_cap = v.integer("prefilter_cap");
+        s.uniqueness_ratio = v.integer("uniqueness_ratio");
+        s.texture_threshold = v.integer("texture_threshold");
+        s.speckle_window_px = v.integer("speckle_window_px");
+        s.speckle_range = v.integer("speckle_range");
+        c.stereo = s;
+    }
+    auto each = [&](const char* name, auto&& fn) {
+        if (auto* n = root.get(name); n && n->is_array_of_tables())
+            for (auto&& item : *n->as_array()) fn(View(item.as_table(), tables[name]));
+    };
+    each("object", [&](const View& v) {
+        ObjectClass o;
+        o.name = v.str("name");
+        o.method = v.str("method") == "difference" ? DetectMethod::Difference : DetectMethod::Hsv;
+        o.hsv_min = to3(v.nums("hsv_min"), o.hsv_min);
+        o.hsv_max = to3(v.nums("hsv_max"), o.hsv_max);
+        const std::string ch = v.str("channel");
+        o.channel = ch == "blue" ? 0 : ch == "green" ? 1 : 2;
+        o.size_m = v.num("size_m");
+        const std::string dim = v.str("dimension");
+        o.dimension = dim == "height" ? Dimension::Height : dim == "max" ? Dimension::Max : Dimension::Width;
+        o.min_area_px = v.integer("min_area_px");
+        o.max_area_px = v.integer("max_area_px");
+        o.max_count = v.integer("max_count");
+        o.filter_frames = v.integer("filter_frames");
+        c.objects.push_back(o);
+    });
+    each("zone", [&](const View& v) {
+        ZoneConfig z;
+        z.name = v.str("name");
+        z.kind = v.str("kind") == "warn" ? ZoneKind::Warn : ZoneKind::Stop;
+        z.distance_m = v.num("distance_m");
+        z.hysteresis_m = v.num("hysteresis_m");
+        z.on_delay_frames = v.integer("on_delay_frames");
+        z.hold_ms = v.integer("hold_ms");
+        z.latch = v.boolean("latch");
+        z.objects = v.strs("objects");
+        z.source = v.str("source") == "stereo" ? ZoneSource::Stereo : ZoneSource::Objects;
+        z.region_px = v.polygon("region_px");
+        z.min_area_px = v.integer("min_area_px");
+        z.gpio_line = v.opt_int("gpio_line");
+        c.zones.push_back(z);
+    });
+    {
+        const View v(table("faults"), tables["faults"]);
+        c.faults.stale_ms = v.integer("stale_ms");
+        c.faults.frozen_frames = v.integer("frozen_frames");
+        c.faults.dark_level = v.integer("dark_level");
+        c.faults.saturated_fraction = v.num("saturated_fraction");
+    }
+    {
+        const View v(table("motion"), tables["motion"]);
+        c.motion.enabled = v.boolean("enabled");
+    }
+    each("line", [&](const View& v) { c.lines.push_back({v.str("name"), v.point("from_px"), v.point("to_px")}); });
+    if (const auto* t = table("outputs.serial")) {
+        const View v(t, tables["outputs.serial"]);
+        SerialConfig s;
+        s.device = v.str("device");
+        s.baud = v.integer("baud");
+        const std::string p = v.str("parity");
+        s.parity = p == "even" ? 'E' : p == "odd" ? 'O' : 'N';
+        s.stop_bits = v.integer("stop_bits");
+        s.format = v.str("format");
+        s.interval_ms = v.integer("interval_ms");
+        s.queue_lines = v.integer("queue_lines");
+        c.serial = s;
+    }
+    if (const auto* t = table("outputs.modbus")) {
+        const View v(t, tables["outputs.modbus"]);
+        c.modbus = ModbusConfig{v.str("tcp"), v.str("rtu")};
+    }
+    if (const auto* t = table("outputs.gpio")) {
+        const View v(t, tables["outputs.gpio"]);
+        c.gpio = GpioConfig{v.str("chip"), v.opt_int("fault_line"), v.opt_int("heartbeat_line")};
+    }
+    if (const auto* t = table("outputs.jsonl")) {
+        const View v(t, tables["outputs.jsonl"]);
+        c.jsonl_path = v.str("path");
+    }
+    if (const auto* t = table("state")) {
+        const View v(t, tables["state"]);
+        c.state.path = v.path("path", dir);
+        c.state.save_interval_s = v.num("save_interval_s");
+    }
+
+    check_rules(root, c, chk);
+    result.problems = std::move(chk.problems());
+    std::stable_sort(result.problems.begin(), result.problems.end(),
+                     [](const ConfigProblem& a, const ConfigProblem& b) { return a.line < b.line; });
+    return result;
+}
+
+}  // namespace
+
+std::string ConfigProblem::format() const {
+    return file + ":" + std::to_string(line) + ": " + key + ": " + message;
+}
+
+LoadResult load_config(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) {
+        LoadResult r;
+        r.problems.push_back({path, 0, "(file)", "cannot open the config file: " + std::string(std::strerror(errno))});
+        return r;
+    }
+    std::ostringstream ss;
+    ss << in.rdbuf();
+    return load_from(ss.str(), path);
+}
+
+LoadResult load_config_text(const std::string& text, const std::string& name) { return load_from(text, name); }
+
+}  // namespace ranged

@@ -1,0 +1,82 @@
+// ranged: camera proximity sensor daemon. Parses the command line, loads the config, runs the frame loop.
+#include <csignal>
+#include <cstdio>
+#include <iostream>
+
+#include <nlohmann/json.hpp>
+
+#include "app/options.hpp"
+#include "app/pipeline.hpp"
+#include "common/faults.hpp"
+#include "common/log.hpp"
+#include "config/config.hpp"
+#include "io/register_map.hpp"
+
+namespace {
+extern "C" void on_stop_signal(int) { ranged::request_stop(); }
+}  // namespace
+
+int main(int argc, char** argv) {
+    using namespace ranged;
+    Options opt;
+    std::string error;
+    if (!parse_options(argc, argv, opt, error)) {
+        std::fprintf(stderr, "ranged: %s\n%s", error.c_str(), usage_text());
+        return 2;
+    }
+    if (opt.help) {
+        std::fputs(usage_text(), stdout);
+        return 0;
+    }
+    if (opt.version) {
+        std::printf("ranged %s\n", RANGED_VERSION);
+        return 0;
+    }
+    if (opt.print_register_map) {
+        std::printf("%s\n", register_map_json().c_str());
+        return 0;
+    }
+    if (opt.print_config_schema) {
+        std::printf("%s", config_schema_json());
+        return 0;
+    }
+    if (opt.print_fault_table) {
+        nlohmann::ordered_json j = nlohmann::ordered_json::array();
+        for (const auto& f : kFaultTable) j.push_back({{"bit", static_cast<int>(f.fault)}, {"code", f.code}, {"meaning", f.meaning}});
+        std::printf("%s\n", j.dump(2).c_str());
+        return 0;
+    }
+
+    LoadResult loaded = load_config(opt.config_path);
+    if (loaded.ok()) {
+        for (auto& p : check_referenced_files(loaded.config)) {
+            p.file = opt.config_path;
+            loaded.problems.push_back(p);
+        }
+    }
+    if (opt.check_config) {
+        for (const auto& p : loaded.problems) std::printf("%s\n", p.format().c_str());
+        if (!loaded.ok()) return 2;
+        std::printf("%s: ok\n", opt.config_path.c_str());
+        return 0;
+    }
+    // Config errors are found at start-up: refuse to run with a config that has any.
+    bool fatal = false;
+    for (const auto& p : loaded.problems) {
+        // A bad calibration file is not fatal: the daemon runs with fault no_calibration (outputs off).
+        if (p.in_referenced_file && p.key == "camera.calibration") continue;
+        std::fprintf(stderr, "%s\n", p.format().c_str());
+        fatal = true;
+    }
+    if (fatal) return 2;
+
+    std::signal(SIGTERM, on_stop_signal);
+    std::signal(SIGINT, on_stop_signal);
+    std::signal(SIGPIPE, SIG_IGN);  // a closed reader is a failed sink, not a dead daemon
+    try {
+        return run_daemon(loaded.config, opt);
+    } catch (const std::exception& e) {
+        log::error(std::string("unexpected: ") + e.what());
+        return 1;
+    }
+}

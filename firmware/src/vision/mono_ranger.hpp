@@ -1,0 +1,62 @@
+// Mono ranging of known-size objects: find them cheaply at low resolution, measure them precisely at full.
+#pragma once
+
+#include <deque>
+#include <optional>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "common/report.hpp"
+#include "config/config.hpp"
+#include "vision/calibration.hpp"
+
+namespace ranged {
+
+struct MonoTimings {
+    double detect_ms = 0;   // downscale, colour conversion, threshold, blobs
+    double measure_ms = 0;  // full-resolution edges, undistortion, distance
+};
+
+class MonoRanger {
+public:
+    explicit MonoRanger(std::vector<ObjectClass> classes);
+
+    // Without a calibration the ranger still detects, but reports no distances.
+    void set_calibration(std::optional<MonoCalibration> calibration);
+    bool calibrated() const { return calibration_.has_value(); }
+
+    // Detects and ranges every configured class in a BGR frame; nearest first.
+    std::vector<ObjectReport> process(const cv::Mat& bgr, MonoTimings* timings = nullptr);
+
+    // Lag of the temporal filter in frames (it enters the response time).
+    int filter_lag_frames() const;
+
+private:
+    struct Track {
+        int id;
+        size_t class_index;
+        cv::Point2d centre;
+        std::deque<double> history_m;
+        int missed = 0;
+    };
+    struct Candidate {
+        size_t class_index;
+        cv::Rect bbox;  // full resolution
+        std::optional<double> raw_m;
+        bool cut_off = false;
+    };
+
+    void build_masks(const cv::Mat& small_bgr, const cv::Mat& small_hsv, std::vector<cv::Mat>& masks) const;
+    void class_mask(const ObjectClass& c, const cv::Mat& bgr, const cv::Mat& hsv, cv::Mat& mask) const;
+    std::optional<Candidate> measure(size_t class_index, const cv::Mat& bgr, cv::Rect roi) const;
+    std::vector<ObjectReport> track(std::vector<Candidate>& candidates);
+
+    std::vector<ObjectClass> classes_;
+    std::optional<MonoCalibration> calibration_;
+    std::vector<Track> tracks_;
+    int next_id_ = 1;
+    int scale_ = 4;
+};
+
+}  // namespace ranged

@@ -1,0 +1,59 @@
+// Zone decisions run on frame time, so a recording gives the same decisions at any playback speed.
+#include "zones/zone_logic.hpp"
+
+#include <algorithm>
+
+#include <opencv2/imgproc.hpp>
+
+namespace ranged {
+
+ZoneReport ZoneLogic::update(std::optional<double> distance_m, bool intrusion, double time_s, bool ok) {
+    const bool below = intrusion || (distance_m && *distance_m < c_.distance_m);
+    const bool clear = !intrusion && (!distance_m || *distance_m > c_.distance_m + c_.hysteresis_m);
+    below_frames_ = below ? below_frames_ + 1 : 0;
+    above_frames_ = clear ? above_frames_ + 1 : 0;
+    if (!alarm_ && below_frames_ >= c_.on_delay_frames) {
+        alarm_ = true;
+        alarm_since_s_ = time_s;
+        if (c_.latch) latched_ = true;
+    } else if (alarm_ && !latched_ && above_frames_ >= c_.on_delay_frames &&
+               (time_s - alarm_since_s_) * 1000.0 >= c_.hold_ms) {
+        alarm_ = false;
+    }
+    ZoneReport r;
+    r.name = c_.name;
+    r.stop = c_.kind == ZoneKind::Stop;
+    r.alarm = alarm_;
+    r.distance_m = distance_m;
+    // Energized only when all is well: no alarm and no fault of any kind.
+    r.output_on = ok && !alarm_;
+    return r;
+}
+
+ZoneInput zone_input(const ZoneConfig& zone, const std::vector<ObjectReport>& objects) {
+    ZoneInput in;
+    std::vector<cv::Point2f> poly;
+    for (const auto& p : zone.region_px) poly.emplace_back(static_cast<float>(p.x), static_cast<float>(p.y));
+    for (const auto& o : objects) {
+        if (!zone.objects.empty() &&
+            std::find(zone.objects.begin(), zone.objects.end(), o.class_name) == zone.objects.end())
+            continue;
+        if (!poly.empty()) {
+            // The object is in the region when its box overlaps it: test the box corners and centre.
+            const cv::Rect& b = o.bbox;
+            const cv::Point2f pts[] = {{float(b.x), float(b.y)},
+                                       {float(b.x + b.width), float(b.y)},
+                                       {float(b.x), float(b.y + b.height)},
+                                       {float(b.x + b.width), float(b.y + b.height)},
+                                       {float(b.x + b.width / 2.0), float(b.y + b.height / 2.0)}};
+            bool inside = false;
+            for (const auto& p : pts) inside = inside || cv::pointPolygonTest(poly, p, false) >= 0;
+            if (!inside) continue;
+        }
+        if (o.cut_off) in.intrusion = true;
+        if (o.distance_m && (!in.distance_m || *o.distance_m < *in.distance_m)) in.distance_m = o.distance_m;
+    }
+    return in;
+}
+
+}  // namespace ranged

@@ -1,0 +1,3 @@
+"""rangecfg: the host tool of the ranged camera proximity sensor."""
+
+__version__ = "0.1.0"

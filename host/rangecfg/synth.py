@@ -1,0 +1,496 @@
+"""Synthesized recordings with ground truth, rendered through a real camera model.
+
+A scene is flat, fronto-parallel rectangles (the objects) in front of a textured background plane,
+seen by a pinhole camera with lens distortion. Each pixel's value is the object's coverage of that
+pixel, found by supersampling rays that are undistorted exactly (so the truth is exact), blended
+with the background, integrated over the exposure (motion blur), scaled by the exposure gain,
+given shot and read noise, clipped and quantized. Ground truth (distance along the optical axis,
+bounding box, line crossings) comes from the same geometry, one JSON line per frame.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+# Linear radiance of the object colours, BGR in [0, 1] (saturated paints under normal light).
+COLOURS: dict[str, tuple[float, float, float]] = {
+    "red": (0.08, 0.08, 0.78),
+    "green": (0.12, 0.62, 0.10),
+    "blue": (0.75, 0.22, 0.06),
+    "yellow": (0.06, 0.72, 0.80),
+    "white": (0.86, 0.86, 0.86),
+    "black": (0.03, 0.03, 0.03),
+}
+
+
+@dataclass
+class CameraModel:
+    width_px: int = 640
+    height_px: int = 480
+    focal_px: float = 600.0
+    distortion: tuple[float, ...] = (-0.12, 0.05, 0.0005, -0.0003, 0.0)
+    read_noise: float = 1.5  # grey levels, 1 sigma
+    shot_noise: float = 0.35  # sigma = sqrt(shot_noise * level)
+    exposure_gain: float = 1.0
+    shutter_fraction: float = 0.5  # exposure time / frame period (motion blur)
+
+    def matrix(self) -> np.ndarray:
+        # Principal point a little off centre, as real lenses are.
+        cx = (self.width_px - 1) / 2 + 3.5
+        cy = (self.height_px - 1) / 2 - 2.25
+        return np.array([[self.focal_px, 0, cx], [0, self.focal_px, cy], [0, 0, 1]], dtype=np.float64)
+
+    def dist(self) -> np.ndarray:
+        return np.array(self.distortion, dtype=np.float64).reshape(1, -1)
+
+
+@dataclass
+class SceneObject:
+    id: int
+    cls: str
+    size_m: tuple[float, float]  # width, height
+    keyframes: list[tuple[float, float, float, float]]  # (t_s, x_m, y_m, z_m) of the centre
+    colour: tuple[float, float, float] | None = None
+    textured: bool = False
+
+    def position(self, t_s: float) -> tuple[float, float, float]:
+        kf = self.keyframes
+        if t_s <= kf[0][0]:
+            return kf[0][1:]
+        for a, b in zip(kf, kf[1:]):
+            if t_s <= b[0]:
+                u = (t_s - a[0]) / max(b[0] - a[0], 1e-12)
+                return tuple(a[i] + u * (b[i] - a[i]) for i in (1, 2, 3))  # type: ignore[return-value]
+        return kf[-1][1:]
+
+
+@dataclass
+class Scene:
+    name: str
+    frames: int
+    fps: float = 30.0
+    camera: CameraModel = field(default_factory=CameraModel)
+    baseline_m: float | None = None  # stereo when set
+    background: str = "office"  # office | plain
+    background_m: float = 6.0
+    objects: list[SceneObject] = field(default_factory=list)
+    lines: list[dict[str, Any]] = field(default_factory=list)
+    flicker: float = 0.0  # relative amplitude of a 100 Hz lighting flicker sampled at the frame rate
+    seed: int = 1
+
+
+class SceneError(ValueError):
+    """A scene file or preset that cannot be rendered; the message names the field."""
+
+
+def _texture(rng: np.random.Generator, size: int, cell: int) -> np.ndarray:
+    """Smooth random texture in [0, 1]: noise at a few scales, upsampled bilinearly."""
+    out = np.zeros((size, size), np.float32)
+    amp = 1.0
+    for s in (cell * 8, cell * 2, cell):
+        n = max(2, size // s)
+        g = rng.random((n, n), dtype=np.float32)
+        out += amp * cv2.resize(g, (size, size), interpolation=cv2.INTER_CUBIC)
+        amp *= 0.6
+    out -= out.min()
+    out /= max(float(out.max()), 1e-6)
+    return out
+
+
+class Renderer:
+    """Renders one camera of a scene. Stereo uses two renderers, the right one shifted by the baseline."""
+
+    SUPERSAMPLE = 4
+
+    def __init__(self, scene: Scene, x_offset_m: float = 0.0) -> None:
+        self.scene = scene
+        self.cam = scene.camera
+        self.k = self.cam.matrix()
+        self.d = self.cam.dist()
+        self.x_offset_m = x_offset_m
+        rng = np.random.default_rng(scene.seed)
+        self.tex_size = 2048
+        self.bg_tex_m = 12.0  # the texture spans 12 m x 12 m of the background plane
+        grey = _texture(rng, self.tex_size, 8)
+        tint = np.stack([_texture(rng, self.tex_size, 64) for _ in range(3)], axis=-1)
+        if scene.background == "plain":
+            self.bg_tex = np.full((self.tex_size, self.tex_size, 3), 0.35, np.float32)
+            self.bg_tex += 0.04 * (grey[..., None] - 0.5)
+        else:
+            # An office: grey surfaces with mild, low-saturation tints (saturated colours are the objects').
+            base = 0.18 + 0.35 * grey[..., None]
+            self.bg_tex = (base * (0.85 + 0.3 * tint)).astype(np.float32)
+        self.obj_tex = _texture(np.random.default_rng(scene.seed + 7), 512, 4)
+        w, h = self.cam.width_px, self.cam.height_px
+        # Exact rays of every sub-pixel sample, computed once (about 1.5 s at 640x480): frames then only slice.
+        ss = self.SUPERSAMPLE
+        offs = (np.arange(ss) + 0.5) / ss - 0.5
+        us = (np.arange(w)[:, None] + offs[None, :]).ravel()
+        vs = (np.arange(h)[:, None] + offs[None, :]).ravel()
+        uu, vv = np.meshgrid(us, vs)
+        xn, yn = self._undistort(uu.ravel(), vv.ravel())
+        self.xn_ss = xn.reshape(h * ss, w * ss)
+        self.yn_ss = yn.reshape(h * ss, w * ss)
+        u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+        xc, yc = self._undistort(u.ravel(), v.ravel())
+        self.background = self._sample_bg(xc.reshape(h, w), yc.reshape(h, w))
+
+    def _undistort(self, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        pts = np.stack([u, v], axis=-1).reshape(-1, 1, 2).astype(np.float64)
+        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-10)
+        und = cv2.undistortPointsIter(pts, self.k, self.d, None, None, crit).reshape(-1, 2)
+        return und[:, 0], und[:, 1]
+
+    def _sample_bg(self, xn: np.ndarray, yn: np.ndarray) -> np.ndarray:
+        z = self.scene.background_m
+        scale = self.tex_size / self.bg_tex_m
+        mx = ((xn * z + self.x_offset_m) + self.bg_tex_m / 2) * scale
+        my = (yn * z + self.bg_tex_m / 2) * scale
+        return cv2.remap(self.bg_tex, mx.astype(np.float32), my.astype(np.float32), cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_REFLECT)
+
+    def project_box(self, obj: SceneObject, t_s: float) -> tuple[int, int, int, int] | None:
+        """Bounding box in the (distorted) image, x, y, w, h in pixels, clipped; None when not in view."""
+        x, y, z = obj.position(t_s)
+        if z <= 0.05:
+            return None
+        hw, hh = obj.size_m[0] / 2, obj.size_m[1] / 2
+        s = np.linspace(-1, 1, 41)
+        edge = np.concatenate([
+            np.stack([hw * s, np.full_like(s, -hh)], 1), np.stack([hw * s, np.full_like(s, hh)], 1),
+            np.stack([np.full_like(s, -hw), hh * s], 1), np.stack([np.full_like(s, hw), hh * s], 1)])
+        pts3 = np.concatenate([edge[:, :1] + x - self.x_offset_m, edge[:, 1:] + y, np.full((len(edge), 1), z)], 1)
+        img, _ = cv2.projectPoints(pts3, np.zeros(3), np.zeros(3), self.k, self.d)
+        img = img.reshape(-1, 2)
+        x0, y0 = img.min(0)
+        x1, y1 = img.max(0)
+        # Pixel i spans [i - 0.5, i + 0.5]: a pixel is in the box when the object covers any of it.
+        xa, ya = max(0, math.floor(x0 + 0.5)), max(0, math.floor(y0 + 0.5))
+        xb = min(self.cam.width_px - 1, math.ceil(x1 - 0.5))
+        yb = min(self.cam.height_px - 1, math.ceil(y1 - 0.5))
+        if xb < xa or yb < ya:
+            return None
+        return int(xa), int(ya), int(xb - xa + 1), int(yb - ya + 1)
+
+    def render(self, t_s: float, frame_period_s: float) -> np.ndarray:
+        """Linear radiance image (float32 BGR) integrated over the exposure."""
+        img = self.background.copy()
+        cam = self.cam
+        exposure_s = cam.shutter_fraction * frame_period_s
+        # Far objects first, so a nearer one occludes.
+        order = sorted(self.scene.objects, key=lambda o: -o.position(t_s)[2])
+        ss = self.SUPERSAMPLE
+        for obj in order:
+            ends = [self.project_box(obj, t_s - exposure_s / 2), self.project_box(obj, t_s + exposure_s / 2)]
+            # Enough time samples that the object moves at most about half a pixel between them.
+            if ends[0] and ends[1]:
+                move_px = max(abs(a - b) for a, b in zip(ends[0], ends[1]))
+                n_t = int(min(16, max(1, math.ceil(move_px / 0.5))))
+            else:
+                n_t = 8 if exposure_s > 0 else 1
+            times = [t_s + exposure_s * ((i + 0.5) / n_t - 0.5) for i in range(n_t)] if exposure_s > 0 else [t_s]
+            boxes = [b for b in (self.project_box(obj, t) for t in times) if b]
+            if not boxes:
+                continue
+            xa = max(0, min(b[0] for b in boxes) - 2)
+            ya = max(0, min(b[1] for b in boxes) - 2)
+            xb = min(cam.width_px, max(b[0] + b[2] for b in boxes) + 2)
+            yb = min(cam.height_px, max(b[1] + b[3] for b in boxes) + 2)
+            xn = self.xn_ss[ya * ss:yb * ss, xa * ss:xb * ss]
+            yn = self.yn_ss[ya * ss:yb * ss, xa * ss:xb * ss]
+            colour = np.array(obj.colour or COLOURS.get(obj.cls, (0.5, 0.5, 0.5)), np.float32)
+            acc_cov = np.zeros((yb - ya, xb - xa), np.float32)
+            acc_col = np.zeros((yb - ya, xb - xa, 3), np.float32)
+            for t in times:
+                x, y, z = obj.position(t)
+                px, py = xn * z + self.x_offset_m - x, yn * z - y
+                inside = (np.abs(px) <= obj.size_m[0] / 2) & (np.abs(py) <= obj.size_m[1] / 2)
+                cov = inside.astype(np.float32)
+                if obj.textured:
+                    tx = ((px / obj.size_m[0] + 0.5) * 511).clip(0, 511).astype(np.float32)
+                    ty = ((py / obj.size_m[1] + 0.5) * 511).clip(0, 511).astype(np.float32)
+                    shade = 0.55 + 0.9 * cv2.remap(self.obj_tex, tx, ty, cv2.INTER_LINEAR)
+                else:
+                    shade = np.ones_like(cov)
+                col = cov[..., None] * shade[..., None] * colour[None, None, :]
+                acc_cov += cov.reshape(yb - ya, ss, xb - xa, ss).mean(axis=(1, 3))
+                acc_col += col.reshape(yb - ya, ss, xb - xa, ss, 3).mean(axis=(1, 3))
+            acc_cov /= n_t
+            acc_col /= n_t
+            region = img[ya:yb, xa:xb]
+            img[ya:yb, xa:xb] = region * (1 - acc_cov[..., None]) + acc_col
+        return img
+
+
+def expose(radiance: np.ndarray, cam: CameraModel, light: float, rng: np.random.Generator) -> np.ndarray:
+    """Sensor: gain, shot and read noise, clipping, 8-bit quantization."""
+    level = radiance * (255.0 * cam.exposure_gain * light)
+    sigma = np.sqrt(cam.read_noise**2 + cam.shot_noise * np.clip(level, 0, None))
+    level = level + rng.standard_normal(level.shape, dtype=np.float32) * sigma
+    return np.clip(np.rint(level), 0, 255).astype(np.uint8)
+
+
+def _cross(ax: float, ay: float, bx: float, by: float) -> float:
+    return ax * by - ay * bx
+
+
+def _intersects(p1, p2, q1, q2) -> bool:
+    d1 = _cross(q2[0] - q1[0], q2[1] - q1[1], p1[0] - q1[0], p1[1] - q1[1])
+    d2 = _cross(q2[0] - q1[0], q2[1] - q1[1], p2[0] - q1[0], p2[1] - q1[1])
+    d3 = _cross(p2[0] - p1[0], p2[1] - p1[1], q1[0] - p1[0], q1[1] - p1[1])
+    d4 = _cross(p2[0] - p1[0], p2[1] - p1[1], q2[0] - p1[0], q2[1] - p1[1])
+    return (d1 * d2 < 0) and (d3 * d4 < 0)
+
+
+def write_mono_calibration(path: Path, cam: CameraModel) -> None:
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    fs.write("calibration_time", "synthesized (exact camera model)")
+    fs.write("image_width", cam.width_px)
+    fs.write("image_height", cam.height_px)
+    fs.write("camera_matrix", cam.matrix())
+    fs.write("distortion_coefficients", cam.dist())
+    fs.write("avg_reprojection_error", 0.0)
+    fs.write("board", "none (synthesized)")
+    fs.release()
+
+
+def write_stereo_calibration(path: Path, cam: CameraModel, baseline_m: float) -> None:
+    k, d = cam.matrix(), cam.dist()
+    size = (cam.width_px, cam.height_px)
+    r = np.eye(3)
+    t = np.array([[-baseline_m], [0.0], [0.0]])
+    r1, r2, p1, p2, q, _, _ = cv2.stereoRectify(k, d, k, d, size, r, t, flags=cv2.CALIB_ZERO_DISPARITY, alpha=0)
+    tx = np.array([[0, -t[2, 0], t[1, 0]], [t[2, 0], 0, -t[0, 0]], [-t[1, 0], t[0, 0], 0]])
+    e = tx @ r
+    kinv = np.linalg.inv(k)
+    f = kinv.T @ e @ kinv
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    fs.write("calibration_time", "synthesized (exact camera model)")
+    fs.write("image_width", cam.width_px)
+    fs.write("image_height", cam.height_px)
+    for name, m in (("M1", k), ("D1", d), ("M2", k), ("D2", d), ("R", r), ("T", t), ("E", e), ("F", f),
+                    ("R1", r1), ("R2", r2), ("P1", p1), ("P2", p2), ("Q", q)):
+        fs.write(name, m)
+    fs.write("rms", 0.0)
+    fs.write("epipolar_error", 0.0)
+    fs.release()
+
+
+def render_scene(scene: Scene, out_dir: Path, fmt: str = "video") -> dict[str, Any]:
+    """Renders every frame; writes video.mkv (or frames/*.png), truth.jsonl, calib.yaml and scene.json."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    period = 1.0 / scene.fps
+    left = Renderer(scene)
+    right = Renderer(scene, x_offset_m=scene.baseline_m) if scene.baseline_m else None
+    rng = np.random.default_rng(scene.seed + 1000)
+    cam = scene.camera
+    width = cam.width_px * (2 if right else 1)
+    writer = None
+    frames_dir = out_dir / "frames"
+    if fmt == "video":
+        writer = cv2.VideoWriter(str(out_dir / "video.mkv"), cv2.VideoWriter_fourcc(*"FFV1"), scene.fps,
+                                 (width, cam.height_px))
+        if not writer.isOpened():
+            raise SceneError("cannot open an FFV1 video writer (opencv-python-headless without FFmpeg?)")
+    else:
+        frames_dir.mkdir(exist_ok=True)
+    prev_anchor: dict[int, tuple[float, float]] = {}
+    with open(out_dir / "truth.jsonl", "w", encoding="utf-8") as truth:
+        for i in range(scene.frames):
+            t = i * period
+            light = 1.0 + scene.flicker * math.sin(2 * math.pi * 100.0 * t)
+            img = expose(left.render(t, period), cam, light, rng)
+            if right:
+                img = np.concatenate([img, expose(right.render(t, period), cam, light, rng)], axis=1)
+            if writer:
+                writer.write(img)
+            else:
+                cv2.imwrite(str(frames_dir / f"frame_{i:06d}.png"), img)
+            objs = []
+            crossings = []
+            for o in scene.objects:
+                box = left.project_box(o, t)
+                x, y, z = o.position(t)
+                if box is None:
+                    prev_anchor.pop(o.id, None)
+                    continue
+                bx, by, bw, bh = box
+                full = (bx > 0 and by > 0 and bx + bw < cam.width_px and by + bh < cam.height_px)
+                objs.append({"id": o.id, "class": o.cls, "distance_m": round(z, 6), "bbox": list(box),
+                             "in_full_view": full})
+                anchor = (bx + bw / 2, by + bh / 2)
+                if o.id in prev_anchor:
+                    for ln in scene.lines:
+                        a, b = ln["from_px"], ln["to_px"]
+                        if _intersects(prev_anchor[o.id], anchor, a, b):
+                            side = _cross(b[0] - a[0], b[1] - a[1], anchor[0] - a[0], anchor[1] - a[1])
+                            crossings.append({"line": ln["name"], "id": o.id, "direction": "in" if side > 0 else "out"})
+                prev_anchor[o.id] = anchor
+            truth.write(json.dumps({"frame": i, "time_s": round(t, 6), "objects": objs, "crossings": crossings}) + "\n")
+    if writer:
+        writer.release()
+    if right:
+        write_stereo_calibration(out_dir / "calib.yaml", cam, scene.baseline_m or 0.0)
+    else:
+        write_mono_calibration(out_dir / "calib.yaml", cam)
+    meta = scene_to_dict(scene)
+    (out_dir / "scene.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+    source = f"file:{out_dir / 'video.mkv'}" if fmt == "video" else f"file:{frames_dir}/frame_*.png"
+    if right:
+        source = "sbs:" + source
+    return {"source": source, "frames": scene.frames, "truth": str(out_dir / "truth.jsonl"),
+            "calibration": str(out_dir / "calib.yaml")}
+
+
+def scene_to_dict(scene: Scene) -> dict[str, Any]:
+    cam = scene.camera
+    return {
+        "name": scene.name, "frames": scene.frames, "fps": scene.fps, "seed": scene.seed,
+        "camera": {"width_px": cam.width_px, "height_px": cam.height_px, "focal_px": cam.focal_px,
+                   "distortion": list(cam.distortion), "read_noise": cam.read_noise, "shot_noise": cam.shot_noise,
+                   "exposure_gain": cam.exposure_gain, "shutter_fraction": cam.shutter_fraction},
+        "baseline_m": scene.baseline_m, "background": scene.background, "background_m": scene.background_m,
+        "flicker": scene.flicker,
+        "objects": [{"id": o.id, "class": o.cls, "size_m": list(o.size_m), "keyframes": [list(k) for k in o.keyframes],
+                     "textured": o.textured, **({"colour": list(o.colour)} if o.colour else {})}
+                    for o in scene.objects],
+        "lines": scene.lines,
+    }
+
+
+def _require(d: dict[str, Any], key: str, where: str) -> Any:
+    if key not in d:
+        raise SceneError(f"{where}: missing key '{key}'")
+    return d[key]
+
+
+def scene_from_dict(d: dict[str, Any], where: str = "scene") -> Scene:
+    known = {"name", "frames", "fps", "seed", "camera", "baseline_m", "background", "background_m", "flicker",
+             "objects", "lines"}
+    for k in d:
+        if k not in known:
+            raise SceneError(f"{where}: unknown key '{k}'")
+    cam_d = dict(d.get("camera", {}))
+    cam_known = {"width_px", "height_px", "focal_px", "distortion", "read_noise", "shot_noise", "exposure_gain",
+                 "shutter_fraction"}
+    for k in cam_d:
+        if k not in cam_known:
+            raise SceneError(f"{where}: camera: unknown key '{k}'")
+    if "distortion" in cam_d:
+        cam_d["distortion"] = tuple(cam_d["distortion"])
+    cam = CameraModel(**cam_d)
+    if cam.width_px < 16 or cam.height_px < 16 or cam.focal_px <= 0:
+        raise SceneError(f"{where}: camera: width_px, height_px must be at least 16 and focal_px positive")
+    if not 0.01 <= cam.exposure_gain <= 100:
+        raise SceneError(f"{where}: camera.exposure_gain: expected 0.01 to 100, found {cam.exposure_gain}")
+    objs = []
+    for i, o in enumerate(d.get("objects", [])):
+        w = f"{where}: objects[{i}]"
+        kfs = [tuple(float(v) for v in k) for k in _require(o, "keyframes", w)]
+        if not kfs or any(len(k) != 4 for k in kfs):
+            raise SceneError(f"{w}.keyframes: expected [[t_s, x_m, y_m, z_m], ...]")
+        size = _require(o, "size_m", w)
+        size_t = (float(size), float(size)) if isinstance(size, (int, float)) else (float(size[0]), float(size[1]))
+        cls = str(_require(o, "class", w))
+        if cls not in COLOURS and "colour" not in o:
+            raise SceneError(f"{w}.class: '{cls}' has no built-in colour ({', '.join(COLOURS)}); give 'colour'")
+        objs.append(SceneObject(id=int(o.get("id", i + 1)), cls=cls, size_m=size_t, keyframes=kfs,  # type: ignore[arg-type]
+                                colour=tuple(o["colour"]) if "colour" in o else None,  # type: ignore[arg-type]
+                                textured=bool(o.get("textured", False))))
+    frames = int(_require(d, "frames", where))
+    if frames < 1:
+        raise SceneError(f"{where}: frames: expected at least 1")
+    return Scene(name=str(d.get("name", "scene")), frames=frames, fps=float(d.get("fps", 30.0)), camera=cam,
+                 baseline_m=d.get("baseline_m"), background=str(d.get("background", "office")),
+                 background_m=float(d.get("background_m", 6.0)), objects=objs, lines=list(d.get("lines", [])),
+                 flicker=float(d.get("flicker", 0.0)), seed=int(d.get("seed", 1)))
+
+
+def _approach(fps: float = 30.0) -> dict[str, Any]:
+    # 0.2 m red box: 3.0 m -> 0.5 m in 5 s, holds, then back out to 3.0 m.
+    return {"name": "approach", "frames": int(12 * fps), "fps": fps,
+            "objects": [{"id": 1, "class": "red", "size_m": 0.2,
+                         "keyframes": [[0, 0.05, 0.02, 3.0], [5, 0.02, 0.0, 0.5], [7, 0.02, 0.0, 0.5],
+                                       [12, 0.05, 0.02, 3.0]]}]}
+
+
+def _distances() -> dict[str, Any]:
+    # Holds at fixed distances (accuracy): 15 frames each, moved between holds off-camera time.
+    dists = [0.5, 0.75, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0]
+    kfs: list[list[float]] = []
+    hold = 15
+    for j, z in enumerate(dists):
+        t0 = j * hold / 30.0
+        x = 0.25 * z * math.sin(j * 1.7) * 0.6
+        y = 0.2 * z * math.cos(j * 2.3) * 0.5
+        kfs.append([t0, x, y, z])
+        kfs.append([t0 + (hold - 0.5) / 30.0, x, y, z])
+    return {"name": "distances", "frames": hold * len(dists), "fps": 30.0,
+            "objects": [{"id": 1, "class": "red", "size_m": 0.2, "keyframes": kfs}]}
+
+
+def _multi() -> dict[str, Any]:
+    spec = [("red", -0.6, 2.0), ("green", -0.2, 1.2), ("blue", 0.25, 2.8), ("yellow", 0.7, 1.6), ("white", 0.0, 3.5)]
+    objs = []
+    for i, (c, x, z) in enumerate(spec):
+        objs.append({"id": i + 1, "class": c, "size_m": 0.2,
+                     "keyframes": [[0, x * z / 2.0, 0.1 * (i - 2), z], [3, x * z / 2.0 + 0.05, 0.1 * (i - 2), z * 0.9]]})
+    return {"name": "multi", "frames": 90, "fps": 30.0, "background": "office", "objects": objs}
+
+
+def _empty() -> dict[str, Any]:
+    return {"name": "empty", "frames": 1000, "fps": 30.0, "flicker": 0.03, "objects": []}
+
+
+def _crossing() -> dict[str, Any]:
+    # Three objects cross a vertical line at x = 320 px, two "in" (right to left), one "out".
+    objs = [
+        {"id": 1, "class": "red", "size_m": 0.3, "keyframes": [[0.5, 1.2, 0.0, 3.0], [2.5, -1.2, 0.0, 3.0]]},
+        {"id": 2, "class": "green", "size_m": 0.3, "keyframes": [[3.0, -1.3, 0.2, 3.2], [4.5, 1.3, 0.2, 3.2]]},
+        {"id": 3, "class": "blue", "size_m": 0.3, "keyframes": [[5.0, 1.3, -0.2, 2.8], [6.0, -1.3, -0.2, 2.8]]},
+    ]
+    for o in objs:  # out of view before and after
+        kf = o["keyframes"]
+        kf.insert(0, [0.0] + kf[0][1:])
+    return {"name": "crossing", "frames": 210, "fps": 30.0, "objects": objs,
+            "lines": [{"name": "door", "from_px": [320, 0], "to_px": [320, 479]}]}
+
+
+def _stereo_approach() -> dict[str, Any]:
+    d = _approach()
+    d["name"] = "stereo-approach"
+    d["camera"] = {"focal_px": 700.0}
+    d["baseline_m"] = 0.06
+    d["objects"][0]["textured"] = True
+    return d
+
+
+PRESETS = {"approach": _approach, "distances": _distances, "multi": _multi, "empty": _empty,
+           "crossing": _crossing, "stereo-approach": _stereo_approach}
+
+
+def load_scene(spec: str) -> Scene:
+    """A preset name, or a JSON or TOML scene file."""
+    if spec in PRESETS:
+        return scene_from_dict(PRESETS[spec](), where=spec)
+    path = Path(spec)
+    if not path.is_file():
+        raise SceneError(f"{spec}: neither a preset ({', '.join(PRESETS)}) nor a scene file")
+    text = path.read_text(encoding="utf-8")
+    try:
+        if path.suffix == ".toml":
+            import tomllib
+
+            data = tomllib.loads(text)
+        else:
+            data = json.loads(text)
+    except (ValueError, json.JSONDecodeError) as e:
+        raise SceneError(f"{spec}: not valid {'TOML' if path.suffix == '.toml' else 'JSON'}: {e}") from e
+    return scene_from_dict(data, where=str(path))

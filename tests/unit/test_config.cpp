@@ -1,0 +1,202 @@
+// Config validation: every problem named with its line and key; typos and bad values never pass.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+
+#include "config/config.hpp"
+
+using namespace ranged;
+
+namespace {
+
+const char* kGood = R"(
+[camera]
+source = "file:/tmp/x.mkv"
+focal_px = 600.0
+
+[[object]]
+name = "red_box"
+hsv_min = [170, 120, 70]
+hsv_max = [10, 255, 255]
+size_m = 0.20
+
+[[zone]]
+name = "stop"
+kind = "stop"
+distance_m = 0.80
+)";
+
+bool has_problem(const LoadResult& r, const std::string& key, int line = -1) {
+    return std::any_of(r.problems.begin(), r.problems.end(),
+                       [&](const ConfigProblem& p) { return p.key == key && (line < 0 || p.line == line); });
+}
+
+std::string dump(const LoadResult& r) {
+    std::string s;
+    for (const auto& p : r.problems) s += p.format() + "\n";
+    return s;
+}
+
+}  // namespace
+
+TEST(Config, GoodConfigLoadsIntoTypedStructs) {
+    const auto r = load_config_text(kGood, "/etc/ranged/ranged.toml");
+    ASSERT_TRUE(r.ok()) << dump(r);
+    ASSERT_TRUE(r.config.camera);
+    EXPECT_EQ(r.config.camera->source, "file:/tmp/x.mkv");
+    EXPECT_DOUBLE_EQ(*r.config.camera->focal_px, 600.0);
+    ASSERT_EQ(r.config.objects.size(), 1u);
+    EXPECT_EQ(r.config.objects[0].hsv_min[0], 170);
+    EXPECT_DOUBLE_EQ(r.config.objects[0].size_m, 0.20);
+    EXPECT_EQ(r.config.objects[0].dimension, Dimension::Width);
+    ASSERT_EQ(r.config.zones.size(), 1u);
+    EXPECT_DOUBLE_EQ(r.config.zones[0].hysteresis_m, 0.05);  // schema default
+    EXPECT_EQ(r.config.zones[0].on_delay_frames, 2);
+    EXPECT_EQ(r.config.faults.stale_ms, 500);
+}
+
+TEST(Config, MisspeltKeyIsAnErrorWithSuggestion) {
+    std::string text = kGood;
+    text.replace(text.find("distance_m = 0.80"), 17, "distanse_m = 0.80");
+    const auto r = load_config_text(text, "c.toml");
+    EXPECT_TRUE(has_problem(r, "zone.stop.distanse_m", 15)) << dump(r);
+    EXPECT_NE(dump(r).find("did you mean \"distance_m\""), std::string::npos) << dump(r);
+    // The required key it replaced is also reported.
+    EXPECT_TRUE(has_problem(r, "zone.stop.distance_m")) << dump(r);
+}
+
+TEST(Config, EveryProblemIsReportedNotJustTheFirst) {
+    const auto r = load_config_text(R"(
+[camera]
+source = "file:/x"
+focal_px = -3
+[[object]]
+name = "b"
+hsv_min = [170, 300, 70]
+hsv_max = [10, 255, 255]
+size_m = 0
+[[zone]]
+name = "z"
+kind = "halt"
+distance_m = "near"
+)", "c.toml");
+    EXPECT_TRUE(has_problem(r, "camera.focal_px", 4)) << dump(r);
+    EXPECT_TRUE(has_problem(r, "object.b.hsv_min[1]", 7)) << dump(r);
+    EXPECT_TRUE(has_problem(r, "object.b.size_m", 9)) << dump(r);
+    EXPECT_TRUE(has_problem(r, "zone.z.kind", 12)) << dump(r);
+    EXPECT_TRUE(has_problem(r, "zone.z.distance_m", 13)) << dump(r);
+}
+
+TEST(Config, FormatIsFileLineKeyMessage) {
+    const auto r = load_config_text("[camera]\nsource = 3\n", "/etc/ranged/ranged.toml");
+    ASSERT_FALSE(r.ok());
+    EXPECT_EQ(r.problems[0].format(), "/etc/ranged/ranged.toml:2: camera.source: expected a string");
+}
+
+TEST(Config, SyntaxErrorHasItsLine) {
+    const auto r = load_config_text("[camera]\nsource = \"x\"\nfocal_px = = 3\n", "c.toml");
+    ASSERT_EQ(r.problems.size(), 1u);
+    EXPECT_EQ(r.problems[0].line, 3);
+    EXPECT_EQ(r.problems[0].key, "(syntax)");
+}
+
+TEST(Config, UnknownTablesAndOutputs) {
+    const auto r = load_config_text(R"(
+[camera]
+source = "file:/x"
+[camrea]
+x = 1
+[outputs.serail]
+device = "/dev/ttyS0"
+)", "c.toml");
+    EXPECT_TRUE(has_problem(r, "camrea", 4)) << dump(r);
+    EXPECT_TRUE(has_problem(r, "outputs.serail", 6)) << dump(r);
+}
+
+TEST(Config, CrossKeyRules) {
+    const auto r = load_config_text(R"(
+[camera]
+source = "file:/x"
+[[object]]
+name = "a"
+hsv_min = [0, 200, 70]
+hsv_max = [10, 100, 255]
+size_m = 0.2
+[[object]]
+name = "a"
+method = "difference"
+size_m = 0.2
+[[zone]]
+name = "z"
+kind = "stop"
+distance_m = 1
+objects = ["nope"]
+gpio_line = 4
+)", "c.toml");
+    EXPECT_TRUE(has_problem(r, "camera.calibration")) << dump(r);          // objects need calibration
+    EXPECT_TRUE(has_problem(r, "object.a.hsv_min", 6)) << dump(r);          // inverted saturation
+    EXPECT_TRUE(has_problem(r, "object.a.name", 9)) << dump(r);             // duplicate name
+    EXPECT_TRUE(has_problem(r, "zone.z.objects", 17)) << dump(r);           // unknown class
+    EXPECT_TRUE(has_problem(r, "zone.z.gpio_line", 18)) << dump(r);         // no [outputs.gpio]
+}
+
+TEST(Config, StereoRules) {
+    const auto r = load_config_text(R"(
+[stereo]
+left = "file:/l"
+num_disparities = 100
+block_size = 14
+)", "c.toml");
+    EXPECT_TRUE(has_problem(r, "stereo.num_disparities", 4)) << dump(r);
+    EXPECT_TRUE(has_problem(r, "stereo.block_size", 5)) << dump(r);
+    EXPECT_TRUE(has_problem(r, "stereo.right")) << dump(r);
+    EXPECT_TRUE(has_problem(r, "stereo.calibration")) << dump(r);
+}
+
+TEST(Config, CameraOrStereoRequired) {
+    const auto r = load_config_text("[motion]\nenabled = true\n", "c.toml");
+    EXPECT_TRUE(has_problem(r, "camera")) << dump(r);
+}
+
+TEST(Config, PathsAreRelativeToTheConfigFolder) {
+    const auto r = load_config_text("[camera]\nsource = \"file:/x\"\ncalibration = \"calib/mono.yaml\"\n",
+                                    "/etc/ranged/ranged.toml");
+    ASSERT_TRUE(r.ok()) << dump(r);
+    EXPECT_EQ(r.config.camera->calibration, "/etc/ranged/calib/mono.yaml");
+    EXPECT_EQ(r.config.line_of("camera.calibration"), 3);
+}
+
+TEST(Config, EndpointAndEnumValues) {
+    const auto r = load_config_text(R"(
+[camera]
+source = "file:/x"
+[outputs.modbus]
+tcp = "0.0.0.0:70000"
+[outputs.serial]
+device = "/dev/ttyS0"
+baud = 12345
+parity = "mark"
+)", "c.toml");
+    EXPECT_TRUE(has_problem(r, "outputs.modbus.tcp", 5)) << dump(r);
+    EXPECT_TRUE(has_problem(r, "outputs.serial.baud", 8)) << dump(r);
+    EXPECT_TRUE(has_problem(r, "outputs.serial.parity", 9)) << dump(r);
+}
+
+TEST(Config, LinesNeedMotionAndTwoPoints) {
+    const auto r = load_config_text(R"(
+[camera]
+source = "file:/x"
+[[line]]
+name = "door"
+from_px = [10, 10]
+to_px = [10, 10]
+)", "c.toml");
+    EXPECT_TRUE(has_problem(r, "line.door.to_px")) << dump(r);
+    EXPECT_TRUE(has_problem(r, "motion.enabled")) << dump(r);
+}
+
+TEST(Config, MissingFileIsAProblemNotACrash) {
+    const auto r = load_config("/nonexistent/ranged.toml");
+    ASSERT_EQ(r.problems.size(), 1u);
+    EXPECT_EQ(r.problems[0].key, "(file)");
+}
