@@ -37,7 +37,7 @@ unit: build
 	cd $(BUILD) && ctest --output-on-failure
 
 lint: venv
-	$(VENV)/bin/ruff check host tests/integration
+	$(VENV)/bin/ruff check --config host/pyproject.toml host tests/integration tools
 
 integration: all
 	$(VENV)/bin/pytest -q -c host/pyproject.toml --rootdir . tests/integration

@@ -1,7 +1,5 @@
 // ranged_bench: runs one pipeline over a recording and prints per-stage timings and per-frame results as JSON.
 // tools/bench.py runs it for each pipeline (pinned to one core) and prints the tables beside their baselines.
-#include <sys/resource.h>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -136,8 +134,16 @@ int main(int argc, char** argv) {
         }
         frames.push_back(rec);
     }
-    rusage ru{};
-    getrusage(RUSAGE_SELF, &ru);
+    // VmHWM, not getrusage's ru_maxrss: Linux carries ru_maxrss across exec, so a child of a large
+    // Python process would report the parent's peak.
+    double hwm_mb = 0;
+    if (FILE* st = std::fopen("/proc/self/status", "r")) {
+        char line[256];
+        while (std::fgets(line, sizeof line, st))
+            if (std::sscanf(line, "VmHWM: %lf", &hwm_mb) == 1) break;
+        std::fclose(st);
+        hwm_mb /= 1024.0;
+    }
     nlohmann::ordered_json out;
     out["pipeline"] = pipeline;
     out["width"] = size.width;
@@ -146,7 +152,7 @@ int main(int argc, char** argv) {
     out["median_ms"] = pct(total, 0.5);
     out["p99_ms"] = pct(total, 0.99);
     out["fps"] = total.empty() ? 0.0 : 1000.0 / pct(total, 0.5);
-    out["peak_rss_mb"] = static_cast<double>(ru.ru_maxrss) / 1024.0;
+    out["peak_rss_mb"] = hwm_mb;
     nlohmann::ordered_json st = nlohmann::ordered_json::object();
     for (const auto& [k, v] : stages) st[k] = {{"median_ms", pct(v, 0.5)}, {"p99_ms", pct(v, 0.99)}};
     out["stages"] = st;

@@ -88,7 +88,7 @@ def _parser() -> argparse.ArgumentParser:
                        description="Render a scene (a preset or a JSON/TOML scene file) through a camera model "
                                    "into a lossless video (or PNG frames) with truth.jsonl and calib.yaml.",
                        epilog="example: rangecfg synth approach -o /tmp/approach --exposure 4")
-    s.add_argument("scene", help="preset (approach, distances, multi, empty, crossing, stereo-approach) or file")
+    s.add_argument("scene", help="preset (demo, approach, distances, multi, empty, crossing, stereo-approach) or file")
     s.add_argument("-o", "--output", required=True, help="output folder")
     s.add_argument("--frames", type=int, help="number of frames (default: the scene's)")
     s.add_argument("--exposure", type=float, help="exposure gain, 0.25 (dark) to 4 (bright)")

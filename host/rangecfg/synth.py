@@ -64,7 +64,7 @@ class SceneObject:
         kf = self.keyframes
         if t_s <= kf[0][0]:
             return kf[0][1:]
-        for a, b in zip(kf, kf[1:]):
+        for a, b in zip(kf, kf[1:], strict=False):
             if t_s <= b[0]:
                 u = (t_s - a[0]) / max(b[0] - a[0], 1e-12)
                 return tuple(a[i] + u * (b[i] - a[i]) for i in (1, 2, 3))  # type: ignore[return-value]
@@ -191,7 +191,7 @@ class Renderer:
             ends = [self.project_box(obj, t_s - exposure_s / 2), self.project_box(obj, t_s + exposure_s / 2)]
             # Enough time samples that the object moves at most about half a pixel between them.
             if ends[0] and ends[1]:
-                move_px = max(abs(a - b) for a, b in zip(ends[0], ends[1]))
+                move_px = max(abs(a - b) for a, b in zip(ends[0], ends[1], strict=False))
                 n_t = int(min(16, max(1, math.ceil(move_px / 0.5))))
             else:
                 n_t = 8 if exposure_s > 0 else 1
@@ -421,6 +421,16 @@ def _approach(fps: float = 30.0) -> dict[str, Any]:
                                        [12, 0.05, 0.02, 3.0]]}]}
 
 
+def _demo() -> dict[str, Any]:
+    # The make demo recording: a red 0.2 m box approaches from 3 m to 0.6 m, crosses the door line
+    # to the left (in), comes back to the right (out), then recedes to 3 m.
+    kfs = [[0, 0.10, 0.0, 3.0], [4, 0.10, 0.0, 0.6], [5, 0.10, 0.0, 0.6], [6, -0.12, 0.0, 0.6],
+           [7, 0.10, 0.0, 0.6], [8, 0.10, 0.0, 0.6], [12, 0.10, 0.0, 3.0]]
+    return {"name": "demo", "frames": 360, "fps": 30.0,
+            "objects": [{"id": 1, "class": "red", "size_m": 0.2, "keyframes": kfs}],
+            "lines": [{"name": "door", "from_px": [320, 0], "to_px": [320, 479]}]}
+
+
 def _distances() -> dict[str, Any]:
     # Holds at fixed distances (accuracy): 15 frames each, moved between holds off-camera time.
     dists = [0.5, 0.75, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0]
@@ -441,7 +451,8 @@ def _multi() -> dict[str, Any]:
     objs = []
     for i, (c, x, z) in enumerate(spec):
         objs.append({"id": i + 1, "class": c, "size_m": 0.2,
-                     "keyframes": [[0, x * z / 2.0, 0.1 * (i - 2), z], [3, x * z / 2.0 + 0.05, 0.1 * (i - 2), z * 0.9]]})
+                     "keyframes": [[0, x * z / 2.0, 0.1 * (i - 2), z],
+                                   [3, x * z / 2.0 + 0.05, 0.1 * (i - 2), z * 0.9]]})
     return {"name": "multi", "frames": 90, "fps": 30.0, "background": "office", "objects": objs}
 
 
@@ -472,7 +483,7 @@ def _stereo_approach() -> dict[str, Any]:
     return d
 
 
-PRESETS = {"approach": _approach, "distances": _distances, "multi": _multi, "empty": _empty,
+PRESETS = {"demo": _demo, "approach": _approach, "distances": _distances, "multi": _multi, "empty": _empty,
            "crossing": _crossing, "stereo-approach": _stereo_approach}
 
 

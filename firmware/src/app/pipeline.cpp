@@ -146,7 +146,6 @@ int run_daemon(const Config& config, const Options& opt) {
     std::vector<double> proc_ms;
     std::map<std::string, std::vector<double>> stage_ms;
     uint64_t processed = 0, measured_frames = 0;
-    uint64_t corrupt_seen = 0;
     bool calibration_checked = false;
     bool ever_good = false;
     Report last;
@@ -188,10 +187,7 @@ int run_daemon(const Config& config, const Options& opt) {
         FaultBits faults = health.check(frame.image);
         const auto t1 = Clock::now();
         if (needs_ranging && !calibration) faults |= fault_bit(Fault::NoCalibration);
-        if (capture.stats().corrupt > corrupt_seen) {
-            corrupt_seen = capture.stats().corrupt;
-            faults |= fault_bit(Fault::CorruptFrame);
-        }
+        if (frame.corrupt_before > 0) faults |= fault_bit(Fault::CorruptFrame);
         MonoTimings mt;
         if (!config.objects.empty()) r.objects = ranger.process(frame.image, &mt);
         const auto t2 = Clock::now();

@@ -21,6 +21,7 @@ void CaptureThread::stop() {
 void CaptureThread::run() {
     const auto start = std::chrono::steady_clock::now();
     double first_time_s = -1;
+    uint32_t corrupt_run = 0;
     while (!stop_) {
         if (max_frames_ > 0 && static_cast<long>(stats_.frames) >= max_frames_) break;
         Frame f;
@@ -28,6 +29,7 @@ void CaptureThread::run() {
         if (st == ReadStatus::EndOfStream) break;
         if (st == ReadStatus::Corrupt) {
             ++stats_.corrupt;
+            ++corrupt_run;
             log::rate_limited(log::Level::Warn, "corrupt", "frame " + std::to_string(f.index) + " of " +
                                                               source_.describe() + " could not be decoded; skipped");
             continue;
@@ -41,6 +43,8 @@ void CaptureThread::run() {
             std::this_thread::sleep_until(start + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
                                                       std::chrono::duration<double>(f.time_s - first_time_s)));
         }
+        f.corrupt_before = corrupt_run;
+        corrupt_run = 0;
         f.arrival_ns = monotonic_ns();
         ++stats_.frames;
         if (!mailbox_.put(std::move(f))) break;

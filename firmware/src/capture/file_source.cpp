@@ -42,7 +42,7 @@ bool FileSource::open(std::string& error) {
             fps_ = default_fps_;
             return true;
         }
-        error = "file:" + path_ + ": not a video or image that can be decoded";
+        error = "file:" + path_ + ": cannot be decoded as a video or an image";
         return false;
     }
     fps_ = video_.get(cv::CAP_PROP_FPS);

@@ -13,6 +13,7 @@ struct Frame {
     int64_t index = 0;      // 0-based frame number in its source
     double time_s = 0;      // capture time: the driver timestamp, or index / fps for a file
     int64_t arrival_ns = 0; // CLOCK_MONOTONIC when the frame reached the mailbox (latency starts here)
+    uint32_t corrupt_before = 0;  // frames that could not be decoded just before this one
 };
 
 int64_t monotonic_ns();

@@ -111,6 +111,21 @@ void MonoRanger::build_masks(const cv::Mat& small_bgr, const cv::Mat& small_hsv,
     }
 }
 
+// Longest run of set pixels in a mask line over [lo, hi), bridging gaps of up to kGapPx: in dim light
+// noise punches single-pixel holes into the object's mask, and specks beside it must not count.
+static bool longest_run(const uchar* m, size_t stride, int lo, int hi, int& start, int& end) {
+    constexpr int kGapPx = 3;
+    int best = 0, run_start = -1, last_on = -1;
+    start = end = -1;
+    for (int i = lo; i < hi; ++i) {
+        if (m[static_cast<size_t>(i) * stride] == 0) continue;
+        if (run_start < 0 || i - last_on > kGapPx + 1) run_start = i;
+        last_on = i;
+        if (last_on - run_start + 1 > best) best = last_on - run_start + 1, start = run_start, end = last_on;
+    }
+    return best > 0;
+}
+
 std::optional<MonoRanger::Candidate> MonoRanger::measure(size_t ci, const cv::Mat& bgr, cv::Rect roi) const {
     const ObjectClass& c = classes_[ci];
     roi &= cv::Rect(0, 0, bgr.cols, bgr.rows);
@@ -119,19 +134,18 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure(size_t ci, const cv::Ma
     cv::Mat hsv, mask;
     if (c.method == DetectMethod::Hsv) cv::cvtColor(patch, hsv, cv::COLOR_BGR2HSV);
     class_mask(c, patch, hsv, mask);
-    cv::medianBlur(mask, mask, 3);
 
-    // The largest blob in the patch is the object.
-    cv::Mat labels, stats, centroids;
-    const int n = cv::connectedComponentsWithStats(mask, labels, stats, centroids, 8, CV_32S);
-    int best = -1, best_area = 0;
-    for (int l = 1; l < n; ++l) {
-        const int area = stats.at<int>(l, cv::CC_STAT_AREA);
-        if (area > best_area) best_area = area, best = l;
+    // The largest outer contour in the patch is the object.
+    std::vector<std::vector<cv::Point>> contours;
+    cv::findContours(mask, contours, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_SIMPLE);
+    int best = -1;
+    double best_area = 0;
+    for (size_t i = 0; i < contours.size(); ++i) {
+        const double a = cv::contourArea(contours[i]);
+        if (a > best_area) best_area = a, best = static_cast<int>(i);
     }
     if (best < 0 || best_area < c.min_area_px || best_area > c.max_area_px) return std::nullopt;
-    const cv::Rect box(stats.at<int>(best, cv::CC_STAT_LEFT), stats.at<int>(best, cv::CC_STAT_TOP),
-                       stats.at<int>(best, cv::CC_STAT_WIDTH), stats.at<int>(best, cv::CC_STAT_HEIGHT));
+    const cv::Rect box = cv::boundingRect(contours[static_cast<size_t>(best)]);
 
     Candidate cand;
     cand.class_index = ci;
@@ -142,41 +156,31 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure(size_t ci, const cv::Ma
                    (c.dimension == Dimension::Max && (touch_x || touch_y));
     if (!calibration_) return cand;
 
-    cv::Mat patchf;
-    patch.convertTo(patchf, CV_32FC3);
-    // Edge pairs on the middle of the object (corners are rounded by blur), at most 48 of them.
+    // Edge pairs across the middle three fifths of the object (corners are rounded by blur), at most 48.
+    std::vector<cv::Vec3f> line;
     auto edges_along = [&](bool horizontal, std::vector<cv::Point2d>& first, std::vector<cv::Point2d>& second) {
         const int extent = horizontal ? box.height : box.width;
         const int lo = (horizontal ? box.y : box.x) + extent / 5;
         const int hi = (horizontal ? box.y : box.x) + extent - extent / 5;
         const int step = std::max(1, (hi - lo) / 48);
-        std::vector<cv::Vec3f> line;
+        const int len = horizontal ? patch.cols : patch.rows;
+        line.assign(static_cast<size_t>(len), cv::Vec3f());
         for (int k = lo; k < hi; k += step) {
-            const uchar* lab_row = nullptr;
-            int len = 0, start = -1, end = -1;
-            if (horizontal) {
-                len = patchf.cols;
-                lab_row = nullptr;
-                const int* lr = labels.ptr<int>(k);
-                for (int x = 0; x < len; ++x)
-                    if (lr[x] == best) {
-                        if (start < 0) start = x;
-                        end = x;
-                    }
-                line.assign(patchf.ptr<cv::Vec3f>(k), patchf.ptr<cv::Vec3f>(k) + len);
-            } else {
-                len = patchf.rows;
-                line.resize(static_cast<size_t>(len));
-                for (int y = 0; y < len; ++y) {
-                    line[static_cast<size_t>(y)] = patchf.at<cv::Vec3f>(y, k);
-                    if (labels.at<int>(y, k) == best) {
-                        if (start < 0) start = y;
-                        end = y;
-                    }
+            int start = -1, end = -1;
+            const bool found = horizontal ? longest_run(mask.ptr<uchar>(k), 1, box.x, box.x + box.width, start, end)
+                                          : longest_run(mask.ptr<uchar>(0) + k, mask.step, box.y,
+                                                        box.y + box.height, start, end);
+            if (!found) continue;
+            // Only the samples around the two edges are converted to float.
+            auto load = [&](int from, int to) {
+                for (int i = std::max(0, from); i <= std::min(len - 1, to); ++i) {
+                    const cv::Vec3b& p = horizontal ? patch.at<cv::Vec3b>(k, i) : patch.at<cv::Vec3b>(i, k);
+                    line[static_cast<size_t>(i)] = cv::Vec3f(p[0], p[1], p[2]);
                 }
-            }
-            (void)lab_row;
-            if (start < 0) continue;
+            };
+            const int reach = kEdgeWindowPx + 3;
+            load(start - reach, start + reach);
+            load(end - reach, end + reach);
             auto e1 = area_edge(line.data(), len, start, true);
             auto e2 = area_edge(line.data(), len, end, false);
             if (!e1 || !e2) continue;
@@ -267,7 +271,8 @@ std::vector<ObjectReport> MonoRanger::process(const cv::Mat& bgr, MonoTimings* t
     const auto t0 = Clock::now();
     scale_ = bgr.cols >= 1600 ? 8 : 4;
     cv::Mat small, small_hsv;
-    cv::resize(bgr, small, cv::Size(bgr.cols / scale_, bgr.rows / scale_), 0, 0, cv::INTER_AREA);
+    // Bilinear at 1/4 samples 2x2 of every 4x4 block: a tenth of INTER_AREA's cost, and enough to find blobs.
+    cv::resize(bgr, small, cv::Size(bgr.cols / scale_, bgr.rows / scale_), 0, 0, cv::INTER_LINEAR);
     bool need_hsv = false;
     for (const auto& c : classes_) need_hsv = need_hsv || c.method == DetectMethod::Hsv;
     if (need_hsv) cv::cvtColor(small, small_hsv, cv::COLOR_BGR2HSV);
@@ -282,19 +287,18 @@ std::vector<ObjectReport> MonoRanger::process(const cv::Mat& bgr, MonoTimings* t
     std::vector<Blob> blobs;
     const int s2 = scale_ * scale_;
     for (size_t ci = 0; ci < classes_.size(); ++ci) {
-        cv::Mat labels, stats, centroids;
-        const int n = cv::connectedComponentsWithStats(masks[ci], labels, stats, centroids, 8, CV_32S);
+        std::vector<std::vector<cv::Point>> contours;
+        cv::findContours(masks[ci], contours, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_SIMPLE);
         std::vector<Blob> found;
-        for (int l = 1; l < n; ++l) {
-            const int area = stats.at<int>(l, cv::CC_STAT_AREA) * s2;
+        for (const auto& ct : contours) {
+            const cv::Rect b = cv::boundingRect(ct);
+            const int area = std::max(static_cast<int>(cv::contourArea(ct)), b.area() / 2) * s2;
             // The small image underestimates thin objects: accept down to half the minimum, measure decides.
             if (area * 2 < classes_[ci].min_area_px || area > classes_[ci].max_area_px * 2) continue;
             const int margin = 2 * scale_ + kEdgeWindowPx + 4;
-            cv::Rect roi(stats.at<int>(l, cv::CC_STAT_LEFT) * scale_ - margin,
-                         stats.at<int>(l, cv::CC_STAT_TOP) * scale_ - margin,
-                         stats.at<int>(l, cv::CC_STAT_WIDTH) * scale_ + 2 * margin,
-                         stats.at<int>(l, cv::CC_STAT_HEIGHT) * scale_ + 2 * margin);
-            found.push_back({ci, roi, area});
+            found.push_back({ci, cv::Rect(b.x * scale_ - margin, b.y * scale_ - margin, b.width * scale_ + 2 * margin,
+                                          b.height * scale_ + 2 * margin),
+                             area});
         }
         std::sort(found.begin(), found.end(), [](const Blob& a, const Blob& b) { return a.area > b.area; });
         if (static_cast<int>(found.size()) > classes_[ci].max_count) found.resize(static_cast<size_t>(classes_[ci].max_count));

@@ -1,0 +1,117 @@
+"""Fixtures for integration tests: the built daemon, synthesized recordings (rendered once per session)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from rangecfg import synth
+
+ROOT = Path(__file__).resolve().parents[2]
+SHARED_DATA = ROOT.parent / "shared" / "data"
+RANGED = Path(os.environ.get("RANGED", ROOT / "build" / "ranged"))
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    if not RANGED.is_file():
+        raise pytest.UsageError(f"{RANGED} is not built: run make first")
+
+
+@pytest.fixture(scope="session")
+def ranged_bin() -> Path:
+    return RANGED
+
+
+@pytest.fixture(scope="session")
+def recordings(tmp_path_factory: pytest.TempPathFactory):
+    """Renders a scene on first use and keeps it for the session: recordings("approach", frames=90)."""
+    root = tmp_path_factory.mktemp("rec")
+    cache: dict[tuple, dict] = {}
+
+    def get(preset: str, frames: int | None = None, exposure: float | None = None, fmt: str = "video") -> dict:
+        key = (preset, frames, exposure, fmt)
+        if key not in cache:
+            scene = synth.load_scene(preset)
+            if frames:
+                scene.frames = frames
+            if exposure:
+                scene.camera.exposure_gain = exposure
+            out = root / f"{preset}-{frames}-{exposure}-{fmt}"
+            info = synth.render_scene(scene, out, fmt=fmt)
+            info["dir"] = out
+            cache[key] = info
+        return cache[key]
+
+    return get
+
+
+def write_config(path: Path, text: str) -> Path:
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def mono_config(tmp: Path, source: str, calibration: str, extra: str = "") -> Path:
+    return write_config(tmp / "ranged.toml", f"""
+[camera]
+source = "{source}"
+calibration = "{calibration}"
+
+[[object]]
+name = "red_box"
+hsv_min = [170, 120, 50]
+hsv_max = [10, 255, 255]
+size_m = 0.20
+
+[[zone]]
+name = "stop"
+kind = "stop"
+distance_m = 0.80
+{extra}
+""")
+
+
+def run_ranged(args: list[str], timeout: float = 120, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run([str(RANGED), *args], capture_output=True, text=True, timeout=timeout, **kw)
+
+
+def read_jsonl(path: Path) -> list[dict]:
+    return [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line.strip()]
+
+
+def read_truth(info: dict) -> list[dict]:
+    return read_jsonl(Path(info["truth"]))
+
+
+class PtyPair:
+    """Two linked pseudo-terminals made by socat: what is written to one end is read at the other."""
+
+    def __init__(self, folder: Path) -> None:
+        if not shutil.which("socat"):
+            pytest.skip("socat is not installed (make deps installs it)")
+        self.a = folder / "tty-a"
+        self.b = folder / "tty-b"
+        self.proc = subprocess.Popen(
+            ["socat", "-d", "-d", f"pty,raw,echo=0,link={self.a}", f"pty,raw,echo=0,link={self.b}"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        deadline = time.monotonic() + 5
+        while not (self.a.exists() and self.b.exists()):
+            if time.monotonic() > deadline:
+                self.close()
+                raise RuntimeError("socat did not create the pty pair")
+            time.sleep(0.02)
+
+    def close(self) -> None:
+        self.proc.terminate()
+        self.proc.wait(timeout=5)
+
+
+@pytest.fixture
+def pty_pair(tmp_path: Path):
+    pair = PtyPair(tmp_path)
+    yield pair
+    pair.close()

@@ -1,0 +1,115 @@
+"""The daemon's command line: DESIGN section 3, exit codes, clear messages for bad arguments."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from conftest import mono_config, run_ranged, write_config
+
+
+def test_version_and_help() -> None:
+    r = run_ranged(["--version"])
+    assert r.returncode == 0 and r.stdout.startswith("ranged ")
+    r = run_ranged(["--help"])
+    assert r.returncode == 0 and "--check-config" in r.stdout and "example:" in r.stdout
+
+
+def test_unknown_argument_exits_2_naming_it() -> None:
+    r = run_ranged(["--frobnicate"])
+    assert r.returncode == 2
+    assert '"--frobnicate": unknown argument' in r.stderr
+
+
+def test_bad_frames_value() -> None:
+    r = run_ranged(["--frames", "ten"])
+    assert r.returncode == 2 and "--frames" in r.stderr and "ten" in r.stderr
+    r = run_ranged(["--frames"])
+    assert r.returncode == 2 and "--frames: expected a value" in r.stderr
+
+
+def test_left_needs_right() -> None:
+    r = run_ranged(["--left", "file:/x"])
+    assert r.returncode == 2 and "--left needs --right" in r.stderr
+
+
+def test_check_config_ok(tmp_path: Path) -> None:
+    cal = tmp_path / "c.yaml"
+    cal.write_text("%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n"
+                   "   rows: 3\n   cols: 3\n   dt: d\n   data: [600., 0., 320., 0., 600., 240., 0., 0., 1.]\n")
+    cfg = mono_config(tmp_path, "file:/nonexistent.mkv", str(cal))
+    r = run_ranged(["--check-config", "-c", str(cfg)])
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert r.stdout.strip().endswith(": ok")
+
+
+def test_check_config_lists_every_problem_as_file_line_key(tmp_path: Path) -> None:
+    cfg = write_config(tmp_path / "bad.toml", """[camera]
+source = "file:/x.mkv"
+focal_px = 600
+
+[[object]]
+name = "red_box"
+hsv_min = [170, 120, 50]
+hsv_max = [10, 255, 255]
+size_m = -0.2
+
+[[zone]]
+name = "stop"
+kind = "stop"
+distanse_m = 0.8
+""")
+    r = run_ranged(["--check-config", "-c", str(cfg)])
+    assert r.returncode == 2
+    lines = r.stdout.strip().splitlines()
+    assert f"{cfg}:9: object.red_box.size_m: expected (above 0 to 100), found -0.2" in lines
+    assert any(line.startswith(f"{cfg}:14: zone.stop.distanse_m: unknown key") and "distance_m" in line
+               for line in lines)
+    assert any(line.startswith(f"{cfg}:11: zone.stop.distance_m: required key is missing") for line in lines)
+
+
+def test_check_config_opens_the_calibration(tmp_path: Path) -> None:
+    cfg = mono_config(tmp_path, "file:/x.mkv", str(tmp_path / "missing.yaml"))
+    r = run_ranged(["--check-config", "-c", str(cfg)])
+    assert r.returncode == 2
+    assert f"{cfg}:4: camera.calibration:" in r.stdout and "not found" in r.stdout
+
+
+def test_missing_config_file() -> None:
+    r = run_ranged(["--check-config", "-c", "/nonexistent/ranged.toml"])
+    assert r.returncode == 2 and "/nonexistent/ranged.toml:0: (file): cannot open" in r.stdout
+
+
+def test_missing_source_file_exits_2(tmp_path: Path) -> None:
+    cfg = write_config(tmp_path / "c.toml", '[camera]\nsource = "file:/nonexistent/video.mkv"\n')
+    r = run_ranged(["-c", str(cfg)])
+    assert r.returncode == 2
+    assert "file:/nonexistent/video.mkv: no such file" in r.stderr
+
+
+def test_unreadable_source_exits_2(tmp_path: Path) -> None:
+    junk = tmp_path / "junk.mkv"
+    junk.write_bytes(b"this is not a video" * 100)
+    cfg = write_config(tmp_path / "c.toml", f'[camera]\nsource = "file:{junk}"\n')
+    r = run_ranged(["-c", str(cfg)])
+    assert r.returncode == 2 and "cannot be decoded" in r.stderr
+
+
+def test_print_fault_table_and_register_map() -> None:
+    faults = json.loads(run_ranged(["--print-fault-table"]).stdout)
+    assert [f["bit"] for f in faults] == list(range(len(faults)))
+    assert {"stale_frames", "camera_lost", "no_calibration", "image_frozen", "image_dark", "image_saturated",
+            "low_valid_disparity"} <= {f["code"] for f in faults}
+    regmap = json.loads(run_ranged(["--print-register-map"]).stdout)
+    assert regmap["map_version"] == 1
+    addrs = {r["name"]: r["address"] for r in regmap["registers"]}
+    assert addrs["fault_bits"] == 7 and addrs["line0_in"] == 16 and addrs["line15_out"] == 78
+
+
+def test_fault_table_documented() -> None:
+    """docs/faults.md lists exactly the daemon's fault table."""
+    faults = json.loads(run_ranged(["--print-fault-table"]).stdout)
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "faults.md").read_text(encoding="utf-8")
+    rows = [line for line in doc.splitlines() if line.startswith("| `")]
+    documented = [(int(r.split("|")[2].strip()), r.split("|")[1].strip().strip("`")) for r in rows]
+    assert documented == [(f["bit"], f["code"]) for f in faults]

@@ -1,0 +1,169 @@
+"""The frame loop on synthesized recordings: one record per frame, same records with or without --fast."""
+
+from __future__ import annotations
+
+import shutil
+import statistics
+from pathlib import Path
+
+import cv2
+import numpy as np
+from conftest import mono_config, read_jsonl, read_truth, run_ranged, write_config
+
+VOLATILE = ("latency_ms",)
+
+
+def strip(records: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if k not in VOLATILE} for r in records]
+
+
+def test_one_record_per_frame_with_distances_near_truth(recordings, tmp_path: Path) -> None:
+    rec = recordings("approach", frames=120)
+    cfg = mono_config(tmp_path, rec["source"], rec["calibration"])
+    out = tmp_path / "out.jsonl"
+    r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(out)])
+    assert r.returncode == 0, r.stderr
+    records = read_jsonl(out)
+    assert [x["frame"] for x in records] == list(range(120))
+    assert abs(records[30]["time_s"] - 1.0) < 1e-9
+    truth = read_truth(rec)
+    errors = [abs(x["objects"][0]["distance_m"] - t["objects"][0]["distance_m"]) / t["objects"][0]["distance_m"]
+              for x, t in zip(records, truth, strict=True) if x["objects"] and x["objects"][0]["distance_m"]]
+    assert len(errors) >= 0.98 * len(records)
+    # Correctness of the whole chain (the accuracy targets are in the benchmark): within 2 % typically.
+    assert statistics.median(errors) < 0.02
+    assert "summary: 120 frames processed" in r.stderr
+
+
+def test_fast_and_recorded_rate_give_the_same_records(recordings, tmp_path: Path) -> None:
+    rec = recordings("approach", frames=45)
+    cfg = mono_config(tmp_path, rec["source"], rec["calibration"])
+    fast, paced = tmp_path / "fast.jsonl", tmp_path / "paced.jsonl"
+    assert run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(fast)]).returncode == 0
+    assert run_ranged(["-c", str(cfg), "--jsonl", str(paced)]).returncode == 0
+    assert strip(read_jsonl(fast)) == strip(read_jsonl(paced))
+
+
+def test_recorded_rate_takes_recorded_time(recordings, tmp_path: Path) -> None:
+    import time
+
+    rec = recordings("approach", frames=45)
+    cfg = mono_config(tmp_path, rec["source"], rec["calibration"])
+    t0 = time.monotonic()
+    assert run_ranged(["-c", str(cfg), "--jsonl", str(tmp_path / "o.jsonl")]).returncode == 0
+    assert time.monotonic() - t0 >= 44 / 30.0
+
+
+def test_frames_limit_and_stdout(recordings, tmp_path: Path) -> None:
+    rec = recordings("approach", frames=45)
+    cfg = mono_config(tmp_path, rec["source"], rec["calibration"])
+    r = run_ranged(["-c", str(cfg), "--fast", "--frames", "10", "--jsonl", "-"])
+    assert r.returncode == 0
+    lines = r.stdout.strip().splitlines()
+    assert len(lines) == 10
+
+
+def test_zone_alarms_when_near_and_releases(recordings, tmp_path: Path) -> None:
+    rec = recordings("approach")
+    cfg = mono_config(tmp_path, rec["source"], rec["calibration"])
+    out = tmp_path / "out.jsonl"
+    assert run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(out)]).returncode == 0
+    records = read_jsonl(out)
+    truth = read_truth(rec)
+    for x, t in zip(records, truth, strict=True):
+        z = t["objects"][0]["distance_m"]
+        stop = x["zones"][0]
+        # Away from the threshold band the decision must be unambiguous.
+        if z < 0.70:
+            assert stop["alarm"] and stop["output"] == "off", (x["frame"], z)
+        if z > 0.95:
+            assert not stop["alarm"] and stop["output"] == "on", (x["frame"], z)
+
+
+def test_image_sequence_with_a_corrupt_frame(recordings, tmp_path: Path) -> None:
+    rec = recordings("approach", frames=20, fmt="png")
+    frames = tmp_path / "frames"
+    shutil.copytree(Path(rec["dir"]) / "frames", frames)
+    (frames / "frame_000007.png").write_bytes(b"\x89PNG\r\n\x1a\n broken")
+    cfg = mono_config(tmp_path, f"file:{frames}/frame_*.png", rec["calibration"])
+    out = tmp_path / "out.jsonl"
+    r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(out)])
+    assert r.returncode == 0, r.stderr
+    records = read_jsonl(out)
+    assert [x["frame"] for x in records] == [i for i in range(20) if i != 7]
+    assert "frame 7" in r.stderr and "could not be decoded" in r.stderr
+    assert "1 corrupt frames skipped" in r.stderr
+    assert "corrupt_frame" in records[7]["faults"]  # the next good frame reports it
+
+
+def test_no_calibration_is_a_fault_not_a_crash(recordings, tmp_path: Path) -> None:
+    rec = recordings("approach", frames=20)
+    cfg = mono_config(tmp_path, rec["source"], str(tmp_path / "missing.yaml"))
+    out = tmp_path / "out.jsonl"
+    r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(out)])
+    assert r.returncode == 0
+    for x in read_jsonl(out):
+        assert "no_calibration" in x["faults"]
+        assert x["zones"][0]["output"] == "off"
+        assert x["nearest_m"] is None
+
+
+def test_calibration_for_another_image_size(recordings, tmp_path: Path) -> None:
+    rec = recordings("approach", frames=10)
+    fs = cv2.FileStorage(str(tmp_path / "c.yaml"), cv2.FILE_STORAGE_WRITE)
+    fs.write("image_width", 1280)
+    fs.write("image_height", 720)
+    fs.write("camera_matrix", np.array([[900.0, 0, 640], [0, 900, 360], [0, 0, 1]]))
+    fs.release()
+    cfg = mono_config(tmp_path, rec["source"], str(tmp_path / "c.yaml"))
+    r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(tmp_path / "o.jsonl")])
+    assert r.returncode == 0
+    assert "calibrated for 1280x720 but the camera gives 640x480" in r.stderr
+    assert all("no_calibration" in x["faults"] for x in read_jsonl(tmp_path / "o.jsonl"))
+
+
+def test_jsonl_path_unwritable_exits_2(recordings, tmp_path: Path) -> None:
+    rec = recordings("approach", frames=10)
+    cfg = mono_config(tmp_path, rec["source"], rec["calibration"])
+    r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", "/nonexistent/dir/out.jsonl"])
+    assert r.returncode == 2 and "/nonexistent/dir/out.jsonl: cannot open" in r.stderr
+
+
+def test_side_by_side_source_splits_frames(recordings, tmp_path: Path) -> None:
+    rec = recordings("approach", frames=10)
+    # Make a side-by-side video from the mono one: the left half must range exactly like the original.
+    cap = cv2.VideoCapture(rec["source"][5:])
+    w = cv2.VideoWriter(str(tmp_path / "sbs.mkv"), cv2.VideoWriter_fourcc(*"FFV1"), 30, (1280, 480))
+    while True:
+        ok, img = cap.read()
+        if not ok:
+            break
+        w.write(np.concatenate([img, img[:, ::-1]], axis=1))
+    w.release()
+    cfg = mono_config(tmp_path, rec["source"], rec["calibration"])
+    a, b = tmp_path / "a.jsonl", tmp_path / "b.jsonl"
+    assert run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(a)]).returncode == 0
+    assert run_ranged(["-c", str(cfg), "--fast", "--source", f"sbs:file:{tmp_path / 'sbs.mkv'}",
+                       "--jsonl", str(b)]).returncode == 0
+    assert strip(read_jsonl(a)) == strip(read_jsonl(b))
+
+
+def test_hallway_video_counts_without_error(tmp_path: Path) -> None:
+    from conftest import SHARED_DATA
+
+    video = SHARED_DATA / "video" / "hallway.mpg"
+    cfg = write_config(tmp_path / "c.toml", f"""[camera]
+source = "file:{video}"
+[motion]
+enabled = true
+[[line]]
+name = "middle"
+from_px = [0, 144]
+to_px = [383, 144]
+""")
+    out = tmp_path / "o.jsonl"
+    r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(out)])
+    assert r.returncode == 0, r.stderr
+    records = read_jsonl(out)
+    assert len(records) == 485  # decoded frames (the container's frame count is wrong)
+    print("hallway counts:", records[-1]["lines"])

@@ -1,0 +1,203 @@
+#!/usr/bin/env python3
+"""make bench: speed, memory and accuracy tables, each row beside its baseline from the same run.
+
+Speed rows come from build/ranged_bench pinned to one core (taskset -c 0), one process per pipeline, so
+peak RSS is that pipeline's own. Accuracy rows come from the real daemon (--fast) against the ground
+truth of synthesized recordings. Recordings are rendered once into --cache and reused.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "host"))
+
+from rangecfg import synth  # noqa: E402
+
+MONO_CONFIG = """
+[camera]
+source = "file:{video}"
+calibration = "{calib}"
+
+[[object]]
+name = "red_box"
+hsv_min = [170, 120, 40]
+hsv_max = [10, 255, 255]
+size_m = 0.20
+
+[motion]
+enabled = {motion}
+
+{lines}
+"""
+
+
+def recording(cache: Path, preset: str, size: str = "640x480", exposure: float = 1.0, frames: int | None = None,
+              seed: int = 1) -> dict:
+    out = cache / f"{preset}-{size}-{exposure}-{frames}-{seed}"
+    info_path = out / "info.json"
+    if info_path.is_file():
+        return json.loads(info_path.read_text())
+    scene = synth.load_scene(preset)
+    w, h = (int(v) for v in size.split("x"))
+    sx, sy = w / scene.camera.width_px, h / scene.camera.height_px
+    scene.camera.width_px, scene.camera.height_px = w, h
+    scene.camera.focal_px *= sx
+    for ln in scene.lines:
+        ln["from_px"] = [ln["from_px"][0] * sx, ln["from_px"][1] * sy]
+        ln["to_px"] = [ln["to_px"][0] * sx, ln["to_px"][1] * sy]
+    scene.camera.exposure_gain = exposure
+    scene.seed = seed
+    if frames:
+        scene.frames = frames
+    print(f"bench: rendering {preset} {size} exposure {exposure}x", file=sys.stderr, flush=True)
+    info = synth.render_scene(scene, out)
+    info["lines"] = scene.lines
+    info_path.write_text(json.dumps(info))
+    return info
+
+
+def config_for(tmp: Path, info: dict, motion: bool) -> Path:
+    lines = "".join(
+        f'[[line]]\nname = "{ln["name"]}"\nfrom_px = {list(ln["from_px"])}\nto_px = {list(ln["to_px"])}\n'
+        for ln in info.get("lines", []))
+    p = tmp / f"cfg-{abs(hash((info['source'], motion)))}.toml"
+    p.write_text(MONO_CONFIG.format(video=info["source"][5:], calib=info["calibration"],
+                                    motion="true" if motion else "false", lines=lines if motion else ""))
+    return p
+
+
+def pinned(cmd: list[str]) -> list[str]:
+    return (["taskset", "-c", "0"] if shutil.which("taskset") else []) + cmd
+
+
+def run_bench(build: Path, pipeline: str, info: dict, cfg: Path) -> dict:
+    cmd = pinned([str(build / "ranged_bench"), "--pipeline", pipeline, "--source", info["source"], "-c", str(cfg),
+                  "--calibration", info["calibration"]])
+    r = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if r.returncode != 0:
+        raise SystemExit(f"bench: {' '.join(cmd)} failed:\n{r.stderr}")
+    return json.loads(r.stdout)
+
+
+def speed_table(build: Path, cache: Path, tmp: Path) -> list[str]:
+    rows = ["| pipeline (stages) | size | median ms | p99 ms | fps | peak RSS MB | baseline | baseline median ms "
+            "| baseline p99 ms | ratio (baseline / ours) |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    pairs = [("mono", "paper", "distances", False), ("motion", "mog2", "crossing", True)]
+    stage_names = {"mono": "detect (1/4-scale HSV, open, blobs) + measure (ROI mask, sub-pixel edges, undistort, Z)",
+                   "motion": "MOG2 at 1/2 scale, shadows dropped, open/close, blobs, tracker, line crossings"}
+    for size in ("640x480", "1280x720"):
+        for ours, base, preset, motion in pairs:
+            info = recording(cache, preset, size)
+            cfg = config_for(tmp, info, motion)
+            a = run_bench(build, ours, info, cfg)
+            b = run_bench(build, base, info, cfg)
+            stages = ", ".join(f"{k} {v['median_ms']:.2f}/{v['p99_ms']:.2f}" for k, v in a["stages"].items())
+            base_name = {"paper": "paper mono pipeline (median 3x3, R-grey, Otsu, open/close, Canny, contours, box)",
+                         "mog2": "OpenCV MOG2 alone, full resolution"}[base]
+            rows.append(f"| {ours}: {stage_names[ours]}; stages median/p99 ms: {stages} | {size} | "
+                        f"{a['median_ms']:.3f} | {a['p99_ms']:.3f} | {a['fps']:.0f} | {a['peak_rss_mb']:.0f} | "
+                        f"{base_name} | {b['median_ms']:.3f} | {b['p99_ms']:.3f} | "
+                        f"{b['median_ms'] / max(a['median_ms'], 1e-9):.2f}x |")
+    return rows
+
+
+def daemon_records(build: Path, cfg: Path, tmp: Path) -> list[dict]:
+    out = tmp / "records.jsonl"
+    r = subprocess.run([str(build / "ranged"), "-c", str(cfg), "--fast", "--jsonl", str(out)], capture_output=True,
+                       text=True, check=False)
+    if r.returncode != 0:
+        raise SystemExit(f"bench: ranged failed on {cfg}:\n{r.stderr}")
+    return [json.loads(x) for x in out.read_text().splitlines()]
+
+
+def _settled(truth: list[dict], i: int) -> bool:
+    """A settled frame of a hold: the object has not moved for 3 frames. The scene jumps between holds within
+    one exposure; the frames of a jump mix two positions and the temporal filter's lag."""
+    o = truth[i]["objects"]
+    return i >= 2 and bool(o) and all(
+        truth[j]["objects"] and truth[j]["objects"][0]["bbox"] == o[0]["bbox"]
+        and truth[j]["objects"][0]["distance_m"] == o[0]["distance_m"] for j in (i - 1, i - 2))
+
+
+def _errors(truth: list[dict], idx: list[int], measured: list[float | None]) -> tuple[float, list[float]]:
+    """Percentage of frames measured, and the sorted absolute errors in percent."""
+    e = []
+    for i in idx:
+        d = measured[i]
+        if d is not None:
+            z = truth[i]["objects"][0]["distance_m"]
+            e.append(abs(d - z) / z * 100)
+    return 100 * len(e) / len(idx), sorted(e)
+
+
+def _q(e: list[float], p: float) -> str:
+    return f"{e[min(len(e) - 1, int(p * len(e)))]:.2f}" if e else "-"
+
+
+def accuracy_table(build: Path, cache: Path, tmp: Path) -> list[str]:
+    bands = [(0.5, 1.0), (1.0, 2.0), (2.0, 3.0 + 1e-9), (3.0 + 1e-9, 5.0 + 1e-9)]
+    rows = ["| exposure | distance band m | frames | ours: measured % | ours: median abs error % | ours: p90 % "
+            "| paper: measured % | paper: median abs error % | paper: p90 % |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for exposure in (1.0, 0.25, 4.0):
+        info = recording(cache, "distances", exposure=exposure)
+        cfg = config_for(tmp, info, False)
+        ours = [r["objects"][0]["distance_m"] if r["objects"] else None for r in daemon_records(build, cfg, tmp)]
+        paper = [f["distance_m"] for f in run_bench(build, "paper", info, cfg)["frames"]]
+        truth = [json.loads(x) for x in Path(info["truth"]).read_text().splitlines()]
+        for lo, hi in bands:
+            idx = [i for i, t in enumerate(truth) if t["objects"] and lo <= t["objects"][0]["distance_m"] < hi
+                   and t["objects"][0]["in_full_view"] and _settled(truth, i)]
+            if not idx:
+                continue
+            m_o, e_o = _errors(truth, idx, ours)
+            m_p, e_p = _errors(truth, idx, paper)
+            med_o = f"{statistics.median(e_o):.2f}" if e_o else "-"
+            med_p = f"{statistics.median(e_p):.2f}" if e_p else "-"
+            rows.append(f"| {exposure}x | {lo:.1f}-{hi:.1f} | {len(idx)} | {m_o:.0f} | {med_o} | {_q(e_o, 0.9)} | "
+                        f"{m_p:.0f} | {med_p} | {_q(e_p, 0.9)} |")
+    empty = recording(cache, "empty")
+    cfg = config_for(tmp, empty, False)
+    recs = daemon_records(build, cfg, tmp)
+    false_objects = sum(len(r["objects"]) for r in recs)
+    rows.append("")
+    rows.append(f"Empty noisy scene with 3 % lighting flicker: {false_objects} false objects in {len(recs)} frames.")
+    return rows
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--build", default="build")
+    ap.add_argument("--cache", default=os.environ.get("RANGED_BENCH_CACHE", "/tmp/ranged-bench"))
+    ap.add_argument("--only", choices=["speed", "accuracy"], help="print one table only")
+    args = ap.parse_args()
+    build = ROOT / args.build
+    cache = Path(args.cache)
+    cache.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as t:
+        tmp = Path(t)
+        if args.only in (None, "speed"):
+            print("## Speed: one core (taskset -c 0), OpenCV with 1 thread; decode excluded\n")
+            print("\n".join(speed_table(build, cache, tmp)))
+            print()
+        if args.only in (None, "accuracy"):
+            print("## Mono accuracy on synthesized holds (0.20 m red box, f = 600 px, 640x480, lens distortion, "
+                  "noise), settled frames of each hold; ours = the daemon, paper = the first paper's pipeline with the "
+                  "same focal length\n")
+            print("\n".join(accuracy_table(build, cache, tmp)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
