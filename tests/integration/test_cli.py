@@ -113,3 +113,14 @@ def test_fault_table_documented() -> None:
     rows = [line for line in doc.splitlines() if line.startswith("| `")]
     documented = [(int(r.split("|")[2].strip()), r.split("|")[1].strip().strip("`")) for r in rows]
     assert documented == [(f["bit"], f["code"]) for f in faults]
+
+
+def test_generated_docs_are_current() -> None:
+    """docs/config.md and docs/faults.md are generated from the schema and the fault table."""
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[2]
+    r = subprocess.run([sys.executable, str(root / "tools" / "gen_docs.py"), "--check"], capture_output=True,
+                       text=True, check=False)
+    assert r.returncode == 0, r.stderr

@@ -1,0 +1,99 @@
+#!/usr/bin/env python3
+"""Writes the generated parts of docs/ from their one definition in the daemon.
+
+docs/config.md  from firmware/schema/config.json (the schema both readers use)
+docs/faults.md  from `ranged --print-fault-table`
+With --check, writes nothing and exits 1 when a file differs (the tests run that).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def config_md(schema: dict) -> str:
+    out = ["# Configuration reference", "",
+           "Generated from `firmware/schema/config.json` by `tools/gen_docs.py`; do not edit by hand.",
+           "The daemon (`ranged --check-config`) and `rangecfg config check` read this same schema.", "",
+           "Every key carries its unit in its name (`_m`, `_ms`, `_px`, `_s`). An unknown key is an error: a typo",
+           "in a safety setting must never pass silently. Paths are relative to the config file's folder.", "",
+           "Rules across keys (checked by both readers):", "",
+           "- exactly one of `[camera]` and `[stereo]`;",
+           "- `[stereo]` takes `source` (side by side) or both `left` and `right`, and needs `calibration`;",
+           "- with `[[object]]` classes, `[camera]` needs `calibration` or `focal_px` (not both);",
+           "- `method = \"hsv\"` needs `hsv_min` and `hsv_max`; their S and V ranges must not be inverted "
+           "(a min H above the max H wraps through red); `method = \"difference\"` takes no HSV range;",
+           "- names are unique within `[[object]]`, `[[zone]]` and `[[line]]`; a zone's `objects` name "
+           "existing classes;",
+           "- a zone with `source = \"objects\"` needs at least one `[[object]]`; `source = \"stereo\"` needs "
+           "`[stereo]`;",
+           "- every GPIO line is used once; `gpio_line` needs `[outputs.gpio]`;",
+           "- a `[[line]]` needs two different points, and counting lines need `[motion] enabled = true`;",
+           "- `min_area_px` is not above `max_area_px`.", ""]
+    for name, t in schema["tables"].items():
+        head = f"[[{name}]]" if t["kind"] == "array" else f"[{name}]"
+        out += [f"## `{head}`", "", t["doc"] + (f" At most {t['max_items']}." if "max_items" in t else ""), "",
+                "| key | type | default | range | meaning |", "| --- | --- | --- | --- | --- |"]
+        for key, spec in t["keys"].items():
+            rng = []
+            if "values" in spec:
+                rng.append(", ".join(json.dumps(v) for v in spec["values"]))
+            if "min" in spec:
+                rng.append(f">= {spec['min']}")
+            if "min_exclusive" in spec:
+                rng.append(f"> {spec['min_exclusive']}")
+            if "max" in spec:
+                rng.append(f"<= {spec['max']}")
+            if "multiple_of" in spec:
+                rng.append(f"multiple of {spec['multiple_of']}")
+            if spec.get("odd"):
+                rng.append("odd")
+            if "length" in spec:
+                rng.append(f"{spec['length']} items")
+            if "item_max" in spec:
+                rng.append(f"items {spec.get('item_min', '')} to {spec['item_max']}")
+            default = "required" if spec.get("required") else json.dumps(spec["default"]) if "default" in spec else ""
+            out.append(f"| `{key}` | {spec['type']} | {default} | {'; '.join(rng)} | {spec['doc']} |")
+        out.append("")
+    return "\n".join(out)
+
+
+def faults_md(table: list[dict]) -> str:
+    out = ["# Fault table", "",
+           "Generated from the daemon's fault table (`ranged --print-fault-table`) by `tools/gen_docs.py`.", "",
+           "One table for the JSON record (`faults`), the serial line (`<fault_bits>`) and Modbus input register 7.",
+           "Bit k is set while fault k is active. Any fault de-energizes every zone output and the fault output;",
+           "each clears by itself when its cause goes away. Bits are never renumbered; new codes are appended.", "",
+           "| code | bit | meaning |", "| --- | --- | --- |"]
+    out += [f"| `{f['code']}` | {f['bit']} | {f['meaning']} |" for f in table]
+    return "\n".join(out) + "\n"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--ranged", default=str(ROOT / "build" / "ranged"))
+    ap.add_argument("--check", action="store_true")
+    args = ap.parse_args()
+    schema = json.loads((ROOT / "firmware" / "schema" / "config.json").read_text())
+    faults = json.loads(subprocess.run([args.ranged, "--print-fault-table"], capture_output=True, text=True,
+                                       check=True).stdout)
+    files = {ROOT / "docs" / "config.md": config_md(schema), ROOT / "docs" / "faults.md": faults_md(faults)}
+    stale = [p for p, text in files.items() if not p.is_file() or p.read_text() != text]
+    if args.check:
+        for p in stale:
+            print(f"{p.relative_to(ROOT)} is out of date: run tools/gen_docs.py", file=sys.stderr)
+        return 1 if stale else 0
+    for p in stale:
+        p.write_text(files[p])
+        print(f"wrote {p.relative_to(ROOT)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
