@@ -42,7 +42,8 @@ add_library(ranged_core STATIC ${RANGED_LIB_SOURCES} ${SCHEMA_CPP})
 target_include_directories(ranged_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_compile_options(ranged_core PRIVATE ${RANGED_WARNINGS})
 target_compile_definitions(ranged_core PUBLIC RANGED_VERSION="${PROJECT_VERSION}")
-target_link_libraries(ranged_core PUBLIC ${OpenCV_LIBS} PkgConfig::TOMLPP nlohmann_json::nlohmann_json Threads::Threads)
+pkg_check_modules(MODBUS REQUIRED IMPORTED_TARGET libmodbus>=3.1.6)
+target_link_libraries(ranged_core PUBLIC ${OpenCV_LIBS} PkgConfig::TOMLPP PkgConfig::MODBUS nlohmann_json::nlohmann_json Threads::Threads)
 # Library headers are not ours to fix: include them as system headers so our warning level applies to our code.
 target_include_directories(ranged_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 

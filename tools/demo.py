@@ -26,6 +26,8 @@ def main() -> int:
             return r.returncode
     config = ROOT / "examples" / "demo-mono.toml"
     print(f"demo: ranged -c {config.relative_to(ROOT)} --console --jsonl {demo / 'records.jsonl'}", flush=True)
+    print("demo: Modbus TCP on 127.0.0.1:1502 while it runs, e.g. "
+          "mbpoll -m tcp -p 1502 -t 3 -r 1 -c 8 127.0.0.1", flush=True)
     r = subprocess.run([str(ranged), "-c", str(config), "--console", "--jsonl", str(demo / "records.jsonl")])
     if r.returncode != 0:
         return r.returncode

@@ -3,6 +3,7 @@
 
 docs/config.md  from firmware/schema/config.json (the schema both readers use)
 docs/faults.md  from `ranged --print-fault-table`
+docs/modbus.md  from `ranged --print-register-map`
 With --check, writes nothing and exits 1 when a file differs (the tests run that).
 """
 
@@ -75,6 +76,38 @@ def faults_md(table: list[dict]) -> str:
     return "\n".join(out) + "\n"
 
 
+def modbus_md(regmap: dict) -> str:
+    out = ["# Modbus register map", "",
+           "Generated from the daemon's one definition (`ranged --print-register-map`, `rangecfg registers`) by",
+           "`tools/gen_docs.py`; do not edit by hand.", "",
+           f"Map version {regmap['map_version']} (input register 0). Addresses are 0-based protocol addresses "
+           "(mbpoll's `-r` is 1-based: add 1). A 32-bit value takes two registers, high word first; a request "
+           "is served from one frame's snapshot, so it never mixes two frames and a 32-bit count never tears.", "",
+           "Servers: Modbus TCP (`[outputs.modbus] tcp`, several clients, `max_clients`, `idle_timeout_ms`) and "
+           "RTU (`rtu`, `baud`, `parity`, `stop_bits`, `unit_id`; RS-485 mode where the port supports it).", "",
+           "Functions: 01 read coils, 02 read discrete inputs, 03 read holding registers, 04 read input registers, "
+           "05/15 write coils, 06/16 write holding registers, 17 report server id, 43/14 read device "
+           "identification (basic, regular and individual access: vendor, product code, revision, vendor URL, "
+           "product name, model name). Writes need `write_enable = true`; otherwise, and for 22 (mask write) and "
+           "23 (read/write), the answer is exception 01. A value outside its limits is refused with exception 03 "
+           "and nothing is written (a multiple write is all or nothing); an address of an unconfigured zone or line "
+           "or outside the map, exception 02; a frame of the wrong length, exception 03. Accepted zone settings "
+           "take effect at the next frame, persist in the `[state]` folder (`settings.json`) and are applied over "
+           "the config at start.", ""]
+    tables = [("input", "Input registers (function 04)"), ("holding", "Holding registers (functions 03, 06, 16)"),
+              ("coil", "Coils (functions 01, 05, 15)"), ("discrete", "Discrete inputs (function 02)")]
+    for key, title in tables:
+        out += [f"## {title}", "", "| address | words | name | unit | meaning | limits |",
+                "| --- | --- | --- | --- | --- | --- |"]
+        for r in regmap["registers"]:
+            if r["table"] == key:
+                lim = f"{r['limits'][0]}..{r['limits'][1]}" if "limits" in r else ""
+                out.append(f"| {r['address']} | {r['words']} | `{r['name']}` | {r['unit']} | {r['meaning']} | {lim} |")
+        out.append("")
+    out += ["## Fault bits (input register 7)", "", "See `faults.md`; bit k is set while fault k is active.", ""]
+    return "\n".join(out)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--ranged", default=str(ROOT / "build" / "ranged"))
@@ -83,7 +116,10 @@ def main() -> int:
     schema = json.loads((ROOT / "firmware" / "schema" / "config.json").read_text())
     faults = json.loads(subprocess.run([args.ranged, "--print-fault-table"], capture_output=True, text=True,
                                        check=True).stdout)
-    files = {ROOT / "docs" / "config.md": config_md(schema), ROOT / "docs" / "faults.md": faults_md(faults)}
+    regmap = json.loads(subprocess.run([args.ranged, "--print-register-map"], capture_output=True, text=True,
+                                       check=True).stdout)
+    files = {ROOT / "docs" / "config.md": config_md(schema), ROOT / "docs" / "faults.md": faults_md(faults),
+             ROOT / "docs" / "modbus.md": modbus_md(regmap)}
     stale = [p for p, text in files.items() if not p.is_file() or p.read_text() != text]
     if args.check:
         for p in stale:

@@ -10,16 +10,26 @@ import time
 from pathlib import Path
 
 import pytest
+
 from rangecfg import synth
 
 ROOT = Path(__file__).resolve().parents[2]
-SHARED_DATA = ROOT.parent / "shared" / "data"
+SHARED_DATA = Path(os.environ.get("RANGED_SHARED_DATA", ROOT.parent / "shared" / "data"))
 RANGED = Path(os.environ.get("RANGED", ROOT / "build" / "ranged"))
 
 
 def pytest_configure(config: pytest.Config) -> None:
     if not RANGED.is_file():
         raise pytest.UsageError(f"{RANGED} is not built: run make first")
+
+
+def shared_data(*parts: str) -> Path:
+    """A file of ../shared/data (real recordings and images); skips loudly where the folder is absent."""
+    p = SHARED_DATA.joinpath(*parts)
+    if not p.exists():
+        pytest.skip(f"{p} not found: the shared data folder is expected beside the repository "
+                    "(or set RANGED_SHARED_DATA)")
+    return p
 
 
 @pytest.fixture(scope="session")
@@ -104,8 +114,13 @@ class PtyPair:
                 self.close()
                 raise RuntimeError("socat did not create the pty pair")
             time.sleep(0.02)
+        # socat ends the pair when the last opener of a side closes it (the master then reads EIO), so this
+        # keeps side b open for the pair's life: clients can open and close it in turn. It never reads.
+        self._hold = os.open(self.b, os.O_RDWR | os.O_NOCTTY)
 
     def close(self) -> None:
+        if getattr(self, "_hold", None) is not None:
+            os.close(self._hold)
         self.proc.terminate()
         self.proc.wait(timeout=5)
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+
 from conftest import mono_config, read_jsonl, read_truth, run_ranged, write_config
 
 VOLATILE = ("latency_ms",)
@@ -149,9 +150,9 @@ def test_side_by_side_source_splits_frames(recordings, tmp_path: Path) -> None:
 
 
 def test_hallway_video_counts_without_error(tmp_path: Path) -> None:
-    from conftest import SHARED_DATA
+    from conftest import shared_data
 
-    video = SHARED_DATA / "video" / "hallway.mpg"
+    video = shared_data("video", "hallway.mpg")
     cfg = write_config(tmp_path / "c.toml", f"""[camera]
 source = "file:{video}"
 [motion]

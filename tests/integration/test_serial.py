@@ -8,6 +8,7 @@ import threading
 from pathlib import Path
 
 import serial
+
 from conftest import RANGED, mono_config, read_jsonl
 
 

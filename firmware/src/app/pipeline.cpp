@@ -17,7 +17,10 @@
 #include "capture/source.hpp"
 #include "common/log.hpp"
 #include "io/console_sink.hpp"
+#include "app/state_store.hpp"
+#include "common/control.hpp"
 #include "io/jsonl_sink.hpp"
+#include "io/modbus_sink.hpp"
 #include "io/serial_sink.hpp"
 #include "vision/calibration.hpp"
 #include "vision/image_health.hpp"
@@ -109,6 +112,37 @@ int run_daemon(const Config& config, const Options& opt) {
     for (const auto& z : config.zones) zones.emplace_back(z);
     ImageHealth health(config.faults);
 
+    // Settings written over Modbus persist in the state folder and apply over the config at start.
+    std::vector<ZoneSetting> zone_settings;
+    for (const auto& z : config.zones) zone_settings.push_back({z.name, z.distance_m, z.hysteresis_m});
+    StateStore store(config.state.path);
+    if (store.enabled()) {
+        std::string err;
+        if (!store.prepare(err)) {
+            log::error(err);
+            return 2;
+        }
+        for (const auto& saved : store.load_settings(err)) {
+            for (size_t k = 0; k < zone_settings.size(); ++k) {
+                if (zone_settings[k].name != saved.name) continue;
+                zone_settings[k] = saved;
+                zones[k].set_thresholds(saved.distance_m, saved.hysteresis_m);
+                log::info("zone " + saved.name + ": distance_m " + fmt(saved.distance_m, 3) + ", hysteresis_m " +
+                          fmt(saved.hysteresis_m, 3) + " (written over Modbus, from " + config.state.path + ")");
+            }
+        }
+        if (!err.empty()) log::warn(err);
+        err.clear();
+        const auto counts = store.load_counts(err);
+        if (!err.empty()) log::warn(err);
+        if (motion && !counts.empty()) {
+            motion->set_counts(counts);
+            log::info("counts restored from " + config.state.path + "/counts.json");
+        }
+    }
+    ControlState control(zone_settings);
+    uint64_t applied_version = control.version();
+
     const bool lossless = !source->live();
     std::vector<std::unique_ptr<Sink>> sinks;
     try {
@@ -120,6 +154,21 @@ int run_daemon(const Config& config, const Options& opt) {
         return 2;
     }
     if (opt.console) sinks.push_back(std::make_unique<ConsoleSink>());
+    ModbusSink* modbus = nullptr;
+    if (config.modbus) {
+        std::vector<std::string> class_names;
+        for (const auto& o : config.objects) class_names.push_back(o.name);
+        try {
+            auto m = std::make_unique<ModbusSink>(*config.modbus, control, class_names, config.zones.size(),
+                                                  config.lines.size());
+            modbus = m.get();
+            log::info(m->describe() + " listening");
+            sinks.push_back(std::move(m));
+        } catch (const std::exception& e) {
+            log::error(e.what());
+            return 2;
+        }
+    }
 
     const double frame_period_ms = 1000.0 / source->fps();
     const int lag = ranger.filter_lag_frames();
@@ -147,6 +196,9 @@ int run_daemon(const Config& config, const Options& opt) {
     std::map<std::string, std::vector<double>> stage_ms;
     uint64_t processed = 0, measured_frames = 0;
     bool calibration_checked = false;
+    bool counts_dirty = false;
+    double last_save_s = -1e9;
+    std::vector<LineReport> last_counts;
     bool ever_good = false;
     Report last;
     const auto t_start = Clock::now();
@@ -167,6 +219,25 @@ int run_daemon(const Config& config, const Options& opt) {
             continue;
         }
         const auto t0 = Clock::now();
+        // Commands from outside (Modbus) take effect at a frame boundary, never in the middle of one.
+        if (control.version() != applied_version) {
+            applied_version = control.version();
+            const auto now = control.zones();
+            for (size_t k = 0; k < zones.size() && k < now.size(); ++k) {
+                zones[k].set_thresholds(now[k].distance_m, now[k].hysteresis_m);
+                log::info("zone " + now[k].name + ": distance_m " + fmt(now[k].distance_m, 3) + ", hysteresis_m " +
+                          fmt(now[k].hysteresis_m, 3) + " (written over Modbus)");
+            }
+            std::string err;
+            if (store.enabled() && !store.save_settings(now, err)) log::error("settings not saved: " + err);
+        }
+        for (int line : control.take_count_resets()) {
+            if (motion) motion->reset(line);
+            counts_dirty = true;
+            log::info(line < 0 ? std::string("all counts reset") : "counts of line " + std::to_string(line) + " reset");
+        }
+        if (control.take_latch_reset())
+            for (auto& z : zones) z.reset_latch();
         Report r;
         r.frame = frame.index;
         r.time_s = frame.time_s;
@@ -191,8 +262,22 @@ int run_daemon(const Config& config, const Options& opt) {
         MonoTimings mt;
         if (!config.objects.empty()) r.objects = ranger.process(frame.image, &mt);
         const auto t2 = Clock::now();
-        if (motion) r.lines = motion->process(frame.image);
-        else for (const auto& l : config.lines) r.lines.push_back({l.name, 0, 0});
+        if (motion) {
+            r.lines = motion->process(frame.image);
+            for (size_t k = 0; k < r.lines.size(); ++k)
+                if (k >= last_counts.size() || r.lines[k].in != last_counts[k].in || r.lines[k].out != last_counts[k].out)
+                    counts_dirty = true;
+            last_counts = r.lines;
+        } else {
+            for (const auto& l : config.lines) r.lines.push_back({l.name, 0, 0});
+        }
+        // Counts are saved at most every save_interval_s of frame time, and on exit.
+        if (store.enabled() && counts_dirty && r.time_s - last_save_s >= config.state.save_interval_s) {
+            std::string err;
+            if (!store.save_counts(r.lines, err)) log::rate_limited(log::Level::Error, "save", "counts not saved: " + err);
+            counts_dirty = false;
+            last_save_s = r.time_s;
+        }
         const auto t3 = Clock::now();
 
         for (const auto& o : r.objects)
@@ -214,6 +299,7 @@ int run_daemon(const Config& config, const Options& opt) {
         r.stages = {{"health", ms_between(t0, t1)}, {"detect", mt.detect_ms}, {"measure", mt.measure_ms},
                     {"motion", ms_between(t2, t3)}, {"zones", ms_between(t3, t4)}};
         r.latency_ms = static_cast<double>(monotonic_ns() - frame.arrival_ns) / 1e6;
+        if (modbus) modbus->set_dropped_frames(mailbox.dropped());
         for (auto& s : sinks) s->publish(r);
         const double total = ms_between(t0, Clock::now());
         proc_ms.push_back(total);
@@ -224,6 +310,10 @@ int run_daemon(const Config& config, const Options& opt) {
     }
     if (g_stop) log::info("stop requested: outputs de-energized");
     capture.stop();
+    if (store.enabled() && motion) {
+        std::string err;
+        if (!store.save_counts(motion->counts(), err)) log::error("counts not saved at exit: " + err);
+    }
     for (auto& s : sinks) s->finish();
 
     const double wall_s = std::chrono::duration<double>(Clock::now() - t_start).count();

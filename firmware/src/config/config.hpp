@@ -102,7 +102,15 @@ struct SerialConfig {
 
 struct ModbusConfig {
     std::string tcp;  // HOST:PORT, empty: off
+    int max_clients = 8;
+    int idle_timeout_ms = 60000;
     std::string rtu;  // device, empty: off
+    int baud = 19200;
+    char parity = 'E';
+    int stop_bits = 1;
+    bool rs485 = true;
+    int unit_id = 1;
+    bool write_enable = false;
 };
 
 struct GpioConfig {

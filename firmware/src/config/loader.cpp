@@ -454,6 +454,9 @@ void check_rules(const toml::table& root, Config& c, Checker& chk) {
         if (c.gpio->heartbeat_line) claim(*c.gpio->heartbeat_line, "outputs.gpio.heartbeat_line", v.line("heartbeat_line"));
     }
 
+    if (c.modbus && c.modbus->tcp.empty() && c.modbus->rtu.empty())
+        chk.problem(line_of(*root.at_path("outputs.modbus").node()), "outputs.modbus", "give tcp = \"HOST:PORT\", rtu = DEVICE, or both");
+
     const auto* larr = root.get("line") ? root.get("line")->as_array() : nullptr;
     for (size_t i = 0; i < c.lines.size(); ++i) {
         const auto& l = c.lines[i];
@@ -634,7 +637,19 @@ LoadResult load_from(const std::string& text, const std::string& file) {
     }
     if (const auto* t = table("outputs.modbus")) {
         const View v(t, tables["outputs.modbus"]);
-        c.modbus = ModbusConfig{v.str("tcp"), v.str("rtu")};
+        ModbusConfig m;
+        m.tcp = v.str("tcp");
+        m.max_clients = v.integer("max_clients");
+        m.idle_timeout_ms = v.integer("idle_timeout_ms");
+        m.rtu = v.str("rtu");
+        m.baud = v.integer("baud");
+        const std::string p = v.str("parity");
+        m.parity = p == "none" ? 'N' : p == "odd" ? 'O' : 'E';
+        m.stop_bits = v.integer("stop_bits");
+        m.rs485 = v.boolean("rs485");
+        m.unit_id = v.integer("unit_id");
+        m.write_enable = v.boolean("write_enable");
+        c.modbus = m;
     }
     if (const auto* t = table("outputs.gpio")) {
         const View v(t, tables["outputs.gpio"]);

@@ -33,6 +33,11 @@ void MotionCounter::set_counts(const std::vector<LineReport>& restored) {
             if (r.name == c.name) c.in = r.in, c.out = r.out;
 }
 
+void MotionCounter::reset(int line) {
+    for (size_t k = 0; k < counts_.size(); ++k)
+        if (line < 0 || static_cast<size_t>(line) == k) counts_[k].in = counts_[k].out = 0;
+}
+
 void MotionCounter::count_crossing(Track& t, cv::Point2d from, cv::Point2d to) {
     for (size_t k = 0; k < lines_.size(); ++k) {
         const cv::Point2d a(lines_[k].from_px.x, lines_[k].from_px.y), b(lines_[k].to_px.x, lines_[k].to_px.y);

@@ -19,6 +19,7 @@ public:
     std::vector<LineReport> process(const cv::Mat& bgr);
     std::vector<LineReport> counts() const;
     void set_counts(const std::vector<LineReport>& counts);  // restored state, matched by line name
+    void reset(int line);  // one line's counts, or every line's with -1
 
 private:
     struct Track {

@@ -17,6 +17,11 @@ public:
     // (an object cut off by the border may be nearer than it looks). `ok` is false on any fault.
     ZoneReport update(std::optional<double> distance_m, bool intrusion, double time_s, bool ok);
     void reset_latch() { latched_ = false; }
+    // New threshold and hysteresis (a Modbus write): the decision state carries over.
+    void set_thresholds(double distance_m, double hysteresis_m) {
+        c_.distance_m = distance_m;
+        c_.hysteresis_m = hysteresis_m;
+    }
     const ZoneConfig& config() const { return c_; }
 
 private:

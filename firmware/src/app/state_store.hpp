@@ -1,0 +1,35 @@
+// The [state] folder: counts and Modbus-written settings, written atomically so a power cut never
+// leaves a half-written file (temporary file, fsync, rename, fsync of the folder).
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "common/control.hpp"
+#include "common/report.hpp"
+
+namespace ranged {
+
+class StateStore {
+public:
+    explicit StateStore(std::string folder) : folder_(std::move(folder)) {}
+    bool enabled() const { return !folder_.empty(); }
+
+    // Creates the folder if needed; false and the reason otherwise.
+    bool prepare(std::string& error) const;
+
+    std::vector<LineReport> load_counts(std::string& error) const;
+    bool save_counts(const std::vector<LineReport>& counts, std::string& error) const;
+
+    // Zone settings by name; entries for zones no longer in the config are ignored.
+    std::vector<ZoneSetting> load_settings(std::string& error) const;
+    bool save_settings(const std::vector<ZoneSetting>& zones, std::string& error) const;
+
+private:
+    bool write_atomic(const std::string& name, const std::string& text, std::string& error) const;
+    std::optional<std::string> read(const std::string& name, std::string& error) const;
+    std::string folder_;
+};
+
+}  // namespace ranged

@@ -1,0 +1,69 @@
+// Settings and commands that arrive from outside (Modbus writes, reset inputs) and the frame loop applies.
+#pragma once
+
+#include <cstdint>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace ranged {
+
+struct ZoneSetting {
+    std::string name;
+    double distance_m = 0;
+    double hysteresis_m = 0;
+};
+
+// Thread-safe: servers write, the processing thread reads once per frame. Reads of the current values
+// (Modbus holding registers) see a write at once, before the frame loop has applied it.
+class ControlState {
+public:
+    explicit ControlState(std::vector<ZoneSetting> zones) : zones_(std::move(zones)) {}
+
+    std::vector<ZoneSetting> zones() const {
+        std::lock_guard<std::mutex> lock(mutex_);
+        return zones_;
+    }
+    uint64_t version() const {
+        std::lock_guard<std::mutex> lock(mutex_);
+        return version_;
+    }
+    void set_zone(size_t k, std::optional<double> distance_m, std::optional<double> hysteresis_m) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        if (k >= zones_.size()) return;
+        if (distance_m) zones_[k].distance_m = *distance_m;
+        if (hysteresis_m) zones_[k].hysteresis_m = *hysteresis_m;
+        ++version_;
+    }
+    // Count resets: line index, or -1 for every line.
+    void request_count_reset(int line) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        count_resets_.push_back(line);
+    }
+    void request_latch_reset() {
+        std::lock_guard<std::mutex> lock(mutex_);
+        latch_reset_ = true;
+    }
+    std::vector<int> take_count_resets() {
+        std::lock_guard<std::mutex> lock(mutex_);
+        std::vector<int> out;
+        out.swap(count_resets_);
+        return out;
+    }
+    bool take_latch_reset() {
+        std::lock_guard<std::mutex> lock(mutex_);
+        const bool r = latch_reset_;
+        latch_reset_ = false;
+        return r;
+    }
+
+private:
+    mutable std::mutex mutex_;
+    std::vector<ZoneSetting> zones_;
+    uint64_t version_ = 0;
+    std::vector<int> count_resets_;
+    bool latch_reset_ = false;
+};
+
+}  // namespace ranged

@@ -1,0 +1,289 @@
+"""Modbus TCP and RTU with real clients (pymodbus, Debian's mbpoll) against the running daemon."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import socket
+import struct
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from pymodbus.client import ModbusSerialClient, ModbusTcpClient
+from pymodbus.exceptions import ModbusIOException
+from pymodbus.pdu.mei_message import ReadDeviceInformationRequest
+
+from conftest import RANGED, mono_config, read_jsonl
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Daemon:
+    """The daemon on a recording at its recorded rate, with Modbus on; stopped with SIGTERM."""
+
+    def __init__(self, tmp: Path, rec: dict, modbus: str, extra: str = "", fast: bool = False) -> None:
+        self.jsonl = tmp / f"records-{time.monotonic_ns()}.jsonl"
+        cfg = mono_config(tmp, rec["source"], rec["calibration"], extra=f"[outputs.modbus]\n{modbus}\n{extra}")
+        args = [str(RANGED), "-c", str(cfg), "--jsonl", str(self.jsonl)] + (["--fast"] if fast else [])
+        self.proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        self.stderr = ""
+
+    def wait_listening(self, port: int) -> None:
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", port)) == 0:
+                    return
+            if self.proc.poll() is not None:
+                raise AssertionError(f"ranged exited: {self.proc.stderr.read()}")
+            time.sleep(0.05)
+        raise AssertionError("Modbus TCP never listened")
+
+    def wait_end(self) -> int:
+        """Lets the recording play to its end (every frame recorded), then collects stderr."""
+        rc = self.proc.wait(timeout=60)
+        self.stderr = self.proc.stderr.read()
+        return rc
+
+    def stop(self) -> int:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+        rc = self.proc.wait(timeout=20)
+        self.stderr = self.proc.stderr.read()
+        return rc
+
+    def records(self) -> dict[int, dict]:
+        return {r["frame"]: r for r in read_jsonl(self.jsonl)}
+
+
+def status_bits(r: dict) -> int:
+    bits = 0
+    healthy = not r["faults"]
+    bits |= 1 << 0 if healthy else 0
+    bits |= 1 << 1 if r["objects"] else 0
+    # zones of the test config: one stop zone
+    bits |= 1 << 3 if any(z["alarm"] for z in r["zones"]) else 0
+    bits |= 1 << 4 if r["faults"] else 0
+    bits |= 1 << 5  # the test configs load a calibration
+    return bits
+
+
+def check_core_against_record(regs: list[int], records: dict[int, dict]) -> int:
+    """regs = input registers 0..7 read in one request; returns the frame they belong to."""
+    frames = (regs[4] << 16) | regs[5]
+    frame = frames - 1  # a file with no corrupt frame: frame index = frames processed - 1
+    r = records[frame]
+    assert regs[0] == 1
+    assert regs[2] == frames & 0xFFFF
+    expected_mm = 65535 if r["nearest_m"] is None else round(r["nearest_m"] * 1000)
+    assert abs(regs[3] - expected_mm) <= 1, (frame, regs, r)
+    assert regs[6] == sum(o["distance_m"] is not None for o in r["objects"])
+    assert regs[1] == status_bits(r), (frame, regs, r)
+    assert (regs[7] == 0) == (not r["faults"])
+    return frame
+
+
+@pytest.fixture
+def approach(recordings) -> dict:
+    return recordings("approach", frames=240)  # 8 s at the recorded rate: time for the clients
+
+
+def test_tcp_core_registers_match_the_json_record(approach, tmp_path: Path) -> None:
+    port = free_port()
+    d = Daemon(tmp_path, approach, f'tcp = "127.0.0.1:{port}"')
+    try:
+        d.wait_listening(port)
+        client = ModbusTcpClient("127.0.0.1", port=port)
+        assert client.connect()
+        samples = []
+        for _ in range(20):
+            rr = client.read_input_registers(0, count=8, device_id=1)
+            assert not rr.isError(), rr
+            samples.append(rr.registers)
+            time.sleep(0.1)
+        client.close()
+    finally:
+        assert d.stop() == 0, d.stderr
+    records = d.records()
+    frames = {check_core_against_record(s, records) for s in samples if ((s[4] << 16) | s[5]) > 0}
+    assert len(frames) >= 10  # the registers followed the frames
+
+
+def test_mbpoll_reads_the_core_registers_over_tcp(approach, tmp_path: Path) -> None:
+    if not shutil.which("mbpoll"):
+        pytest.skip("mbpoll is not installed (make deps installs it)")
+    port = free_port()
+    d = Daemon(tmp_path, approach, f'tcp = "127.0.0.1:{port}"')
+    try:
+        d.wait_listening(port)
+        time.sleep(0.5)
+        out = subprocess.run(["mbpoll", "-m", "tcp", "-p", str(port), "-a", "1", "-t", "3", "-r", "1", "-c", "8",
+                              "-1", "127.0.0.1"], capture_output=True, text=True, timeout=20)
+    finally:
+        assert d.stop() == 0, d.stderr
+    assert out.returncode == 0, out.stdout + out.stderr
+    regs = [int(v) for v in re.findall(r"^\[\d+\]:\s+(-?\d+)", out.stdout, re.M)]
+    assert len(regs) == 8, out.stdout
+    regs = [v & 0xFFFF for v in regs]
+    check_core_against_record(regs, d.records())
+
+
+def test_rtu_over_a_pty_pair_with_pymodbus_and_mbpoll(approach, tmp_path: Path, pty_pair) -> None:
+    # A Linux pty refuses parity (tcsetattr with PARENB: EINVAL), so the pair runs 8N1; real ports default to 8E1.
+    d = Daemon(tmp_path, approach, f'rtu = "{pty_pair.a}"\nbaud = 19200\nparity = "none"\nunit_id = 7')
+    try:
+        time.sleep(1.0)
+        client = ModbusSerialClient(str(pty_pair.b), baudrate=19200, parity="N", stopbits=1, timeout=1)
+        assert client.connect()
+        samples = []
+        for _ in range(8):
+            rr = client.read_input_registers(0, count=8, device_id=7)
+            assert not rr.isError(), rr
+            samples.append(rr.registers)
+            time.sleep(0.1)
+        info = client.execute(False, ReadDeviceInformationRequest(read_code=1, object_id=0, dev_id=7))
+        assert info.information[1] == b"ranged"
+        client.close()
+        mb = None
+        if shutil.which("mbpoll"):
+            mb = subprocess.run(["mbpoll", "-m", "rtu", "-b", "19200", "-P", "none", "-a", "7", "-t", "3", "-r", "1",
+                                 "-c", "8", "-1", str(pty_pair.b)], capture_output=True, text=True, timeout=20)
+        # Another unit id is not answered (pymodbus raises after its retries, about 4 s: keep this last).
+        client = ModbusSerialClient(str(pty_pair.b), baudrate=19200, parity="N", stopbits=1, timeout=1)
+        assert client.connect()
+        with pytest.raises(ModbusIOException):
+            client.read_input_registers(0, count=8, device_id=9)
+        client.close()
+    finally:
+        assert d.stop() == 0, d.stderr
+    records = d.records()
+    for s in samples:
+        if ((s[4] << 16) | s[5]) > 0:
+            check_core_against_record(s, records)
+    if mb is not None:
+        assert mb.returncode == 0, mb.stdout + mb.stderr
+        regs = [int(v) & 0xFFFF for v in re.findall(r"^\[\d+\]:\s+(-?\d+)", mb.stdout, re.M)]
+        check_core_against_record(regs, records)
+
+
+def raw_request(sock: socket.socket, tid: int, pdu: bytes, unit: int = 1) -> bytes:
+    sock.sendall(struct.pack(">HHHB", tid, 0, len(pdu) + 1, unit) + pdu)
+    head = sock.recv(7)
+    assert len(head) == 7, head
+    t, proto, length, u = struct.unpack(">HHHB", head)
+    assert (t, proto, u) == (tid, 0, unit)
+    body = b""
+    while len(body) < length - 1:
+        body += sock.recv(length - 1 - len(body))
+    return body
+
+
+def test_bad_requests_get_the_right_exceptions(approach, tmp_path: Path) -> None:
+    port = free_port()
+    d = Daemon(tmp_path, approach, f'tcp = "127.0.0.1:{port}"\nidle_timeout_ms = 500\nmax_clients = 3')
+    try:
+        d.wait_listening(port)
+        with socket.create_connection(("127.0.0.1", port), timeout=3) as s:
+            assert raw_request(s, 1, bytes([0x07])) == bytes([0x87, 0x01])  # illegal function
+            assert raw_request(s, 2, struct.pack(">BHH", 0x04, 200, 2)) == bytes([0x84, 0x02])  # address
+            assert raw_request(s, 3, struct.pack(">BHH", 0x04, 0, 126)) == bytes([0x84, 0x03])  # too many
+            assert raw_request(s, 4, struct.pack(">BH", 0x04, 0)) == bytes([0x84, 0x03])  # short frame
+            assert raw_request(s, 5, struct.pack(">BHH", 0x06, 80, 700)) == bytes([0x86, 0x01])  # writes off
+            assert raw_request(s, 6, bytes([0x2B, 0x0E, 0x05, 0x00])) == bytes([0xAB, 0x03])  # bad id code
+            assert raw_request(s, 7, bytes([0x2B, 0x0E, 0x04, 0x40])) == bytes([0xAB, 0x02])  # no such object
+            ok = raw_request(s, 8, struct.pack(">BHH", 0x04, 0, 8))
+            assert ok[0] == 0x04 and ok[1] == 16
+        # Garbage (not MBAP) closes that client only.
+        with socket.create_connection(("127.0.0.1", port), timeout=3) as s:
+            s.sendall(b"\xde\xad\xbe\xef" * 8)
+            assert s.recv(16) == b""
+        # A silent client is disconnected after idle_timeout_ms.
+        with socket.create_connection(("127.0.0.1", port), timeout=5) as s:
+            t0 = time.monotonic()
+            assert s.recv(16) == b""
+            assert 0.3 < time.monotonic() - t0 < 3
+        # max_clients: the fourth connection is refused while three are open.
+        held = [socket.create_connection(("127.0.0.1", port), timeout=3) for _ in range(3)]
+        time.sleep(0.2)
+        with socket.create_connection(("127.0.0.1", port), timeout=3) as extra:
+            assert extra.recv(16) == b""
+        for h in held:
+            h.close()
+        time.sleep(0.2)
+        # A flood from one client: the server keeps answering another client.
+        flood = socket.create_connection(("127.0.0.1", port), timeout=3)
+        req = struct.pack(">HHHBBHH", 1, 0, 6, 1, 0x04, 0, 8)
+        flood.sendall(req * 2000)
+        with socket.create_connection(("127.0.0.1", port), timeout=3) as s:
+            ok = raw_request(s, 9, struct.pack(">BHH", 0x04, 0, 8))
+            assert ok[0] == 0x04
+        flood.close()
+        assert d.wait_end() == 0, d.stderr
+    finally:
+        d.stop()
+    assert "Traceback" not in d.stderr
+    records = read_jsonl(d.jsonl)
+    assert [r["frame"] for r in records] == list(range(240))  # the frame loop lost nothing
+
+
+def test_writes_are_checked_applied_and_persist(approach, tmp_path: Path) -> None:
+    port = free_port()
+    state = tmp_path / "state"
+    modbus = f'tcp = "127.0.0.1:{port}"\nwrite_enable = true'
+    extra = f'[state]\npath = "{state}"\nsave_interval_s = 0.5'
+    d = Daemon(tmp_path, approach, modbus, extra)
+    try:
+        d.wait_listening(port)
+        c = ModbusTcpClient("127.0.0.1", port=port)
+        assert c.connect()
+        assert c.read_holding_registers(80, count=2, device_id=1).registers == [800, 50]
+        assert not c.write_register(80, 70, device_id=1).isError()  # 70 mm: inside 50..60000
+        bad = c.write_register(80, 60001, device_id=1)
+        assert bad.isError() and bad.exception_code == 3
+        bad = c.write_registers(80, [1200, 9000], device_id=1)  # hysteresis above 5000: all or nothing
+        assert bad.isError() and bad.exception_code == 3
+        assert c.read_holding_registers(80, count=2, device_id=1).registers == [70, 50]
+        bad = c.write_register(82, 900, device_id=1)  # zone 1 does not exist
+        assert bad.isError() and bad.exception_code == 2
+        assert not c.write_registers(80, [1200, 100], device_id=1).isError()
+        assert c.read_holding_registers(80, count=2, device_id=1).registers == [1200, 100]
+        c.close()
+        assert d.wait_end() == 0, d.stderr
+    finally:
+        d.stop()
+    saved = json.loads((state / "settings.json").read_text())
+    assert saved["zones"] == [{"name": "stop", "distance_m": 1.2, "hysteresis_m": 0.1}]
+    # The zone used the new threshold: alarm from 1.2 m on.
+    records = read_jsonl(d.jsonl)
+    late = [r for r in records if r["frame"] > 100 and r["nearest_m"] is not None]
+    assert late
+    assert all(r["zones"][0]["alarm"] == (r["nearest_m"] < 1.2) for r in late if abs(r["nearest_m"] - 1.2) > 0.15)
+    # Restart: the written settings apply over the config.
+    d2 = Daemon(tmp_path, approach, modbus, extra)
+    try:
+        d2.wait_listening(port)
+        c = ModbusTcpClient("127.0.0.1", port=port)
+        assert c.connect()
+        assert c.read_holding_registers(80, count=2, device_id=1).registers == [1200, 100]
+        c.close()
+    finally:
+        assert d2.stop() == 0, d2.stderr
+    assert "zone stop: distance_m 1.200, hysteresis_m 0.100 (written over Modbus, from" in d2.stderr
+
+
+def test_port_in_use_exits_2(approach, tmp_path: Path) -> None:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        d = Daemon(tmp_path, approach, f'tcp = "127.0.0.1:{port}"')
+        assert d.proc.wait(timeout=20) == 2
+        d.stop()
+    assert f"Modbus TCP 127.0.0.1:{port}: cannot listen" in d.stderr
