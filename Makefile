@@ -1,6 +1,6 @@
 # A thin front: CMake builds the daemon, pip installs the host tool into .venv. Every target is idempotent.
 .DEFAULT_GOAL := all
-.PHONY: all deps build venv test unit integration lint demo bench clean
+.PHONY: all deps build venv test unit integration lint demo bench fuzz clean
 
 BUILD     ?= build
 VENV      ?= .venv
@@ -53,5 +53,16 @@ demo: all
 bench: all
 	$(PY) tools/bench.py --build $(BUILD)
 
+FUZZ_SECONDS ?= 600
+FLOOD_FRAMES ?= 100000
+fuzz: all
+	@tools/install-deps clang-14 libclang-rt-14-dev
+	CXX=clang++-14 cmake -S firmware -B $(BUILD)-fuzz -G Ninja -DRANGED_FUZZ=ON -DRANGED_TESTS=OFF -DRANGED_BENCH=OFF
+	cmake --build $(BUILD)-fuzz --target ranged_fuzz_modbus
+	@mkdir -p $(BUILD)-fuzz/corpus
+	$(BUILD)-fuzz/ranged_fuzz_modbus -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 \
+	    $(BUILD)-fuzz/corpus firmware/fuzz/corpus
+	$(PY) tools/modbus_flood.py --build $(BUILD) --frames $(FLOOD_FRAMES)
+
 clean:
-	rm -rf $(BUILD)
+	rm -rf $(BUILD) $(BUILD)-fuzz

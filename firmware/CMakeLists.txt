@@ -75,3 +75,16 @@ endif()
 
 install(TARGETS ranged RUNTIME DESTINATION bin)
 install(FILES ${SCHEMA_JSON} DESTINATION share/ranged RENAME config.schema.json)
+
+# make fuzz: libFuzzer on the Modbus request handler (needs clang: CXX=clang++-14).
+option(RANGED_FUZZ "Build the libFuzzer target" OFF)
+if(RANGED_FUZZ)
+  add_executable(ranged_fuzz_modbus fuzz/fuzz_modbus_request.cpp src/io/modbus_handler.cpp src/io/register_map.cpp)
+  target_include_directories(ranged_fuzz_modbus PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+  target_include_directories(ranged_fuzz_modbus SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+  target_compile_definitions(ranged_fuzz_modbus PRIVATE RANGED_VERSION="${PROJECT_VERSION}")
+  target_compile_options(ranged_fuzz_modbus PRIVATE -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined)
+  target_link_options(ranged_fuzz_modbus PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_link_libraries(ranged_fuzz_modbus PRIVATE PkgConfig::MODBUS nlohmann_json::nlohmann_json)
+  set_target_properties(ranged_fuzz_modbus PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+endif()

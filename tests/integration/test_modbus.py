@@ -200,6 +200,13 @@ def test_bad_requests_get_the_right_exceptions(approach, tmp_path: Path) -> None
             assert raw_request(s, 7, bytes([0x2B, 0x0E, 0x04, 0x40])) == bytes([0xAB, 0x02])  # no such object
             ok = raw_request(s, 8, struct.pack(">BHH", 0x04, 0, 8))
             assert ok[0] == 0x04 and ok[1] == 16
+            # Exceptions come back at once: libmodbus 3.1.6 would sleep its response timeout (0.5 s) before
+            # some exception replies, stalling every client of the server thread.
+            t0 = time.monotonic()
+            for i in range(20):
+                assert raw_request(s, 100 + i, struct.pack(">BHH", 0x03, 0, 200)) == bytes([0x83, 0x03])
+                assert raw_request(s, 200 + i, struct.pack(">BHH", 0x01, 0, 1)) == bytes([0x81, 0x02])
+            assert time.monotonic() - t0 < 1.0
         # Garbage (not MBAP) closes that client only.
         with socket.create_connection(("127.0.0.1", port), timeout=3) as s:
             s.sendall(b"\xde\xad\xbe\xef" * 8)

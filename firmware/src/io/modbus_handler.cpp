@@ -231,6 +231,27 @@ bool ModbusHandler::handle(modbus_t* ctx, ModbusTransport t, const uint8_t* fram
         validate_write(pdu, pdu_len, true);
         ++stats_.writes_accepted;
     }
+    if (!is_write && fn <= 0x04) {
+        // Checked here, not left to modbus_reply: on these exceptions libmodbus 3.1.6 sleeps its response
+        // timeout and flushes the socket first (response_exception's to_flush), stalling this server thread.
+        const int addr = be16(pdu + 1), qty = be16(pdu + 3);
+        const int max_qty = fn <= 0x02 ? MODBUS_MAX_READ_BITS : MODBUS_MAX_READ_REGISTERS;
+        int start = kExtStart, count = 0;
+        switch (fn) {
+            case 0x01: count = kCoilCount; break;
+            case 0x02: count = kDiscreteCount; break;
+            case 0x03: count = kHoldingCount; break;
+            default: start = 0, count = kInputCount; break;
+        }
+        int e = 0;
+        if (qty < 1 || qty > max_qty) e = MODBUS_EXCEPTION_ILLEGAL_DATA_VALUE;
+        else if (addr < start || addr + qty > start + count) e = MODBUS_EXCEPTION_ILLEGAL_DATA_ADDRESS;
+        if (e) {
+            ++stats_.exceptions;
+            if (!broadcast) modbus_reply_exception(ctx, req, e);
+            return true;
+        }
+    }
     if (broadcast) return true;  // broadcasts are never answered
     std::shared_ptr<const RegisterImage> img;
     {

@@ -55,6 +55,8 @@ ModbusSink::ModbusSink(const ModbusConfig& config, ControlState& control, std::v
         if (!split_endpoint(config_.tcp, host, port)) throw std::runtime_error("outputs.modbus.tcp: bad endpoint " + config_.tcp);
         tcp_ctx_ = modbus_new_tcp(host.c_str(), port);
         if (!tcp_ctx_) throw std::runtime_error("Modbus TCP " + config_.tcp + ": " + modbus_strerror(errno));
+        // libmodbus sleeps the response timeout before some exception replies; a server must not.
+        modbus_set_response_timeout(tcp_ctx_, 0, 1);
         listen_fd_ = modbus_tcp_listen(tcp_ctx_, 16);
         if (listen_fd_ < 0) {
             const std::string why = modbus_strerror(errno);
@@ -66,6 +68,7 @@ ModbusSink::ModbusSink(const ModbusConfig& config, ControlState& control, std::v
     }
     if (!config_.rtu.empty()) {
         rtu_ctx_ = modbus_new_rtu(config_.rtu.c_str(), config_.baud, config_.parity, 8, config_.stop_bits);
+        if (rtu_ctx_) modbus_set_response_timeout(rtu_ctx_, 0, 1);
         if (!rtu_ctx_ || modbus_set_slave(rtu_ctx_, config_.unit_id) != 0 || modbus_connect(rtu_ctx_) != 0) {
             const std::string why = modbus_strerror(errno);
             if (rtu_ctx_) modbus_free(rtu_ctx_);
