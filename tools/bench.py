@@ -16,6 +16,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -176,11 +177,74 @@ def accuracy_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     return rows
 
 
+def _poll_clients(port: int, n: int, seconds: float, rtts: list[float]) -> None:
+    import socket
+    import struct
+    import threading
+
+    def one(k: int) -> None:
+        with socket.create_connection(("127.0.0.1", port), timeout=2) as s:
+            s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            period = 0.01  # 100 Hz, as a PLC scan
+            t_end = time.monotonic() + seconds
+            next_t = time.monotonic()
+            tid = 0
+            while time.monotonic() < t_end:
+                tid = (tid + 1) & 0xFFFF
+                t0 = time.perf_counter()
+                s.sendall(struct.pack(">HHHBBHH", tid, 0, 6, 1, 4, 0, 8))
+                got = b""
+                while len(got) < 25:
+                    got += s.recv(64)
+                rtts.append((time.perf_counter() - t0) * 1000)
+                next_t += period
+                time.sleep(max(0.0, next_t - time.monotonic()))
+
+    threads = [threading.Thread(target=one, args=(k,)) for k in range(n)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+
+
+def modbus_table(build: Path, cache: Path, tmp: Path) -> list[str]:
+    import re
+    import socket
+
+    info = recording(cache, "demo")
+    rows = ["| clients polling at 100 Hz | requests | RTT median ms | RTT p99 ms | frame loop median ms | "
+            "frame loop p99 ms |", "| --- | --- | --- | --- | --- | --- |"]
+    for n in (0, 1, 8):
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+        cfg = config_for(tmp, info, True)
+        cfg.write_text(cfg.read_text() + f'\n[outputs.modbus]\ntcp = "127.0.0.1:{port}"\n')
+        daemon = subprocess.Popen(pinned([str(build / "ranged"), "-c", str(cfg), "--frames", "300"]),
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        for _ in range(200):
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            time.sleep(0.02)
+        rtts: list[float] = []
+        if n:
+            _poll_clients(port, n, 8.0, rtts)
+        daemon.wait(timeout=60)
+        err = daemon.stderr.read()
+        m = re.search(r"processing median ([0-9.]+) ms, p99 ([0-9.]+) ms", err)
+        rtts.sort()
+        med = f"{rtts[len(rtts) // 2]:.3f}" if rtts else "-"
+        p99 = f"{rtts[min(len(rtts) - 1, int(0.99 * len(rtts)))]:.3f}" if rtts else "-"
+        rows.append(f"| {n} | {len(rtts)} | {med} | {p99} | {m.group(1) if m else '?'} | {m.group(2) if m else '?'} |")
+    return rows
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--build", default="build")
     ap.add_argument("--cache", default=os.environ.get("RANGED_BENCH_CACHE", "/tmp/ranged-bench"))
-    ap.add_argument("--only", choices=["speed", "accuracy"], help="print one table only")
+    ap.add_argument("--only", choices=["speed", "accuracy", "modbus"], help="print one table only")
     args = ap.parse_args()
     build = ROOT / args.build
     cache = Path(args.cache)
@@ -190,6 +254,11 @@ def main() -> int:
         if args.only in (None, "speed"):
             print("## Speed: one core (taskset -c 0), OpenCV with 1 thread; decode excluded\n")
             print("\n".join(speed_table(build, cache, tmp)))
+            print()
+        if args.only in (None, "modbus"):
+            print("## Modbus TCP: read of input registers 0-7 over loopback while the daemon runs the demo "
+                  "recording at 30 fps (daemon on core 0)\n")
+            print("\n".join(modbus_table(build, cache, tmp)))
             print()
         if args.only in (None, "accuracy"):
             print("## Mono accuracy on synthesized holds (0.20 m red box, f = 600 px, 640x480, lens distortion, "

@@ -123,7 +123,7 @@ def main() -> int:
                 return 1
         dt = time.monotonic() - t0
         print(f"flood: {sent} random frames in {dt:.1f} s over {reconnects} connections, {rounds} daemon runs; "
-              f"{answered} answers read; daemon never failed, every run recorded all 485 frames")
+              f"{answered} reads returned answers; daemon never failed, every run recorded all 485 frames")
     return 0
 
 

@@ -84,7 +84,7 @@ int main(int argc, char** argv) {
 
     MonoRanger ranger(cfg.objects);
     ranger.set_calibration(cal);
-    MotionCounter motion(cfg.lines);
+    MotionCounter motion(cfg.lines, cfg.motion);
     auto mog2 = cv::createBackgroundSubtractorMOG2(500, 16.0, true);
     const double focal = cal ? cal->fx() : 600.0;
     const double size_m = cfg.objects.empty() ? 0.2 : cfg.objects[0].size_m;

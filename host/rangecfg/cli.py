@@ -31,6 +31,9 @@ def _daemon() -> str:
     return found
 
 
+from rangecfg.synth import PRESETS  # noqa: E402  (names only; cv2 loads with it)
+
+
 def cmd_synth(args: argparse.Namespace) -> int:
     from rangecfg import synth
 
@@ -88,7 +91,7 @@ def _parser() -> argparse.ArgumentParser:
                        description="Render a scene (a preset or a JSON/TOML scene file) through a camera model "
                                    "into a lossless video (or PNG frames) with truth.jsonl and calib.yaml.",
                        epilog="example: rangecfg synth approach -o /tmp/approach --exposure 4")
-    s.add_argument("scene", help="preset (demo, approach, distances, multi, empty, crossing, stereo-approach) or file")
+    s.add_argument("scene", help="a preset (" + ", ".join(PRESETS) + ") or a JSON/TOML scene file")
     s.add_argument("-o", "--output", required=True, help="output folder")
     s.add_argument("--frames", type=int, help="number of frames (default: the scene's)")
     s.add_argument("--exposure", type=float, help="exposure gain, 0.25 (dark) to 4 (bright)")

@@ -301,7 +301,9 @@ def render_scene(scene: Scene, out_dir: Path, fmt: str = "video") -> dict[str, A
             raise SceneError("cannot open an FFV1 video writer (opencv-python-headless without FFmpeg?)")
     else:
         frames_dir.mkdir(exist_ok=True)
-    prev_anchor: dict[int, tuple[float, float]] = {}
+    # Per object and line: the last side (-1/+1) and position strictly off the line; a crossing is a change
+    # of side along a path that meets the segment (an anchor exactly on the line decides nothing).
+    last_side: dict[tuple[int, str], tuple[int, tuple[float, float]]] = {}
     with open(out_dir / "truth.jsonl", "w", encoding="utf-8") as truth:
         for i in range(scene.frames):
             t = i * period
@@ -319,20 +321,24 @@ def render_scene(scene: Scene, out_dir: Path, fmt: str = "video") -> dict[str, A
                 box = left.project_box(o, t)
                 x, y, z = o.position(t)
                 if box is None:
-                    prev_anchor.pop(o.id, None)
+                    for ln in scene.lines:
+                        last_side.pop((o.id, ln["name"]), None)
                     continue
                 bx, by, bw, bh = box
                 full = (bx > 0 and by > 0 and bx + bw < cam.width_px and by + bh < cam.height_px)
                 objs.append({"id": o.id, "class": o.cls, "distance_m": round(z, 6), "bbox": list(box),
                              "in_full_view": full})
                 anchor = (bx + bw / 2, by + bh / 2)
-                if o.id in prev_anchor:
-                    for ln in scene.lines:
-                        a, b = ln["from_px"], ln["to_px"]
-                        if _intersects(prev_anchor[o.id], anchor, a, b):
-                            side = _cross(b[0] - a[0], b[1] - a[1], anchor[0] - a[0], anchor[1] - a[1])
-                            crossings.append({"line": ln["name"], "id": o.id, "direction": "in" if side > 0 else "out"})
-                prev_anchor[o.id] = anchor
+                for ln in scene.lines:
+                    a, b = ln["from_px"], ln["to_px"]
+                    c = _cross(b[0] - a[0], b[1] - a[1], anchor[0] - a[0], anchor[1] - a[1])
+                    if c == 0:
+                        continue
+                    side = 1 if c > 0 else -1
+                    key = (o.id, ln["name"])
+                    if key in last_side and last_side[key][0] != side and _intersects(last_side[key][1], anchor, a, b):
+                        crossings.append({"line": ln["name"], "id": o.id, "direction": "in" if side > 0 else "out"})
+                    last_side[key] = (side, anchor)
             truth.write(json.dumps({"frame": i, "time_s": round(t, 6), "objects": objs, "crossings": crossings}) + "\n")
     if writer:
         writer.release()
@@ -424,10 +430,12 @@ def _approach(fps: float = 30.0) -> dict[str, Any]:
 def _demo() -> dict[str, Any]:
     # The make demo recording: a red 0.2 m box approaches from 3 m to 0.6 m, crosses the door line
     # to the left (in), comes back to the right (out), then recedes to 3 m.
-    kfs = [[0, 0.10, 0.0, 3.0], [4, 0.10, 0.0, 0.6], [5, 0.10, 0.0, 0.6], [6, -0.12, 0.0, 0.6],
-           [7, 0.10, 0.0, 0.6], [8, 0.10, 0.0, 0.6], [12, 0.10, 0.0, 3.0]]
+    kfs = [[0, 0.10, 0.0, 3.0], [4, 0.10, 0.0, 0.6], [5, -0.12, 0.0, 0.6], [6, 0.10, 0.0, 0.6],
+           [10, 0.10, 0.0, 3.0], [12, 0.10, 0.0, 3.0]]
     return {"name": "demo", "frames": 360, "fps": 30.0,
-            "objects": [{"id": 1, "class": "red", "size_m": 0.2, "keyframes": kfs}],
+            # Textured like a real surface: a uniform box moving slowly shows background subtraction only
+            # its rims, since its inside looks unchanged.
+            "objects": [{"id": 1, "class": "red", "size_m": 0.2, "keyframes": kfs, "textured": True}],
             "lines": [{"name": "door", "from_px": [320, 0], "to_px": [320, 479]}]}
 
 
@@ -474,6 +482,52 @@ def _crossing() -> dict[str, Any]:
             "lines": [{"name": "door", "from_px": [320, 0], "to_px": [320, 479]}]}
 
 
+def _crossers(specs: list[tuple[float, float, float, float, float, str]], frames: int, size: float = 0.35,
+              start_gap: float = 0.4) -> list[dict[str, Any]]:
+    """Objects crossing the view horizontally: (t_start, speed_px_per_frame, z_m, y_m, direction, class).
+    direction +1 moves left to right. Each is out of view before t_start and after it has crossed."""
+    f, fps, half_w = 600.0, 30.0, 320.0
+    objs = []
+    for i, (t0, speed_px, z, y, direction, cls) in enumerate(specs):
+        speed_mps = speed_px * fps * z / f
+        x_edge = (half_w + 80) * z / f + size  # beyond the image border
+        x0, x1 = -direction * x_edge, direction * x_edge
+        t1 = t0 + abs(x1 - x0) / speed_mps
+        hidden = -direction * (x_edge + 5)  # parked out of view, a long way off
+        objs.append({"id": i + 1, "class": cls, "size_m": size,
+                     "keyframes": [[0, hidden, y, z], [max(0.0, t0 - 0.001), x0, y, z], [t0, x0, y, z],
+                                   [t1, x1, y, z], [t1 + 0.001, -hidden, y, z], [frames / fps + 1, -hidden, y, z]]})
+    return objs
+
+
+def _fast() -> dict[str, Any]:
+    # Crossings at 1/16, 1/8, 1/5 and 1/4 of the frame width per frame (40 to 160 px/frame, up to 27 m/s
+    # at 4 m), alternating directions; the paper lost objects above 1.5 m/s.
+    specs = [(0.5, 40, 4.0, 0.0, 1, "red"), (2.0, 80, 4.0, 0.1, -1, "green"), (3.5, 128, 4.0, -0.1, 1, "blue"),
+             (5.0, 160, 4.0, 0.0, -1, "yellow")]
+    return {"name": "fast", "frames": 195, "fps": 30.0, "objects": _crossers(specs, 195, size=0.4),
+            "lines": [{"name": "door", "from_px": [320, 0], "to_px": [320, 479]}]}
+
+
+def _crowd() -> dict[str, Any]:
+    # Ten objects, both directions, overlapping in the image while they cross (near ones occlude far ones).
+    specs = [(0.3, 12, 3.0, 0.25, 1, "red"), (0.6, 10, 5.0, 0.3, -1, "green"), (1.2, 14, 2.5, -0.2, -1, "blue"),
+             (1.5, 9, 4.0, -0.25, 1, "yellow"), (2.4, 16, 3.5, 0.05, 1, "white"), (2.6, 11, 3.0, 0.1, -1, "red"),
+             (3.4, 13, 4.5, -0.05, -1, "green"), (3.8, 15, 2.8, 0.2, 1, "blue"), (4.5, 10, 3.2, -0.3, 1, "yellow"),
+             (4.9, 12, 3.6, 0.28, -1, "white")]
+    return {"name": "crowd", "frames": 330, "fps": 30.0, "objects": _crossers(specs, 330, size=0.3),
+            "lines": [{"name": "door", "from_px": [320, 0], "to_px": [320, 479]}]}
+
+
+def _flicker() -> dict[str, Any]:
+    # A static scene: three objects that never move, 5 % lighting flicker and sensor noise. No count is right.
+    objs = [{"id": 1, "class": "red", "size_m": 0.3, "keyframes": [[0, -0.4, 0.0, 3.0]]},
+            {"id": 2, "class": "white", "size_m": 0.3, "keyframes": [[0, 0.0, 0.1, 2.5]]},
+            {"id": 3, "class": "blue", "size_m": 0.3, "keyframes": [[0, 0.5, -0.1, 3.5]]}]
+    return {"name": "flicker", "frames": 300, "fps": 30.0, "flicker": 0.05, "objects": objs,
+            "lines": [{"name": "door", "from_px": [320, 0], "to_px": [320, 479]}]}
+
+
 def _stereo_approach() -> dict[str, Any]:
     d = _approach()
     d["name"] = "stereo-approach"
@@ -483,7 +537,8 @@ def _stereo_approach() -> dict[str, Any]:
     return d
 
 
-PRESETS = {"demo": _demo, "approach": _approach, "distances": _distances, "multi": _multi, "empty": _empty,
+PRESETS = {"demo": _demo, "approach": _approach, "fast": _fast, "crowd": _crowd, "flicker": _flicker,
+           "distances": _distances, "multi": _multi, "empty": _empty,
            "crossing": _crossing, "stereo-approach": _stereo_approach}
 
 

@@ -107,7 +107,7 @@ int run_daemon(const Config& config, const Options& opt) {
     const bool needs_ranging = !config.objects.empty();
     MonoRanger ranger(config.objects);
     std::optional<MotionCounter> motion;
-    if (config.motion.enabled) motion.emplace(config.lines);
+    if (config.motion.enabled) motion.emplace(config.lines, config.motion);
     std::vector<ZoneLogic> zones;
     for (const auto& z : config.zones) zones.emplace_back(z);
     ImageHealth health(config.faults);

@@ -84,10 +84,20 @@ struct FaultConfig {
 struct LineConfig {
     std::string name;
     PointPx from_px, to_px;
+    double hysteresis_px = 4;
 };
 
 struct MotionConfig {
     bool enabled = false;
+    int history = 500;
+    double var_threshold = 16;
+    double learning_rate = -1;
+    bool detect_shadows = true;
+    double scale = 0.5;
+    int min_area_px = 400;
+    bool anchor_bottom = false;
+    int confirm_frames = 2;
+    int max_missed_frames = 5;
 };
 
 struct SerialConfig {

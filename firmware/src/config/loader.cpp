@@ -620,8 +620,19 @@ LoadResult load_from(const std::string& text, const std::string& file) {
     {
         const View v(table("motion"), tables["motion"]);
         c.motion.enabled = v.boolean("enabled");
+        c.motion.history = v.integer("history");
+        c.motion.var_threshold = v.num("var_threshold");
+        c.motion.learning_rate = v.num("learning_rate");
+        c.motion.detect_shadows = v.boolean("detect_shadows");
+        c.motion.scale = v.num("scale");
+        c.motion.min_area_px = v.integer("min_area_px");
+        c.motion.anchor_bottom = v.str("anchor") == "bottom";
+        c.motion.confirm_frames = v.integer("confirm_frames");
+        c.motion.max_missed_frames = v.integer("max_missed_frames");
     }
-    each("line", [&](const View& v) { c.lines.push_back({v.str("name"), v.point("from_px"), v.point("to_px")}); });
+    each("line", [&](const View& v) {
+        c.lines.push_back({v.str("name"), v.point("from_px"), v.point("to_px"), v.num("hysteresis_px")});
+    });
     if (const auto* t = table("outputs.serial")) {
         const View v(t, tables["outputs.serial"]);
         SerialConfig s;

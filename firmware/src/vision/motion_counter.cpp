@@ -1,9 +1,11 @@
-// Counting by segment intersection between consecutive frames: a fast object that jumps over the line
-// between two frames is still counted, which a "which side is the centre on" test misses.
+// Counting by segment intersection between positions of a track: an object that jumps over the line
+// between two frames (a quarter of the frame width per frame) is still counted, which a "which side is
+// the centre on now" test misses. A band of hysteresis_px around the line absorbs jitter.
 #include "vision/motion_counter.hpp"
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include <opencv2/imgproc.hpp>
 
@@ -11,7 +13,12 @@ namespace ranged {
 
 namespace {
 double cross(cv::Point2d a, cv::Point2d b) { return a.x * b.y - a.y * b.x; }
-int sign_of(double v) { return (v > 0) - (v < 0); }
+
+// Signed distance of p from the infinite line through a-b, pixels; > 0 on the "in" side.
+double signed_distance(const LineConfig& l, cv::Point2d p) {
+    const cv::Point2d a(l.from_px.x, l.from_px.y), b(l.to_px.x, l.to_px.y);
+    return cross(b - a, p - a) / std::max(1e-9, cv::norm(b - a));
+}
 }  // namespace
 
 bool segments_intersect(cv::Point2d p1, cv::Point2d p2, cv::Point2d q1, cv::Point2d q2) {
@@ -20,12 +27,12 @@ bool segments_intersect(cv::Point2d p1, cv::Point2d p2, cv::Point2d q1, cv::Poin
     return ((d1 > 0 && d2 < 0) || (d1 < 0 && d2 > 0)) && ((d3 > 0 && d4 < 0) || (d3 < 0 && d4 > 0));
 }
 
-MotionCounter::MotionCounter(std::vector<LineConfig> lines)
-    : lines_(std::move(lines)), mog2_(cv::createBackgroundSubtractorMOG2(500, 16.0, true)) {
+MotionCounter::MotionCounter(std::vector<LineConfig> lines, MotionConfig config)
+    : lines_(std::move(lines)),
+      config_(config),
+      mog2_(cv::createBackgroundSubtractorMOG2(config.history, config.var_threshold, config.detect_shadows)) {
     for (const auto& l : lines_) counts_.push_back({l.name, 0, 0});
 }
-
-std::vector<LineReport> MotionCounter::counts() const { return counts_; }
 
 void MotionCounter::set_counts(const std::vector<LineReport>& restored) {
     for (auto& c : counts_)
@@ -38,66 +45,123 @@ void MotionCounter::reset(int line) {
         if (line < 0 || static_cast<size_t>(line) == k) counts_[k].in = counts_[k].out = 0;
 }
 
-void MotionCounter::count_crossing(Track& t, cv::Point2d from, cv::Point2d to) {
+std::vector<MotionTrack> MotionCounter::tracks() const {
+    std::vector<MotionTrack> out;
+    for (const auto& t : tracks_)
+        if (t.missed == 0) out.push_back({t.id, t.anchor, t.bbox, t.confirmed});
+    return out;
+}
+
+std::vector<MotionCounter::Blob> MotionCounter::find_blobs(const cv::Mat& bgr) {
+    const double s = config_.scale;
+    cv::Mat small, fg;
+    if (s < 1.0) cv::resize(bgr, small, cv::Size(), s, s, cv::INTER_AREA);
+    else small = bgr;
+    mog2_->apply(small, fg, config_.learning_rate);
+    // Shadows are 127 in MOG2's mask: keep only the foreground proper (255).
+    cv::threshold(fg, fg, 200, 255, cv::THRESH_BINARY);
+    static const cv::Mat k3 = cv::getStructuringElement(cv::MORPH_ELLIPSE, {3, 3});
+    static const cv::Mat k7 = cv::getStructuringElement(cv::MORPH_ELLIPSE, {7, 7});
+    cv::morphologyEx(fg, fg, cv::MORPH_OPEN, k3);
+    // A uniform object's foreground is often only its rim: closing joins the fragments into one shape.
+    cv::morphologyEx(fg, fg, cv::MORPH_CLOSE, k7);
+    std::vector<std::vector<cv::Point>> contours;
+    cv::findContours(fg, contours, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_SIMPLE);
+    std::vector<Blob> blobs;
+    const double min_area = config_.min_area_px * s * s;
+    for (const auto& c : contours) {
+        const cv::Moments m = cv::moments(c);
+        if (m.m00 < min_area) continue;
+        const cv::Rect b = cv::boundingRect(c);
+        const cv::Rect full(static_cast<int>(b.x / s), static_cast<int>(b.y / s), static_cast<int>(b.width / s),
+                            static_cast<int>(b.height / s));
+        // The centroid of the filled outer shape: holes in the mask do not move it.
+        cv::Point2d anchor(m.m10 / m.m00 / s, m.m01 / m.m00 / s);
+        if (config_.anchor_bottom) anchor = {full.x + full.width / 2.0, static_cast<double>(full.y + full.height)};
+        blobs.push_back({anchor, full});
+    }
+    return blobs;
+}
+
+void MotionCounter::observe(Track& t, cv::Point2d p) {
     for (size_t k = 0; k < lines_.size(); ++k) {
-        const cv::Point2d a(lines_[k].from_px.x, lines_[k].from_px.y), b(lines_[k].to_px.x, lines_[k].to_px.y);
-        if (!segments_intersect(from, to, a, b)) continue;
-        // "in": (to - from) x (p - from) goes from < 0 to > 0.
-        const int after = sign_of(cross(b - a, to - a));
-        if (after == 0 || t.side[k] == after) continue;  // at most one count per direction until it crosses back
-        t.side[k] = after;
-        if (after > 0) ++counts_[k].in;
-        else ++counts_[k].out;
+        const double d = signed_distance(lines_[k], p);
+        const double band = lines_[k].hysteresis_px;
+        if (std::abs(d) <= band) continue;  // inside the band: no decision
+        const int side = d > 0 ? 1 : -1;
+        if (t.side[k] != 0 && side != t.side[k] && t.confirmed) {
+            // It left the band on the other side; count only when its path crossed the segment itself,
+            // not the line's extension beyond an end.
+            const cv::Point2d a(lines_[k].from_px.x, lines_[k].from_px.y), b(lines_[k].to_px.x, lines_[k].to_px.y);
+            // Lines drawn to the image border should count objects that cross at the border: extend the
+            // segment by the band so a path along the very edge still meets it.
+            const cv::Point2d dir = (b - a) * (1.0 / std::max(1e-9, cv::norm(b - a)));
+            if (segments_intersect(t.last_outside[k], p, a - dir * (band + 1), b + dir * (band + 1))) {
+                if (side > 0) ++counts_[k].in;
+                else ++counts_[k].out;
+            }
+        }
+        if (t.confirmed || t.side[k] == 0) t.side[k] = side;
+        t.last_outside[k] = p;
     }
 }
 
 std::vector<LineReport> MotionCounter::process(const cv::Mat& bgr) {
-    cv::Mat small, fg;
-    cv::resize(bgr, small, cv::Size(), scale_, scale_, cv::INTER_AREA);
-    mog2_->apply(small, fg);
-    // Shadows are marked 127 by MOG2: keep only the foreground proper (255).
-    cv::threshold(fg, fg, 200, 255, cv::THRESH_BINARY);
-    static const cv::Mat k3 = cv::getStructuringElement(cv::MORPH_ELLIPSE, {3, 3});
-    cv::morphologyEx(fg, fg, cv::MORPH_OPEN, k3);
-    cv::morphologyEx(fg, fg, cv::MORPH_CLOSE, k3, {-1, -1}, 2);
-    cv::Mat labels, stats, centroids;
-    const int n = cv::connectedComponentsWithStats(fg, labels, stats, centroids, 8, CV_32S);
-    const double min_area = 150 * scale_ * scale_;
-    std::vector<cv::Point2d> blobs;
-    std::vector<double> sizes;
-    for (int l = 1; l < n; ++l) {
-        if (stats.at<int>(l, cv::CC_STAT_AREA) < min_area) continue;
-        blobs.emplace_back(centroids.at<double>(l, 0) / scale_, centroids.at<double>(l, 1) / scale_);
-        sizes.push_back(std::max(stats.at<int>(l, cv::CC_STAT_WIDTH), stats.at<int>(l, cv::CC_STAT_HEIGHT)) / scale_);
+    const std::vector<Blob> blobs = find_blobs(bgr);
+    // Predict every track one frame ahead (constant velocity): fast objects are found where they go.
+    std::vector<cv::Point2d> predicted;
+    for (const auto& t : tracks_) predicted.push_back(t.anchor + t.velocity);
+    // Greedy association by distance to the prediction, nearest pairs first, gated by the blob's size
+    // and the track's speed.
+    struct Pair {
+        double d;
+        size_t t, b;
+    };
+    std::vector<Pair> pairs;
+    for (size_t i = 0; i < tracks_.size(); ++i) {
+        const double speed = cv::norm(tracks_[i].velocity);
+        // A track seen once has no velocity yet: allow a jump of up to a third of the frame width, so an
+        // object crossing in a few frames is still followed from its first sighting.
+        const double reach = tracks_[i].seen == 1 ? bgr.cols / 3.0 : 0.5 * speed + 20.0;
+        for (size_t j = 0; j < blobs.size(); ++j) {
+            const double gate = 0.75 * std::max(blobs[j].bbox.width, blobs[j].bbox.height) + reach;
+            const double d = cv::norm(predicted[i] - blobs[j].anchor);
+            if (d < gate) pairs.push_back({d, i, j});
+        }
     }
-    for (auto& t : tracks_) ++t.missed;
-    std::vector<bool> taken(tracks_.size(), false);
-    for (size_t i = 0; i < blobs.size(); ++i) {
-        int best = -1;
-        double best_d = std::max(60.0, 2.0 * sizes[i]);
-        for (size_t j = 0; j < tracks_.size(); ++j) {
-            if (taken[j]) continue;
-            const double d = cv::norm(tracks_[j].anchor - blobs[i]);
-            if (d < best_d) best_d = d, best = static_cast<int>(j);
-        }
-        if (best < 0) {
-            Track t{next_id_++, blobs[i], 0, std::vector<int>(lines_.size(), 0)};
-            for (size_t k = 0; k < lines_.size(); ++k) {
-                const cv::Point2d a(lines_[k].from_px.x, lines_[k].from_px.y), b(lines_[k].to_px.x, lines_[k].to_px.y);
-                t.side[k] = sign_of(cross(b - a, blobs[i] - a));
-            }
-            tracks_.push_back(t);
-            taken.push_back(true);
-            continue;
-        }
-        Track& t = tracks_[static_cast<size_t>(best)];
-        taken[static_cast<size_t>(best)] = true;
-        count_crossing(t, t.anchor, blobs[i]);
-        t.anchor = blobs[i];
+    std::sort(pairs.begin(), pairs.end(), [](const Pair& a, const Pair& b) { return a.d < b.d; });
+    std::vector<bool> t_used(tracks_.size(), false), b_used(blobs.size(), false);
+    for (const auto& p : pairs) {
+        if (t_used[p.t] || b_used[p.b]) continue;
+        t_used[p.t] = b_used[p.b] = true;
+        Track& t = tracks_[p.t];
+        const cv::Point2d v = blobs[p.b].anchor - t.anchor;
+        t.velocity = t.seen == 1 ? v / (1.0 + t.missed) : 0.5 * t.velocity + 0.5 * v / (1.0 + t.missed);
+        t.anchor = blobs[p.b].anchor;
+        t.bbox = blobs[p.b].bbox;
         t.missed = 0;
+        ++t.seen;
+        if (!t.confirmed && t.seen >= config_.confirm_frames) t.confirmed = true;
+        observe(t, t.anchor);
     }
-    tracks_.erase(std::remove_if(tracks_.begin(), tracks_.end(), [](const Track& t) { return t.missed > 5; }),
+    for (size_t i = 0; i < tracks_.size(); ++i) {
+        if (t_used[i]) continue;
+        Track& t = tracks_[i];
+        ++t.missed;
+        t.anchor += t.velocity;  // bridge an occlusion on its velocity; counts only on seen positions
+    }
+    tracks_.erase(std::remove_if(tracks_.begin(), tracks_.end(),
+                                 [&](const Track& t) {
+                                     return t.missed > config_.max_missed_frames || (!t.confirmed && t.missed > 0);
+                                 }),
                   tracks_.end());
+    for (size_t j = 0; j < blobs.size(); ++j) {
+        if (b_used[j]) continue;
+        Track t{next_id_++, blobs[j].anchor, {0, 0}, blobs[j].bbox, 1, 0, config_.confirm_frames <= 1,
+                std::vector<int>(lines_.size(), 0), std::vector<cv::Point2d>(lines_.size(), blobs[j].anchor)};
+        observe(t, t.anchor);
+        tracks_.push_back(t);
+    }
     return counts_;
 }
 
