@@ -9,6 +9,7 @@ truth of synthesized recordings. Recordings are rendered once into --cache and r
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import shutil
@@ -44,10 +45,6 @@ enabled = {motion}
 
 def recording(cache: Path, preset: str, size: str = "640x480", exposure: float = 1.0, frames: int | None = None,
               seed: int = 1) -> dict:
-    out = cache / f"{preset}-{size}-{exposure}-{frames}-{seed}"
-    info_path = out / "info.json"
-    if info_path.is_file():
-        return json.loads(info_path.read_text())
     scene = synth.load_scene(preset)
     w, h = (int(v) for v in size.split("x"))
     sx, sy = w / scene.camera.width_px, h / scene.camera.height_px
@@ -60,6 +57,12 @@ def recording(cache: Path, preset: str, size: str = "640x480", exposure: float =
     scene.seed = seed
     if frames:
         scene.frames = frames
+    # Keyed on the scene itself, so a changed preset is rendered anew.
+    digest = hashlib.sha256(json.dumps(synth.scene_to_dict(scene), sort_keys=True).encode()).hexdigest()[:12]
+    out = cache / f"{preset}-{size}-{exposure}-{digest}"
+    info_path = out / "info.json"
+    if info_path.is_file():
+        return json.loads(info_path.read_text())
     print(f"bench: rendering {preset} {size} exposure {exposure}x", file=sys.stderr, flush=True)
     info = synth.render_scene(scene, out)
     info["lines"] = scene.lines
@@ -240,11 +243,34 @@ def modbus_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     return rows
 
 
+def counting_table(build: Path, cache: Path, tmp: Path) -> list[str]:
+    rows = ["| scenario | crossings (truth in/out) | counted in/out | missed | double or wrong-direction |",
+            "| --- | --- | --- | --- | --- |"]
+    about = {"crossing": "3 objects, 2-3 m, ordinary speed", "fast": "up to 1/4 frame width per frame (27 m/s at 4 m)",
+             "crowd": "10 objects, both directions, occlusions", "flicker": "static scene, 5 % lighting flicker",
+             "demo": "textured box at 0.6 m (make demo)"}
+    for preset in ("crossing", "fast", "crowd", "flicker", "demo"):
+        info = recording(cache, preset)
+        cfg = config_for(tmp, info, True)
+        if preset == "demo":
+            cfg.write_text(cfg.read_text().replace("enabled = true", "enabled = true\nlearning_rate = 0.002"))
+        recs = daemon_records(build, cfg, tmp)
+        truth = [json.loads(x) for x in Path(info["truth"]).read_text().splitlines()]
+        cr = [c for t in truth for c in t["crossings"]]
+        t_in = sum(c["direction"] == "in" for c in cr)
+        t_out = len(cr) - t_in
+        got = recs[-1]["lines"][0]
+        missed = max(0, t_in - got["in"]) + max(0, t_out - got["out"])
+        extra = max(0, got["in"] - t_in) + max(0, got["out"] - t_out)
+        rows.append(f"| {preset}: {about[preset]} | {t_in}/{t_out} | {got['in']}/{got['out']} | {missed} | {extra} |")
+    return rows
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--build", default="build")
     ap.add_argument("--cache", default=os.environ.get("RANGED_BENCH_CACHE", "/tmp/ranged-bench"))
-    ap.add_argument("--only", choices=["speed", "accuracy", "modbus"], help="print one table only")
+    ap.add_argument("--only", choices=["speed", "accuracy", "counting", "modbus"], help="print one table only")
     args = ap.parse_args()
     build = ROOT / args.build
     cache = Path(args.cache)
@@ -254,6 +280,10 @@ def main() -> int:
         if args.only in (None, "speed"):
             print("## Speed: one core (taskset -c 0), OpenCV with 1 thread; decode excluded\n")
             print("\n".join(speed_table(build, cache, tmp)))
+            print()
+        if args.only in (None, "counting"):
+            print("## Line counting on synthesized recordings with known crossings (640x480, the daemon)\n")
+            print("\n".join(counting_table(build, cache, tmp)))
             print()
         if args.only in (None, "modbus"):
             print("## Modbus TCP: read of input registers 0-7 over loopback while the daemon runs the demo "
