@@ -81,6 +81,31 @@ def cmd_registers(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from rangecfg import calib_cmds
+
+    return calib_cmds.cmd_calibrate(args)
+
+
+def cmd_focal(args: argparse.Namespace) -> int:
+    from rangecfg import calib_cmds
+
+    return calib_cmds.cmd_focal(args, _daemon())
+
+
+def cmd_pattern(args: argparse.Namespace) -> int:
+    from rangecfg import calib_cmds
+
+    return calib_cmds.cmd_pattern(args)
+
+
+def _board_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--board", required=True, help="chess:COLSxROWS (inner corners) or charuco:COLSxROWS (squares)")
+    p.add_argument("--square-m", type=float, required=True, help="square size, metres")
+    p.add_argument("--marker-m", type=float, help="ChArUco marker size, metres (default 0.75 x square)")
+    p.add_argument("--dictionary", default="DICT_5X5_100", help="ChArUco ArUco dictionary (default DICT_5X5_100)")
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rangecfg", description="Host tool for the ranged camera proximity sensor.",
                                 epilog="example: rangecfg synth approach -o /tmp/approach")
@@ -100,6 +125,54 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--baseline-m", type=float, help="render a side-by-side stereo pair with this baseline")
     s.add_argument("--format", choices=["video", "png"], default="video", help="FFV1 video (default) or PNG frames")
     s.set_defaults(handler=cmd_synth)
+
+    c = sub.add_parser("calibrate", help="calibrate a camera or a stereo pair from a checkerboard or ChArUco",
+                       description="Calibrate from image files or a live camera. Views whose reprojection error "
+                                   "stands far above the rest are rejected and named; the result with every view is "
+                                   "reported too.")
+    csub = c.add_subparsers(dest="kind", metavar="mono|stereo", required=True)
+    for kind in ("mono", "stereo"):
+        k = csub.add_parser(kind, help=f"{kind} calibration",
+                            epilog=("example: rangecfg calibrate mono --images 'calib/left*.jpg' --board chess:9x6 "
+                                    "--square-m 0.025 -o calib/mono.yaml --report calib/mono.png") if kind == "mono"
+                            else ("example: rangecfg calibrate stereo --left 'l*.jpg' --right 'r*.jpg' --board "
+                                  "chess:9x6 --square-m 0.025 -o calib/stereo.yaml --report calib/stereo.png"))
+        k.add_argument("--camera", action="append", help="live camera: V4L2 device or index (stereo: twice, or one "
+                                                         "side-by-side camera)")
+        if kind == "mono":
+            k.add_argument("--images", help="image files (a glob, quoted)")
+        else:
+            k.add_argument("--left", help="left images (a glob, quoted)")
+            k.add_argument("--right", help="right images (a glob, quoted), pairing with --left in sorted order")
+        _board_options(k)
+        k.add_argument("-o", "--output", required=True, help="calibration file to write (OpenCV FileStorage YAML)")
+        k.add_argument("--report", help="PNG report: coverage, per-view errors (stereo: a rectified pair)")
+        k.add_argument("--min-views", type=int, default=6, help="fewest views to calibrate from (default 6)")
+        k.add_argument("--no-reject", action="store_true", help="keep every view (no outlier rejection)")
+        k.add_argument("--preview", action="store_true", help="live: show a preview window where a display exists")
+        k.add_argument("--max-frames", type=int, default=0, help="live: stop after this many frames")
+        k.add_argument("--timeout-s", type=float, default=600, help="live: give up after this long (default 600)")
+        k.set_defaults(handler=cmd_calibrate)
+
+    f = sub.add_parser("focal", help="focal length in pixels from one image of an object at a known distance",
+                       description="F = W * D / L (the first paper): W, the object's width in pixels measured by "
+                                   "the daemon's sub-pixel edges; D the distance, L the class's size_m.",
+                       epilog="example: rangecfg focal box_1m.png -c ranged.toml --object red_box --distance-m 1.0 "
+                              "-o calib/focal.yaml")
+    f.add_argument("image")
+    f.add_argument("-c", "--config", default=os.environ.get("RANGECFG_CONFIG", "/etc/ranged/ranged.toml"),
+                   help="config with the object class (default $RANGECFG_CONFIG or /etc/ranged/ranged.toml)")
+    f.add_argument("--object", required=True, help="the [[object]] name")
+    f.add_argument("--distance-m", type=float, required=True, help="distance of the object from the camera, m")
+    f.add_argument("-o", "--output", help="write a focal-only mono calibration file the daemon reads")
+    f.set_defaults(handler=cmd_focal)
+
+    pt = sub.add_parser("pattern", help="a printable calibration target at exact scale (PDF and PNG)",
+                        epilog="example: rangecfg pattern --board chess:9x6 --square-m 0.025 --paper a4 -o board.pdf")
+    _board_options(pt)
+    pt.add_argument("--paper", default="a4", help="a4 or letter")
+    pt.add_argument("-o", "--output", required=True, help="output file (.pdf; a .png is written beside it)")
+    pt.set_defaults(handler=cmd_pattern)
 
     r = sub.add_parser("registers", help="print the Modbus register map (from the daemon's one definition)",
                        epilog="example: rangecfg registers --json")

@@ -18,6 +18,8 @@ struct ObjectReport {
     std::optional<double> distance_m;  // null when the object is seen but cannot be ranged
     cv::Rect bbox;                     // pixels of the (left) input image
     bool cut_off = false;              // touches the image border: its true distance may be nearer
+    std::optional<double> extent_px;     // measured size along the class's dimension, undistorted pixels
+    std::optional<double> extent_sd_px;  // its standard error from the spread of the edge rows
 };
 
 struct LineReport {

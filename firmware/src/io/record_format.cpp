@@ -31,6 +31,8 @@ std::string format_json_record(const Report& r) {
         jo["distance_m"] = opt_m(o.distance_m);
         jo["bbox"] = {o.bbox.x, o.bbox.y, o.bbox.width, o.bbox.height};
         if (o.cut_off) jo["cut_off"] = true;
+        if (o.extent_px) jo["extent_px"] = round_to(*o.extent_px, 0.01);
+        if (o.extent_sd_px) jo["extent_sd_px"] = round_to(*o.extent_sd_px, 0.001);
         objs.push_back(jo);
     }
     auto& lines = j["lines"] = nlohmann::ordered_json::array();

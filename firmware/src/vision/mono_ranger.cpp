@@ -193,6 +193,7 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure(size_t ci, const cv::Ma
             }
         }
     };
+    double sd_norm = 0;
     auto extent_norm = [&](bool horizontal) -> std::optional<double> {
         std::vector<cv::Point2d> a, b;
         edges_along(horizontal, a, b);
@@ -203,6 +204,9 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure(size_t ci, const cv::Ma
         std::vector<double> w(ua.size());
         for (size_t i = 0; i < ua.size(); ++i) w[i] = horizontal ? ub[i].x - ua[i].x : ub[i].y - ua[i].y;
         const double m = trimmed_mean(w);
+        double var = 0;
+        for (double x : w) var += (x - m) * (x - m);
+        sd_norm = std::sqrt(var / static_cast<double>(std::max<size_t>(1, w.size() - 1)) / static_cast<double>(w.size()));
         return m > 0 ? std::optional<double>(m) : std::nullopt;
     };
     std::optional<double> ext;
@@ -216,7 +220,11 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure(size_t ci, const cv::Ma
         else ext = w ? w : h;
     }
     // A fronto-parallel object of size L at depth Z spans L / Z in normalized image coordinates.
-    if (ext) cand.raw_m = c.size_m / *ext;
+    if (ext) {
+        cand.raw_m = c.size_m / *ext;
+        cand.extent_px = *ext * calibration_->fx();
+        cand.extent_sd_px = sd_norm * calibration_->fx();
+    }
     return cand;
 }
 
@@ -248,6 +256,8 @@ std::vector<ObjectReport> MonoRanger::track(std::vector<Candidate>& cands) {
         r.class_name = classes_[cand.class_index].name;
         r.bbox = cand.bbox;
         r.cut_off = cand.cut_off;
+        r.extent_px = cand.extent_px;
+        r.extent_sd_px = cand.extent_sd_px;
         if (cand.raw_m) {
             t.history_m.push_back(*cand.raw_m);
             while (static_cast<int>(t.history_m.size()) > classes_[cand.class_index].filter_frames) t.history_m.pop_front();

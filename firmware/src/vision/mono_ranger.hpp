@@ -45,6 +45,7 @@ private:
         cv::Rect bbox;  // full resolution
         std::optional<double> raw_m;
         bool cut_off = false;
+        std::optional<double> extent_px, extent_sd_px;
     };
 
     void build_masks(const cv::Mat& small_bgr, const cv::Mat& small_hsv, std::vector<cv::Mat>& masks) const;

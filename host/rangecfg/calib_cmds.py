@@ -1,0 +1,267 @@
+"""rangecfg calibrate / focal / pattern: the actions behind the CLI, one function each."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+import tomllib
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from rangecfg import calibrate as cal
+from rangecfg.errors import Failure, UsageError
+
+
+def _board(args) -> cal.Board:
+    return cal.parse_board(args.board, args.square_m, getattr(args, "marker_m", None),
+                           getattr(args, "dictionary", "DICT_5X5_100"))
+
+
+def _out(path: str) -> Path:
+    p = Path(path)
+    if not p.parent.exists():
+        raise UsageError(f"-o: the folder {p.parent} does not exist")
+    return p
+
+
+def _views_from_images(files: list[str], board: cal.Board) -> tuple[list[cal.View | None], tuple[int, int]]:
+    views, size = [], None
+    for f in files:
+        g = cal.read_gray(f)
+        s = (g.shape[1], g.shape[0])
+        if size and s != size:
+            raise UsageError(f"{f}: {s[0]}x{s[1]}, but the other images are {size[0]}x{size[1]}")
+        size = s
+        views.append(cal.detect(g, board, f))
+    assert size is not None
+    return views, size
+
+
+def _open_camera(dev: str) -> cv2.VideoCapture:
+    # An index (0) or a device path (/dev/video0); a recorded stream file plays through the same path.
+    cap = cv2.VideoCapture(int(dev)) if dev.isdigit() else cv2.VideoCapture(dev)
+    if not cap.isOpened():
+        raise UsageError(f"--camera: cannot open '{dev}'")
+    return cap
+
+
+def _live(devs: list[str], board: cal.Board, args, sbs: bool) -> tuple[list[list[cal.View]], tuple[int, int],
+                                                                        list[np.ndarray]]:
+    """Collects views from live cameras until coverage is complete (or --timeout-s / --max-frames)."""
+    from rich.console import Console
+    from rich.live import Live
+    from rich.table import Table
+
+    caps = [_open_camera(d) for d in devs]
+    collectors = [cal.Collector(board, min_views=args.min_views) for _ in range(2 if (sbs or len(caps) == 2) else 1)]
+    kept_pairs: list[list[cal.View]] = [[] for _ in collectors]
+    last_imgs: list[np.ndarray] = []
+    preview = bool(os.environ.get("DISPLAY")) and args.preview and hasattr(cv2, "imshow")
+    console = Console(stderr=True)
+    t0, frames = time.monotonic(), 0
+
+    def table() -> Table:
+        t = Table(title=f"rangecfg calibrate: {sum(len(c.views) for c in collectors[:1])} views kept, "
+                        f"frame {frames}")
+        t.add_column("camera")
+        for k in cal.COVERAGE_TARGETS:
+            t.add_column(k)
+        for i, c in enumerate(collectors):
+            cov = c.coverage()
+            t.add_row(str(i), *[("#" * int(20 * v)).ljust(20, ".") + f" {100 * v:3.0f}%" for v in cov.values()])
+        t.caption = "enough: calibrating" if all(c.enough() for c in collectors) else \
+            "move the board: across the image, nearer and farther, tilted"
+        return t
+
+    with Live(table(), console=console, refresh_per_second=5) as live:
+        while True:
+            imgs = []
+            for cap in caps:
+                ok, img = cap.read()
+                if not ok:
+                    imgs = []
+                    break
+                imgs.append(img)
+            if not imgs:
+                break  # the stream ended (or the camera went away)
+            frames += 1
+            if sbs:
+                w = imgs[0].shape[1] // 2
+                imgs = [imgs[0][:, :w], imgs[0][:, w:]]
+            grays = [cv2.cvtColor(i, cv2.COLOR_BGR2GRAY) for i in imgs]
+            name = f"frame{frames:05d}"
+            if len(collectors) == 1:
+                collectors[0].offer(grays[0], name)
+            else:
+                # A stereo view is kept only when both sides keep it.
+                before = [len(c.views) for c in collectors]
+                results = [c.offer(g, name) for c, g in zip(collectors, grays, strict=True)]
+                if not all(r == "kept" for r in results):
+                    for c, b in zip(collectors, before, strict=True):
+                        del c.views[b:], c.params[b:]
+            last_imgs = imgs
+            if preview:
+                cv2.imshow("rangecfg calibrate", np.hstack(imgs))
+                cv2.waitKey(1)
+            live.update(table())
+            if all(c.enough() for c in collectors):
+                break
+            if args.max_frames and frames >= args.max_frames:
+                break
+            if time.monotonic() - t0 > args.timeout_s:
+                break
+    for c in caps:
+        c.release()
+    if not collectors[0].size:
+        raise UsageError("--camera: no frame could be read")
+    kept_pairs = [c.views for c in collectors]
+    return kept_pairs, collectors[0].size, last_imgs
+
+
+def cmd_calibrate(args) -> int:
+    board = _board(args)
+    out = _out(args.output)
+    report = Path(args.report) if args.report else None
+    if args.kind == "mono":
+        if bool(args.camera) == bool(args.images):
+            raise UsageError("give --camera DEV or --images GLOB")
+        if args.camera:
+            views_l, size, _ = _live(args.camera[:1], board, args, sbs=False)
+            views = views_l[0]
+        else:
+            found, size = _views_from_images(cal.expand(args.images, "--images"), board)
+            views = [v for v in found if v]
+            if not views:
+                raise UsageError(f"no {board.spec} board found in any image of '{args.images}' "
+                                 "(check --board: chess counts inner corners)")
+            for f, v in zip(cal.expand(args.images, "--images"), found, strict=True):
+                if v is None:
+                    print(f"rangecfg: {f}: no board found, skipped", file=sys.stderr)
+        r = cal.calibrate_mono(views, size, args.min_views, not args.no_reject)
+        cal.write_mono(out, r, board)
+        if report:
+            cal.mono_report(report, r, views)
+        print(json.dumps({"file": str(out), "views": len(r.views), "rejected": r.rejected, "rms_px": round(r.rms, 4),
+                          "rms_all_views_px": round(r.rms_all, 4), "fx_px": round(float(r.camera_matrix[0, 0]), 2),
+                          "fy_px": round(float(r.camera_matrix[1, 1]), 2),
+                          "fx_all_views_px": round(float(r.camera_matrix_all[0, 0]), 2),
+                          "image_size": list(size)}))
+        return 0
+    # stereo
+    if args.camera and (args.left or args.right):
+        raise UsageError("give --camera DEV [--camera DEV2], or --left GLOB --right GLOB, not both")
+    if args.camera:
+        if len(args.camera) > 2:
+            raise UsageError("--camera: at most two (left, right); one is a side-by-side camera")
+        pairs, size, imgs = _live(args.camera, board, args, sbs=len(args.camera) == 1)
+        lv, rv = pairs
+        names = None
+    else:
+        if not (args.left and args.right):
+            raise UsageError("stereo needs --left GLOB and --right GLOB (or --camera)")
+        lf, rf = cal.expand(args.left, "--left"), cal.expand(args.right, "--right")
+        if len(lf) != len(rf):
+            raise UsageError(f"--left matches {len(lf)} images but --right matches {len(rf)}; they must pair up")
+        la, size = _views_from_images(lf, board)
+        ra, size_r = _views_from_images(rf, board)
+        if size != size_r:
+            raise UsageError(f"left images are {size[0]}x{size[1]} but right images are {size_r[0]}x{size_r[1]}")
+        both = [(a, b) for a, b in zip(la, ra, strict=True) if a and b]
+        if not both:
+            raise UsageError(f"no pair with the {board.spec} board on both sides (check --board)")
+        lv, rv = [a for a, _ in both], [b for _, b in both]
+        names = (lf, rf)
+        imgs = [cv2.imread(lf[0]), cv2.imread(rf[0])]
+    r = cal.calibrate_stereo(lv, rv, size, args.min_views, not args.no_reject)
+    cal.write_stereo(out, r, board)
+    if report:
+        cal.stereo_report(report, r, imgs[0], imgs[1], lv)
+    del names
+    print(json.dumps({"file": str(out), "pairs": len(r.pairs), "rms_px": round(r.rms, 4),
+                      "epipolar_error_px": round(r.epipolar_error_px, 4),
+                      "row_difference_mean_px": round(r.row_diff_mean_px, 4),
+                      "row_difference_max_px": round(r.row_diff_max_px, 4),
+                      "baseline_mm": round(1000 * r.baseline_m, 2),
+                      "left_rms_px": round(r.left.rms, 4), "right_rms_px": round(r.right.rms, 4),
+                      "rejected": r.left.rejected + r.right.rejected}))
+    return 0
+
+
+def cmd_focal(args, ranged: str) -> int:
+    """F = W * D / L (the first paper), W measured by the daemon's own sub-pixel edges."""
+    if args.distance_m <= 0:
+        raise UsageError(f"--distance-m: expected a positive distance, found {args.distance_m}")
+    cfg_path = Path(args.config)
+    try:
+        cfg = tomllib.loads(cfg_path.read_text(encoding="utf-8"))
+    except FileNotFoundError as e:
+        raise UsageError(f"{cfg_path}: no such config") from e
+    except tomllib.TOMLDecodeError as e:
+        raise UsageError(f"{cfg_path}: not valid TOML: {e}") from e
+    classes = {o.get("name"): o for o in cfg.get("object", [])}
+    if args.object not in classes:
+        raise UsageError(f"--object: {cfg_path} has no [[object]] named '{args.object}' "
+                         f"(it has: {', '.join(map(str, classes)) or 'none'})")
+    img = cv2.imread(args.image)
+    if img is None:
+        raise UsageError(f"{args.image}: not an image that can be read")
+    h, w = img.shape[:2]
+    obj = dict(classes[args.object])
+    obj["filter_frames"] = 1
+    f0 = 1000.0  # any focal length: with no distortion, extent_px is the width in pixels whatever f is
+    with tempfile.TemporaryDirectory() as t:
+        tp = Path(t) / "focal.toml"
+        lines = ["[camera]", f'source = "file:{Path(args.image).resolve()}"', f"focal_px = {f0}", "", "[[object]]"]
+        for k, v in obj.items():
+            lines.append(f"{k} = {json.dumps(v)}")
+        tp.write_text("\n".join(lines) + "\n")
+        r = subprocess.run([ranged, "-c", str(tp), "--fast", "--jsonl", "-"], capture_output=True, text=True,
+                           check=False)
+    if r.returncode != 0:
+        raise Failure(f"ranged could not measure the image: {r.stderr.strip()}")
+    rec = json.loads(r.stdout.splitlines()[0])
+    found = [o for o in rec["objects"] if o["class"] == args.object and o.get("extent_px")]
+    if not found:
+        raise UsageError(f"{args.image}: no '{args.object}' object found by its colour class")
+    o = max(found, key=lambda x: x["extent_px"])
+    if o.get("cut_off"):
+        raise UsageError(f"{args.image}: the object touches the image border; its full size is not visible")
+    size_m = float(obj["size_m"])
+    width_px, sd_px = float(o["extent_px"]), float(o.get("extent_sd_px", 0.0))
+    focal = width_px * args.distance_m / size_m
+    # Uncertainty from the edge error: the standard error of the measured width, plus a floor of 0.05 px
+    # per edge for what averaging over rows cannot remove (a slightly tilted object, blur asymmetry).
+    sd_w = float(np.hypot(sd_px, 0.05 * np.sqrt(2)))
+    sd_f = focal * sd_w / width_px
+    result = {"focal_px": round(focal, 2), "uncertainty_px": round(sd_f, 2), "width_px": round(width_px, 3),
+              "image_size": [w, h], "distance_m": args.distance_m, "size_m": size_m}
+    if args.output:
+        out = _out(args.output)
+        fs = cv2.FileStorage(str(out), cv2.FILE_STORAGE_WRITE)
+        fs.write("calibration_time", time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
+        fs.write("image_width", w)
+        fs.write("image_height", h)
+        fs.write("camera_matrix", np.array([[focal, 0, (w - 1) / 2], [0, focal, (h - 1) / 2], [0, 0, 1]]))
+        fs.write("distortion_coefficients", np.zeros((1, 5)))
+        fs.write("avg_reprojection_error", 0.0)
+        fs.write("focal_only", 1)
+        fs.write("focal_uncertainty_px", sd_f)
+        fs.write("board", f"none (rangecfg focal: {args.object} of {size_m} m at {args.distance_m} m)")
+        fs.release()
+        result["file"] = str(out)
+    print(json.dumps(result))
+    return 0
+
+
+def cmd_pattern(args) -> int:
+    board = _board(args)
+    out = _out(args.output)
+    files = cal.pattern(board, args.paper, out)
+    print(json.dumps({"files": [str(f) for f in files]}))
+    return 0
