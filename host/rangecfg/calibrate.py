@@ -384,9 +384,8 @@ def _fit(img: np.ndarray, width: int) -> np.ndarray:
 def mono_report(path: Path, r: MonoResult, views: list[View]) -> None:
     cov = _coverage([v for v in views if v.name in r.views], r.image_size,
                     f"coverage: {len(r.views)} views, RMS {r.rms:.3f} px (all views {r.rms_all:.3f} px)")
-    bars = _bars(r.per_view_all, r.views_all, cov.shape[1], 260,
-                 "per-view reprojection error, all views" + (f"; rejected: {', '.join(Path(x).name for x in r.rejected)}"
-                                                              if r.rejected else ""))
+    rejected = f"; rejected: {', '.join(Path(x).name for x in r.rejected)}" if r.rejected else ""
+    bars = _bars(r.per_view_all, r.views_all, cov.shape[1], 260, "per-view reprojection error, all views" + rejected)
     cv2.imwrite(str(path), np.vstack([cov, bars]))
 
 
@@ -403,7 +402,8 @@ def stereo_report(path: Path, r: StereoResult, left_img: np.ndarray, right_img: 
     for y in range(0, pair.shape[0], 24):
         cv2.line(pair, (0, y), (pair.shape[1], y), (0, 200, 0), 1)
     cv2.putText(pair, f"rectified: rows differ {r.row_diff_mean_px:.2f} px mean, {r.row_diff_max_px:.2f} max; "
-                      f"RMS {r.rms:.3f} px, epipolar {r.epipolar_error_px:.3f} px, baseline {1000 * r.baseline_m:.1f} mm",
+                      f"RMS {r.rms:.3f} px, epipolar {r.epipolar_error_px:.3f} px, "
+                      f"baseline {1000 * r.baseline_m:.1f} mm",
                 (10, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 255), 1, cv2.LINE_AA)
     width = pair.shape[1]
     cov = _fit(_coverage([v for v in left_views if v.name in r.left.views], size, "left coverage"), width // 2)

@@ -195,7 +195,7 @@ def test_focal_then_ranged_on_the_same_scene(tmp_path: Path) -> None:
         sc.frames = 15 * len(z_list)
         return sc
 
-    one = synth.render_scene(scene([1.0]), tmp_path / "one", fmt="png")
+    synth.render_scene(scene([1.0]), tmp_path / "one", fmt="png")
     cfg = mono_config(tmp_path, "file:/unused.mkv", str(tmp_path / "unused.yaml"))
     image = sorted((tmp_path / "one" / "frames").glob("*.png"))[7]
     focal_file = tmp_path / "focal.yaml"
