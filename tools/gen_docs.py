@@ -119,7 +119,9 @@ def main() -> int:
     regmap = json.loads(subprocess.run([args.ranged, "--print-register-map"], capture_output=True, text=True,
                                        check=True).stdout)
     files = {ROOT / "docs" / "config.md": config_md(schema), ROOT / "docs" / "faults.md": faults_md(faults),
-             ROOT / "docs" / "modbus.md": modbus_md(regmap)}
+             ROOT / "docs" / "modbus.md": modbus_md(regmap),
+             # rangecfg monitor and registers read this copy where no daemon is installed.
+             ROOT / "host" / "rangecfg" / "register_map.json": json.dumps(regmap, indent=2) + "\n"}
     stale = [p for p, text in files.items() if not p.is_file() or p.read_text() != text]
     if args.check:
         for p in stale:

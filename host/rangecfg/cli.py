@@ -67,13 +67,20 @@ def cmd_synth(args: argparse.Namespace) -> int:
 
 
 def cmd_registers(args: argparse.Namespace) -> int:
-    out = subprocess.run([_daemon(), "--print-register-map"], capture_output=True, text=True, check=False)
-    if out.returncode != 0:
-        raise Failure(f"ranged --print-register-map failed: {out.stderr.strip()}")
+    # The daemon's own definition when it is here; else the copy generated from it into this package.
+    try:
+        out = subprocess.run([_daemon(), "--print-register-map"], capture_output=True, text=True, check=False)
+        text = out.stdout if out.returncode == 0 else None
+    except (Failure, OSError):
+        text = None
+    if text is None:
+        from rangecfg.monitor import register_map
+
+        text = json.dumps(register_map(), indent=2) + "\n"
     if args.json:
-        print(out.stdout, end="")
+        print(text, end="")
         return 0
-    data = json.loads(out.stdout)
+    data = json.loads(text)
     print(f"register map version {data['map_version']}")
     print(f"{'table':<9} {'addr':>5} {'words':>5}  {'name':<20} {'unit':<5} meaning")
     for r in data["registers"]:
@@ -97,6 +104,19 @@ def cmd_pattern(args: argparse.Namespace) -> int:
     from rangecfg import calib_cmds
 
     return calib_cmds.cmd_pattern(args)
+
+
+def cmd_monitor(args: argparse.Namespace) -> int:
+    from rangecfg import monitor
+
+    return monitor.run(args)
+
+
+def cmd_config(args: argparse.Namespace) -> int:
+    from rangecfg import config_cmds
+
+    return {"init": config_cmds.cmd_init, "check": config_cmds.cmd_check, "show": config_cmds.cmd_show,
+            "set": config_cmds.cmd_set}[args.action](args)
 
 
 def _board_options(p: argparse.ArgumentParser) -> None:
@@ -173,6 +193,46 @@ def _parser() -> argparse.ArgumentParser:
     pt.add_argument("--paper", default="a4", help="a4 or letter")
     pt.add_argument("-o", "--output", required=True, help="output file (.pdf; a .png is written beside it)")
     pt.set_defaults(handler=cmd_pattern)
+
+    default_cfg = os.environ.get("RANGECFG_CONFIG")
+    cf = sub.add_parser("config", help="write, check, show and edit a ranged config",
+                        description="The same schema as the daemon's --check-config (firmware/schema/config.json).")
+    csub2 = cf.add_subparsers(dest="action", metavar="init|check|show|set", required=True)
+    ci = csub2.add_parser("init", help="write a commented starting config",
+                          epilog="example: rangecfg config init --use count --camera v4l2:/dev/video0 -o ranged.toml")
+    ci.add_argument("--use", choices=["mono", "stereo", "count"], required=True)
+    ci.add_argument("--camera", default="v4l2:/dev/video0", help="camera source URI (default v4l2:/dev/video0)")
+    ci.add_argument("-o", "--output", help="file to write (default: standard output)")
+    ci.add_argument("--force", action="store_true", help="replace an existing file")
+    for name, helptext, example in (
+            ("check", "check a config: FILE:LINE: key: message per problem, exit 2 if any",
+             "example: rangecfg config check /etc/ranged/ranged.toml"),
+            ("show", "print a config (--effective: with the settings written over Modbus applied)",
+             "example: rangecfg config show --effective /etc/ranged/ranged.toml"),
+            ("set", "set one key, keeping comments and layout; refused when the result is invalid",
+             "example: rangecfg config set ranged.toml zone.stop.distance_m 0.7")):
+        c2 = csub2.add_parser(name, help=helptext, epilog=example)
+        c2.add_argument("file", nargs="?" if default_cfg else None, default=default_cfg,
+                        help="config file (default $RANGECFG_CONFIG)")
+        if name == "show":
+            c2.add_argument("--effective", action="store_true")
+        if name == "set":
+            c2.add_argument("key", help="zone.NAME.KEY, object.NAME.KEY, line.NAME.KEY, TABLE.KEY, outputs.T.KEY")
+            c2.add_argument("value", help="a TOML value (0.7, [320, 0], \"text\") or a bare word")
+    cf.set_defaults(handler=cmd_config)
+
+    mo = sub.add_parser("monitor", help="watch a running sensor over Modbus TCP or its serial line",
+                        epilog="example: rangecfg monitor --modbus 192.0.2.10:502   or   rangecfg monitor --serial "
+                               "/dev/ttyUSB0 --json")
+    mo.add_argument("--modbus", default=os.environ.get("RANGECFG_MODBUS"),
+                    help="HOST[:PORT] (default $RANGECFG_MODBUS; port 502)")
+    mo.add_argument("--serial", help="serial device carrying the $RNG or JSON lines")
+    mo.add_argument("--baud", type=int, default=115200, help="serial baud rate (default 115200)")
+    mo.add_argument("--json", action="store_true", help="print one JSON record per update, for scripts")
+    mo.add_argument("--plot", help="save distance against time as a PNG at the end")
+    mo.add_argument("--seconds", type=float, help="stop after this long")
+    mo.add_argument("--count", type=int, help="stop after this many updates")
+    mo.set_defaults(handler=cmd_monitor)
 
     r = sub.add_parser("registers", help="print the Modbus register map (from the daemon's one definition)",
                        epilog="example: rangecfg registers --json")

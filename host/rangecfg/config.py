@@ -1,0 +1,502 @@
+"""The second reader of ranged's config schema (config.schema.json, the file the daemon embeds).
+
+Same verdicts as `ranged --check-config`: every problem as FILE:LINE: key: message, the same keys and
+lines (the tests run both readers over the same good and bad files). Lines are found from the text,
+since tomllib gives values only.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+
+def schema() -> dict[str, Any]:
+    return json.loads(resources.files("rangecfg").joinpath("config.schema.json").read_text(encoding="utf-8"))
+
+
+@dataclass(frozen=True)
+class Problem:
+    file: str
+    line: int
+    key: str
+    message: str
+
+    def format(self) -> str:
+        return f"{self.file}:{self.line}: {self.key}: {self.message}"
+
+
+class Lines:
+    """Line numbers of tables and keys, from the text: headers, array elements, keys within each."""
+
+    HEADER = re.compile(r"^\s*(\[\[?)\s*([A-Za-z0-9_.\-\"' ]+?)\s*\]\]?\s*(#.*)?$")
+    KEY = re.compile(r"^\s*([A-Za-z0-9_\-]+|\"[^\"]*\")\s*=")
+
+    def __init__(self, text: str) -> None:
+        self.tables: dict[tuple[str, int], int] = {}  # (table, index or -1) -> header line
+        self.keys: dict[tuple[str, int, str], int] = {}
+        counts: dict[str, int] = {}
+        current = ("", -1)
+        in_multiline = None
+        for n, line in enumerate(text.splitlines(), start=1):
+            if in_multiline:
+                if in_multiline in line:
+                    in_multiline = None
+                continue
+            m = self.HEADER.match(line)
+            if m and not self.KEY.match(line):
+                name = m.group(2).replace('"', "").replace("'", "").replace(" ", "")
+                if m.group(1) == "[[":
+                    idx = counts.get(name, 0)
+                    counts[name] = idx + 1
+                    current = (name, idx)
+                else:
+                    current = (name, -1)
+                self.tables.setdefault(current, n)
+                continue
+            k = self.KEY.match(line)
+            if k:
+                self.keys.setdefault((current[0], current[1], k.group(1).strip('"')), n)
+                for q in ('"""', "'''"):
+                    if line.count(q) == 1:
+                        in_multiline = q
+
+    def table(self, name: str, idx: int = -1) -> int:
+        return self.tables.get((name, idx), 0)
+
+    def key(self, table: str, idx: int, key: str) -> int:
+        return self.keys.get((table, idx, key), 0)
+
+
+def _fmt(x: float) -> str:
+    # As C++'s ostream << double: up to 6 significant digits, no trailing zeros.
+    s = f"{x:.6g}"
+    return s
+
+
+def _range_hint(spec: dict) -> str:
+    if "values" in spec:
+        return " (one of" + _enum_hint(spec) + ")"
+    lo = _fmt(spec["min"]) if "min" in spec else (f"above {_fmt(spec['min_exclusive'])}" if "min_exclusive" in spec
+                                                    else "")
+    hi = _fmt(spec["max"]) if "max" in spec else ""
+    if not lo and not hi:
+        return ""
+    return f" ({lo or 'up'} to {hi or 'any'})"
+
+
+def _enum_hint(spec: dict) -> str:
+    return "".join((" " if i == 0 else ", ") + json.dumps(v) for i, v in enumerate(spec.get("values", [])))
+
+
+def _suggest(name: str, keys: dict) -> str:
+    def dist(a: str, b: str) -> int:
+        prev = list(range(len(b) + 1))
+        for i in range(1, len(a) + 1):
+            cur = [i] + [0] * len(b)
+            for j in range(1, len(b) + 1):
+                cur[j] = min(prev[j] + 1, cur[j - 1] + 1, prev[j - 1] + (a[i - 1] != b[j - 1]))
+            prev = cur
+        return prev[len(b)]
+
+    best, best_d = "", 3
+    for k in keys:
+        d = dist(name, k)
+        if d < best_d:
+            best, best_d = k, d
+    return f' (did you mean "{best}"?)' if best else ""
+
+
+def _item_bound(spec: dict, name: str, i: int, dflt: float) -> float:
+    b = spec.get(name)
+    if b is None:
+        return dflt
+    return (b[i] if i < len(b) else dflt) if isinstance(b, list) else b
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_num(v: Any) -> bool:
+    return (isinstance(v, (int, float))) and not isinstance(v, bool)
+
+
+class Checker:
+    def __init__(self, file: str, lines: Lines) -> None:
+        self.file, self.lines = file, lines
+        self.problems: list[Problem] = []
+
+    def add(self, line: int, key: str, message: str) -> None:
+        self.problems.append(Problem(self.file, line, key, message))
+
+    def value(self, v: Any, spec: dict, key: str, line: int) -> bool:
+        t = spec["type"]
+        if t in ("string", "path", "endpoint", "enum"):
+            if not isinstance(v, str):
+                self.add(line, key, "expected a string" + _enum_hint(spec))
+                return False
+            if t == "enum":
+                if v in spec["values"]:
+                    return True
+                self.add(line, key, f'"{v}" is not one of' + _enum_hint(spec))
+                return False
+            if t == "endpoint":
+                host, _, port = v.rpartition(":")
+                ok = bool(host) and port.isdigit() and 1 <= int(port) <= 65535
+                if not ok:
+                    self.add(line, key, f'expected HOST:PORT with a port of 1 to 65535, found "{v}"')
+                return ok
+            if not v:
+                self.add(line, key, "expected a non-empty string")
+                return False
+            if spec.get("identifier") and not re.fullmatch(r"[A-Za-z][A-Za-z0-9_\-]*", v):
+                self.add(line, key, f"\"{v}\" must be letters, digits, '_' or '-', starting with a letter")
+                return False
+            return True
+        if t in ("integer", "number"):
+            if (t == "integer" and not _is_int(v)) or (t == "number" and not _is_num(v)):
+                self.add(line, key, ("expected an integer" if t == "integer" else "expected a number") +
+                         _range_hint(spec))
+                return False
+            x = float(v)
+            if not math.isfinite(x):
+                self.add(line, key, "expected a finite number")
+                return False
+            if "values" in spec:
+                if x in [float(a) for a in spec["values"]]:
+                    return True
+                self.add(line, key, f"{_fmt(x)} is not one of" + _enum_hint(spec))
+                return False
+            low = ("min" in spec and x < spec["min"]) or ("min_exclusive" in spec and x <= spec["min_exclusive"])
+            if low or ("max" in spec and x > spec["max"]):
+                self.add(line, key, "expected" + _range_hint(spec) + f", found {_fmt(x)}")
+                return False
+            if t == "integer" and "multiple_of" in spec and int(x) % spec["multiple_of"] != 0:
+                self.add(line, key, f"expected a multiple of {spec['multiple_of']}, found {_fmt(x)}")
+                return False
+            if t == "integer" and spec.get("odd") and int(x) % 2 == 0:
+                self.add(line, key, f"expected an odd number, found {_fmt(x)}")
+                return False
+            return True
+        if t == "boolean":
+            if not isinstance(v, bool):
+                self.add(line, key, "expected true or false")
+                return False
+            return True
+        if t in ("int_array", "number_array", "string_array"):
+            if not isinstance(v, list):
+                self.add(line, key, "expected an array")
+                return False
+            if "length" in spec and len(v) != spec["length"]:
+                self.add(line, key, f"expected {spec['length']} items, found {len(v)}")
+                return False
+            ok = True
+            for i, item in enumerate(v):
+                ik = f"{key}[{i}]"
+                if t == "string_array":
+                    if not isinstance(item, str):
+                        self.add(line, ik, "expected a string")
+                        ok = False
+                    continue
+                if (t == "int_array" and not _is_int(item)) or (t == "number_array" and not _is_num(item)):
+                    self.add(line, ik, "expected an integer" if t == "int_array" else "expected a number")
+                    ok = False
+                    continue
+
+                lo, hi = _item_bound(spec, "item_min", i, -1e300), _item_bound(spec, "item_max", i, 1e300)
+                if item < lo or item > hi:
+                    self.add(line, ik, f"expected {_fmt(lo)} to {_fmt(hi)}, found {_fmt(item)}")
+                    ok = False
+            return ok
+        if t == "point_px":
+            return self.point(v, key, line)
+        if t == "polygon_px":
+            if not isinstance(v, list) or len(v) < 3:
+                self.add(line, key, "expected an array of at least 3 points [[x, y], ...]")
+                return False
+            ok = True
+            for i, p in enumerate(v):
+                ok = self.point(p, f"{key}[{i}]", line) and ok
+            return ok
+        self.add(line, key, f"schema error: unknown type {t}")
+        return False
+
+    def point(self, v: Any, key: str, line: int) -> bool:
+        if not isinstance(v, list) or len(v) != 2 or not all(_is_num(x) for x in v):
+            self.add(line, key, "expected a point [x, y] in pixels")
+            return False
+        if v[0] < 0 or v[1] < 0:
+            self.add(line, key, "pixel coordinates must not be negative")
+            return False
+        return True
+
+    def table(self, t: dict, spec: dict, prefix: str, tname: str, idx: int) -> None:
+        keys = spec["keys"]
+        for k, v in t.items():
+            line = self.lines.key(tname, idx, k)
+            full = f"{prefix}.{k}"
+            if k not in keys:
+                self.add(line, full, "unknown key" + _suggest(k, keys))
+                continue
+            self.value(v, keys[k], full, line)
+        for k, s in keys.items():
+            if s.get("required") and k not in t:
+                self.add(self.lines.table(tname, idx), f"{prefix}.{k}", "required key is missing")
+
+
+def _get(t: dict | None, spec: dict, key: str) -> Any:
+    """A value if valid-typed, else the schema default (as the daemon's View)."""
+    s = spec["keys"][key]
+    v = (t or {}).get(key)
+    typ = s["type"]
+    if typ in ("string", "path", "enum", "endpoint") and isinstance(v, str):
+        return v
+    if typ in ("integer", "number") and _is_num(v):
+        return v
+    if typ == "boolean" and isinstance(v, bool):
+        return v
+    if typ in ("int_array", "number_array", "string_array", "point_px", "polygon_px") and isinstance(v, list):
+        return v
+    return s.get("default")
+
+
+def _rules(root: dict, chk: Checker, sch: dict) -> None:
+    T = sch["tables"]
+    L = chk.lines
+    cam, st = root.get("camera") if isinstance(root.get("camera"), dict) else None, \
+        root.get("stereo") if isinstance(root.get("stereo"), dict) else None
+    objs = [o for o in root.get("object", []) if isinstance(o, dict)] if isinstance(root.get("object"), list) else []
+    zones = [z for z in root.get("zone", []) if isinstance(z, dict)] if isinstance(root.get("zone"), list) else []
+    lines = [x for x in root.get("line", []) if isinstance(x, dict)] if isinstance(root.get("line"), list) else []
+    outputs = root.get("outputs") if isinstance(root.get("outputs"), dict) else {}
+    if cam is None and st is None:
+        chk.add(1, "camera", "one of [camera] or [stereo] is required")
+    if cam is not None and st is not None:
+        chk.add(L.table("stereo"), "stereo", "[camera] and [stereo] exclude each other; keep one")
+    if st is not None:
+        sl = L.table("stereo")
+        left, right, src = (_get(st, T["stereo"], k) or "" for k in ("left", "right", "source"))
+        if src and (left or right):
+            chk.add(sl, "stereo.source", "give either source (side by side) or left and right, not both")
+        elif not src and (not left or not right):
+            chk.add(sl, "stereo.left" if not left else "stereo.right",
+                    "stereo needs left and right, or one side-by-side source")
+        if not _get(st, T["stereo"], "calibration"):
+            chk.add(sl, "stereo.calibration", "stereo ranging needs a calibration file")
+    if cam is not None:
+        has_cal = bool(_get(cam, T["camera"], "calibration"))
+        has_f = _is_num(cam.get("focal_px"))
+        if has_cal and has_f:
+            chk.add(L.key("camera", -1, "focal_px"), "camera.focal_px", "give calibration or focal_px, not both")
+        if objs and not has_cal and not has_f:
+            chk.add(L.table("camera"), "camera.calibration",
+                    "objects are configured, so ranging needs calibration = FILE or focal_px")
+
+    def names(items: list[dict]) -> list[str]:
+        return [i.get("name") if isinstance(i.get("name"), str) else "" for i in items]
+
+    for table, items in (("object", objs), ("zone", zones), ("line", lines)):
+        seen: set[str] = set()
+        for i, n in enumerate(names(items)):
+            if n and n in seen:
+                chk.add(L.table(table, i), f"{table}.{n}.name", f'duplicate name "{n}"')
+            seen.add(n)
+    onames = names(objs)
+    for i, o in enumerate(objs):
+        k = f"object.{onames[i] or i}"
+        method = _get(o, T["object"], "method")
+        has_min, has_max = "hsv_min" in o, "hsv_max" in o
+        if method == "hsv":
+            if not has_min or not has_max:
+                chk.add(L.table("object", i), k + (".hsv_max" if has_min else ".hsv_min"),
+                        'method "hsv" needs hsv_min and hsv_max')
+            else:
+                lo, hi = o["hsv_min"], o["hsv_max"]
+                if isinstance(lo, list) and isinstance(hi, list) and len(lo) == 3 and len(hi) == 3 and \
+                        all(_is_num(x) for x in lo + hi):
+                    if lo[1] > hi[1]:
+                        chk.add(L.key("object", i, "hsv_min"), k + ".hsv_min",
+                                "saturation range is inverted (min above max)")
+                    if lo[2] > hi[2]:
+                        chk.add(L.key("object", i, "hsv_min"), k + ".hsv_min",
+                                "value range is inverted (min above max)")
+        elif has_min or has_max:
+            chk.add(L.key("object", i, "hsv_min" if has_min else "hsv_max"), k + ".hsv_min",
+                    'method "difference" takes channel, not HSV ranges')
+        if _get(o, T["object"], "min_area_px") > _get(o, T["object"], "max_area_px"):
+            chk.add(L.key("object", i, "min_area_px"), k + ".min_area_px", "min_area_px is above max_area_px")
+    gpio = outputs.get("gpio") if isinstance(outputs.get("gpio"), dict) else None
+    users: dict[int, str] = {}
+
+    def claim(g: Any, user: str, line: int) -> None:
+        if not _is_int(g):
+            return
+        if g in users:
+            chk.add(line, user, f"gpio line {g} is already used by {users[g]}")
+        else:
+            users[g] = user
+
+    znames = names(zones)
+    for i, z in enumerate(zones):
+        k = f"zone.{znames[i] or i}"
+        for on in _get(z, T["zone"], "objects") or []:
+            if isinstance(on, str) and on not in onames:
+                chk.add(L.key("zone", i, "objects"), k + ".objects", f'no [[object]] is named "{on}"')
+        src = _get(z, T["zone"], "source")
+        if src == "stereo" and st is None:
+            chk.add(L.key("zone", i, "source"), k + ".source", 'source "stereo" needs a [stereo] camera')
+        if src == "objects" and not objs:
+            chk.add(L.table("zone", i), k, "the zone watches objects but no [[object]] is configured")
+        if _is_num(z.get("gpio_line")):
+            if gpio is None:
+                chk.add(L.key("zone", i, "gpio_line"), k + ".gpio_line", "gpio_line needs an [outputs.gpio] table")
+            claim(z.get("gpio_line"), k + ".gpio_line", L.key("zone", i, "gpio_line"))
+    if gpio is not None:
+        for key in ("fault_line", "heartbeat_line"):
+            if _is_num(gpio.get(key)):
+                claim(gpio.get(key), f"outputs.gpio.{key}", L.key("outputs.gpio", -1, key))
+    modbus = outputs.get("modbus") if isinstance(outputs.get("modbus"), dict) else None
+    if modbus is not None and not _get(modbus, T["outputs.modbus"], "tcp") and \
+            not _get(modbus, T["outputs.modbus"], "rtu"):
+        chk.add(L.table("outputs.modbus"), "outputs.modbus", 'give tcp = "HOST:PORT", rtu = DEVICE, or both')
+    lnames = names(lines)
+    for i, ln in enumerate(lines):
+        a, b = _get(ln, T["line"], "from_px"), _get(ln, T["line"], "to_px")
+        pa = a if isinstance(a, list) and len(a) == 2 else [0, 0]
+        pb = b if isinstance(b, list) and len(b) == 2 else [0, 0]
+        if pa == pb:
+            chk.add(L.table("line", i), f"line.{lnames[i]}.to_px", "a line needs two different points")
+    motion = root.get("motion") if isinstance(root.get("motion"), dict) else None
+    if lines and not _get(motion, T["motion"], "enabled"):
+        chk.add(L.table("line", 0), "motion.enabled", "counting lines need [motion] enabled = true")
+
+
+def check_text(text: str, file: str) -> list[Problem]:
+    sch = schema()
+    T = sch["tables"]
+    try:
+        root = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        m = re.search(r"line (\d+)", str(e))
+        return [Problem(file, int(m.group(1)) if m else 0, "(syntax)", str(e))]
+    lines = Lines(text)
+    chk = Checker(file, lines)
+    for name, v in root.items():
+        tline = lines.table(name) or lines.table(name, 0) or lines.key("", -1, name)
+        if name == "outputs":
+            if not isinstance(v, dict):
+                chk.add(tline, name, "expected a table [outputs.*]")
+                continue
+            for sub, sv in v.items():
+                full = f"outputs.{sub}"
+                sline = lines.table(full) or lines.key("outputs", -1, sub)
+                if full not in T:
+                    chk.add(sline, full, "unknown table (known: outputs.serial, outputs.modbus, outputs.gpio, "
+                                         "outputs.jsonl)")
+                elif not isinstance(sv, dict):
+                    chk.add(sline, full, f"expected a table [{full}]")
+                else:
+                    chk.table(sv, T[full], full, full, -1)
+            continue
+        if name not in T:
+            chk.add(tline, name, "unknown table")
+            continue
+        spec = T[name]
+        if spec["kind"] == "table":
+            if not isinstance(v, dict):
+                chk.add(tline, name, f"expected a table [{name}]")
+                continue
+            chk.table(v, spec, name, name, -1)
+        else:
+            if not isinstance(v, list) or not all(isinstance(x, dict) for x in v) or not v:
+                chk.add(tline, name, f"expected one or more [[{name}]] tables")
+                continue
+            if len(v) > spec.get("max_items", 1000):
+                chk.add(tline, name, f"at most {spec['max_items']} [[{name}]] tables are allowed, found {len(v)}")
+            for i, item in enumerate(v):
+                label = item["name"] if isinstance(item.get("name"), str) else str(i)
+                chk.table(item, spec, f"{name}.{label}", name, i)
+    _rules(root, chk, sch)
+    return sorted(chk.problems, key=lambda p: p.line)
+
+
+def check_files(text: str, file: str) -> list[Problem]:
+    """What --check-config also checks: the calibration files the config names, the state folder."""
+    import cv2
+
+    root = tomllib.loads(text)
+    lines = Lines(text)
+    base = Path(file).resolve().parent
+    out: list[Problem] = []
+
+    def path_of(v: str) -> Path:
+        p = Path(v)
+        return p if p.is_absolute() else base / p
+
+    cam = root.get("camera", {})
+    if isinstance(cam, dict) and isinstance(cam.get("calibration"), str):
+        p = path_of(cam["calibration"])
+        err = mono_calibration_problem(p, cv2)
+        if err:
+            out.append(Problem(file, lines.key("camera", -1, "calibration"), "camera.calibration", err))
+    st = root.get("stereo", {})
+    if isinstance(st, dict) and isinstance(st.get("calibration"), str):
+        p = path_of(st["calibration"])
+        if not p.is_file():
+            out.append(Problem(file, lines.key("stereo", -1, "calibration"), "stereo.calibration",
+                               f"{p}: calibration file not found"))
+    state = root.get("state", {})
+    if isinstance(state, dict) and isinstance(state.get("path"), str):
+        p = path_of(state["path"])
+        if p.exists() and not p.is_dir():
+            out.append(Problem(file, lines.key("state", -1, "path"), "state.path", f"{p}: exists and is not a folder"))
+    return out
+
+
+def mono_calibration_problem(p: Path, cv2: Any) -> str | None:
+    if not p.is_file():
+        return f"{p}: calibration file not found"
+    try:
+        fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
+        ok = fs.isOpened()
+    except cv2.error:
+        ok = False
+    if not ok:
+        return f"{p}: not an OpenCV FileStorage file"
+    k = fs.getNode("camera_matrix").mat()
+    if k is None:
+        return f"{p}: camera_matrix: missing"
+    if k.shape != (3, 3):
+        return f"{p}: camera_matrix: expected a 3x3 matrix, found {k.shape[0]}x{k.shape[1]}"
+    import numpy as np
+
+    if not np.all(np.isfinite(k)) or k[0, 0] <= 0 or k[1, 1] <= 0:
+        return f"{p}: camera_matrix: fx and fy must be finite and positive"
+    d = fs.getNode("distortion_coefficients").mat()
+    if d is not None:
+        if d.size not in (4, 5, 8, 12, 14):
+            return f"{p}: distortion_coefficients: expected 4, 5, 8, 12 or 14 values, found {d.size}"
+        if not np.all(np.isfinite(d)):
+            return f"{p}: distortion_coefficients: values must be finite"
+    w, h = fs.getNode("image_width").real(), fs.getNode("image_height").real()
+    if not (w > 0 and h > 0):
+        return f"{p}: image_width, image_height: missing or not positive"
+    return None
+
+
+def check_file(path: str) -> list[Problem]:
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as e:
+        return [Problem(path, 0, "(file)", f"cannot open the config file: {e.strerror}")]
+    problems = check_text(text, path)
+    if not problems:
+        problems = check_files(text, path)
+    return problems

@@ -1,0 +1,217 @@
+"""rangecfg config init / check / show / set."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import tomlkit
+
+from rangecfg import config as cfgcheck
+from rangecfg.errors import UsageError
+
+TEMPLATES = {
+    "mono": '''# ranged: mono distance to objects of known size (pinhole model, Z = f * L / w).
+# Every key is in docs/config.md; check with: rangecfg config check FILE (or ranged --check-config -c FILE).
+
+[camera]
+source = "{camera}"
+calibration = "calib/mono.yaml"   # from: rangecfg calibrate mono ... (or: focal_px = 612.0 from rangecfg focal)
+
+[[object]]                        # a class of objects of known size
+name = "red_box"
+hsv_min = [170, 120, 70]          # OpenCV HSV: H 0-179; a min H above the max H wraps through red
+hsv_max = [10, 255, 255]
+size_m = 0.20                     # its known width, metres
+dimension = "width"               # width | height | max
+
+[[zone]]
+name = "warn"
+kind = "warn"
+distance_m = 1.50
+hysteresis_m = 0.05
+
+[[zone]]
+name = "stop"
+kind = "stop"
+distance_m = 0.80                 # alarm nearer than this; released beyond distance_m + hysteresis_m
+hysteresis_m = 0.05
+# gpio_line = 17                  # its relay output on [outputs.gpio] chip
+
+[outputs.modbus]
+tcp = "0.0.0.0:502"
+
+[state]
+path = "/var/lib/ranged"          # counts and settings written over Modbus survive restarts
+''',
+    "stereo": '''# ranged: stereo zone: the nearest obstacle of any colour in an image region (Z = f * B / d).
+
+[stereo]
+left = "{camera}"
+right = "v4l2:/dev/video2"
+calibration = "calib/stereo.yaml"   # from: rangecfg calibrate stereo ...
+matcher = "bm"                      # bm (SAD block matching) | sgbm
+num_disparities = 96                # multiple of 16; the minimum range is f * B / 96
+block_size = 15
+
+[[zone]]
+name = "stop"
+kind = "stop"
+source = "stereo"
+distance_m = 0.80
+region_px = [[100, 80], [540, 80], [540, 400], [100, 400]]
+min_area_px = 400                   # so that one noisy pixel never trips it
+
+[outputs.modbus]
+tcp = "0.0.0.0:502"
+''',
+    "count": '''# ranged: count moving objects that cross a line, in each direction.
+
+[camera]
+source = "{camera}"
+
+[motion]
+enabled = true
+anchor = "bottom"                 # centre | bottom (feet, for people)
+
+[[line]]
+name = "door"                     # "in": (to - from) x (p - from) goes from < 0 to > 0; here right to left
+from_px = [320, 0]
+to_px = [320, 479]
+
+[outputs.modbus]
+tcp = "0.0.0.0:502"
+
+[state]
+path = "/var/lib/ranged"          # counts survive restarts (saved every save_interval_s and on exit)
+save_interval_s = 5
+''',
+}
+
+
+def _print_problems(problems: list[cfgcheck.Problem]) -> int:
+    for p in problems:
+        print(p.format())
+    return 2 if problems else 0
+
+
+def cmd_init(args) -> int:
+    text = TEMPLATES[args.use].format(camera=args.camera)
+    if args.output in (None, "-"):
+        sys.stdout.write(text)
+        return 0
+    out = Path(args.output)
+    if out.exists() and not args.force:
+        raise UsageError(f"{out}: exists (use --force to replace it)")
+    out.write_text(text, encoding="utf-8")
+    print(f"wrote {out}")
+    return 0
+
+
+def cmd_check(args) -> int:
+    problems = cfgcheck.check_file(args.file)
+    if problems:
+        return _print_problems(problems)
+    print(f"{args.file}: ok")
+    return 0
+
+
+def _load(path: str) -> tomlkit.TOMLDocument:
+    try:
+        return tomlkit.parse(Path(path).read_text(encoding="utf-8"))
+    except OSError as e:
+        raise UsageError(f"{path}: cannot read: {e.strerror}") from e
+    except tomlkit.exceptions.ParseError as e:
+        raise UsageError(f"{path}: not valid TOML: {e}") from e
+
+
+def effective(path: str) -> tuple[str, list[str]]:
+    """The config with the settings written over Modbus (the [state] folder's settings.json) applied."""
+    doc = _load(path)
+    notes: list[str] = []
+    state = doc.get("state")
+    if not state or "path" not in state:
+        return tomlkit.dumps(doc), ["no [state] path: nothing written over Modbus is kept"]
+    folder = Path(str(state["path"]))
+    if not folder.is_absolute():
+        folder = Path(path).resolve().parent / folder
+    settings = folder / "settings.json"
+    if not settings.is_file():
+        return tomlkit.dumps(doc), [f"{settings}: none written yet"]
+    try:
+        data = json.loads(settings.read_text())
+    except json.JSONDecodeError as e:
+        raise UsageError(f"{settings}: damaged ({e}); the daemon ignores it") from e
+    zones = {str(z.get("name")): z for z in doc.get("zone", [])}
+    for z in data.get("zones", []):
+        target = zones.get(z.get("name"))
+        if target is None:
+            notes.append(f"zone {z.get('name')}: in {settings} but not in the config (ignored)")
+            continue
+        for key in ("distance_m", "hysteresis_m"):
+            if key in z and target.get(key) != z[key]:
+                target[key] = z[key]
+                target[key].comment(f"written over Modbus (was {target.get(key)}); from {settings}")
+                notes.append(f"zone.{z['name']}.{key} = {z[key]} (written over Modbus)")
+    return tomlkit.dumps(doc), notes
+
+
+def cmd_show(args) -> int:
+    if args.effective:
+        text, notes = effective(args.file)
+        for n in notes:
+            print(f"# {n}")
+        sys.stdout.write(text)
+        return 0
+    sys.stdout.write(tomlkit.dumps(_load(args.file)))
+    return 0
+
+
+def _parse_value(raw: str):
+    try:
+        return tomlkit.parse(f"v = {raw}")["v"]
+    except tomlkit.exceptions.ParseError:
+        return raw  # a bare word is a string: rangecfg config set F camera.source v4l2:/dev/video0
+
+
+def cmd_set(args) -> int:
+    doc = _load(args.file)
+    parts = args.key.split(".")
+    value = _parse_value(args.value)
+    # KEY: table.key, outputs.sub.key, or array.NAME.key for [[object]], [[zone]] and [[line]].
+    if parts[0] in ("object", "zone", "line"):
+        if len(parts) != 3:
+            raise UsageError(f"{args.key}: expected {parts[0]}.NAME.KEY, e.g. zone.stop.distance_m")
+        items = [t for t in doc.get(parts[0], []) if t.get("name") == parts[1]]
+        if not items:
+            raise UsageError(f"{args.key}: no [[{parts[0]}]] named '{parts[1]}' in {args.file}")
+        items[0][parts[2]] = value
+    elif parts[0] == "outputs":
+        if len(parts) != 3:
+            raise UsageError(f"{args.key}: expected outputs.TABLE.KEY, e.g. outputs.modbus.tcp")
+        outputs = doc.setdefault("outputs", tomlkit.table(is_super_table=True))
+        sub = outputs.setdefault(parts[1], tomlkit.table())
+        sub[parts[2]] = value
+    else:
+        if len(parts) != 2:
+            raise UsageError(f"{args.key}: expected TABLE.KEY, e.g. camera.source")
+        table = doc.setdefault(parts[0], tomlkit.table())
+        table[parts[1]] = value
+    text = tomlkit.dumps(doc)
+    problems = cfgcheck.check_text(text, args.file)
+    if problems:
+        print(f"rangecfg: not changed: {args.key} = {args.value} would make {args.file} invalid:", file=sys.stderr)
+        _print_problems(problems)
+        return 2
+    # Written atomically: a config half-written at a power cut would stop the sensor from starting.
+    target = Path(args.file)
+    with tempfile.NamedTemporaryFile("w", dir=target.parent, delete=False, encoding="utf-8") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(f.name, target)
+    print(f"{args.file}: {args.key} = {args.value}")
+    return 0

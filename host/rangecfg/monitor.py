@@ -1,0 +1,237 @@
+"""rangecfg monitor: watch a running sensor over Modbus TCP or its serial line."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from rangecfg.errors import Failure, UsageError
+
+
+def register_map() -> dict[str, Any]:
+    """The daemon's register map (generated from its one definition into the package by tools/gen_docs.py)."""
+    return json.loads(resources.files("rangecfg").joinpath("register_map.json").read_text(encoding="utf-8"))
+
+
+def fault_names(bits: int) -> list[str]:
+    table = {f["bit"]: f["code"] for f in register_map()["fault_bits"]}
+    return [table.get(b, f"bit{b}") for b in range(16) if bits >> b & 1]
+
+
+@dataclass
+class Sample:
+    wall_s: float
+    frame: int | None = None
+    nearest_m: float | None = None
+    objects: list[dict] = field(default_factory=list)
+    zones: list[dict] = field(default_factory=list)
+    lines: list[dict] = field(default_factory=list)
+    faults: list[str] = field(default_factory=list)
+    fps: float | None = None
+    status: int | None = None
+
+    def record(self) -> dict[str, Any]:
+        return {"wall_s": round(self.wall_s, 3), "frame": self.frame, "nearest_m": self.nearest_m,
+                "objects": self.objects, "zones": self.zones, "lines": self.lines, "faults": self.faults,
+                "fps": self.fps}
+
+
+def _mm(v: int) -> float | None:
+    return None if v == 65535 else v / 1000.0
+
+
+def from_registers(a: list[int], b: list[int], t: float) -> Sample:
+    """a = input registers 0..79, b = 80..137 (see docs/modbus.md)."""
+    frames = (a[4] << 16) | a[5]
+    s = Sample(t, frames - 1 if frames else None, _mm(a[3]), status=a[1])
+    s.faults = fault_names(a[7])
+    for k in range(8):
+        d, cls, oid, flags = b[4 * k:4 * k + 4]
+        if flags & 1:
+            s.objects.append({"id": oid, "class": cls, "distance_m": _mm(d), "cut_off": bool(flags & 2)})
+    n_zones, n_lines = b[130 - 80], b[131 - 80]
+    for k in range(n_zones):
+        s.zones.append({"index": k, "alarm": bool(b[128 - 80] >> k & 1), "distance_m": _mm(b[112 - 80 + k]),
+                        "output": "on" if b[129 - 80] >> k & 1 else "off"})
+    for k in range(n_lines):
+        s.lines.append({"index": k, "in": (a[16 + 4 * k] << 16) | a[17 + 4 * k],
+                        "out": (a[18 + 4 * k] << 16) | a[19 + 4 * k]})
+    s.fps = b[132 - 80] / 100.0
+    return s
+
+
+def parse_serial_line(line: str, t: float) -> Sample | None:
+    line = line.strip()
+    if line.startswith("$RNG,") and "*" in line:
+        body, cs = line[1:].rsplit("*", 1)
+        x = 0
+        for ch in body.encode():
+            x ^= ch
+        if f"{x:02X}" != cs.strip():
+            return None  # a damaged line: dropped
+        f = body.split(",")
+        if len(f) != 7:
+            return None
+        zone_bits = int(f[3])
+        s = Sample(t, int(f[1]), int(f[2]) / 1000 if f[2] else None)
+        s.zones = [{"index": k, "alarm": True} for k in range(32) if zone_bits >> k & 1]
+        s.lines = [{"index": "total", "in": int(f[4]), "out": int(f[5])}]
+        s.faults = fault_names(int(f[6]))
+        return s
+    if line.startswith("{"):
+        try:
+            r = json.loads(line)
+        except json.JSONDecodeError:
+            return None
+        s = Sample(t, r.get("frame"), r.get("nearest_m"), r.get("objects", []), r.get("zones", []),
+                   r.get("lines", []), r.get("faults", []))
+        return s
+    return None
+
+
+class ModbusSource:
+    def __init__(self, target: str) -> None:
+        from pymodbus.client import ModbusTcpClient
+
+        host, _, port = target.partition(":")
+        if not host or (port and not port.isdigit()):
+            raise UsageError(f"--modbus: expected HOST[:PORT], found '{target}'")
+        self.client = ModbusTcpClient(host, port=int(port or 502), timeout=1)
+        if not self.client.connect():
+            raise Failure(f"--modbus: cannot connect to {host}:{port or 502}")
+
+    def read(self) -> Sample | None:
+        t = time.time()
+        a = self.client.read_input_registers(0, count=80, device_id=1)
+        b = self.client.read_input_registers(80, count=58, device_id=1)
+        if a.isError() or b.isError():
+            return None
+        return from_registers(a.registers, b.registers, t)
+
+    def close(self) -> None:
+        self.client.close()
+
+
+class SerialSource:
+    def __init__(self, device: str, baud: int) -> None:
+        import serial
+
+        try:
+            self.port = serial.Serial(device, baud, timeout=0.2)
+        except (serial.SerialException, OSError) as e:
+            raise UsageError(f"--serial: cannot open {device}: {e}") from e
+        self.buf = b""
+
+    def read(self) -> Sample | None:
+        self.buf += self.port.read(4096)
+        last = None
+        while b"\n" in self.buf:
+            line, self.buf = self.buf.split(b"\n", 1)
+            s = parse_serial_line(line.decode("ascii", "replace"), time.time())
+            if s:
+                last = s
+        return last
+
+    def close(self) -> None:
+        self.port.close()
+
+
+def _view(s: Sample | None, fps: float | None):
+    from rich.table import Table
+
+    t = Table(title="ranged monitor", show_header=False)
+    if s is None:
+        t.add_row("waiting", "no data yet")
+        return t
+    t.add_row("frame", str(s.frame))
+    t.add_row("nearest", "--" if s.nearest_m is None else f"{s.nearest_m:.3f} m")
+    t.add_row("objects", ", ".join(f"{o.get('class')}#{o.get('id')} {o.get('distance_m')} m" for o in s.objects) or "-")
+    t.add_row("zones", "  ".join(f"{z.get('name', z.get('index'))}: {'ALARM' if z.get('alarm') else 'clear'}"
+                                 f"{'/' + z['output'] if 'output' in z else ''}" for z in s.zones) or "-")
+    t.add_row("counts", "  ".join(f"{ln.get('name', ln.get('index'))}: in {ln['in']} out {ln['out']}"
+                                  for ln in s.lines) or "-")
+    t.add_row("faults", ", ".join(s.faults) or "none")
+    t.add_row("fps", "--" if fps is None else f"{fps:.1f}")
+    return t
+
+
+def plot(samples: list[Sample], path: Path) -> None:
+    """Distance against time, as Fig. 5(b) of the first paper, drawn with OpenCV."""
+    import cv2
+    import numpy as np
+
+    w, h, m = 900, 420, 60
+    img = np.full((h, w, 3), 255, np.uint8)
+    pts = [(s.wall_s, s.nearest_m) for s in samples if s.nearest_m is not None]
+    cv2.putText(img, "nearest distance (m) against time (s)", (m, 30), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1)
+    cv2.rectangle(img, (m, m), (w - 20, h - m), (0, 0, 0), 1)
+    if len(pts) >= 2:
+        t0 = pts[0][0]
+        ts = [p[0] - t0 for p in pts]
+        ds = [p[1] for p in pts]
+        tmax, dmax = max(max(ts), 1e-6), max(ds) * 1.1
+        xy = [(int(m + (w - 20 - m) * t / tmax), int(h - m - (h - 2 * m) * d / dmax)) for t, d in zip(ts, ds,
+                                                                                                    strict=True)]
+        cv2.polylines(img, [np.array(xy, np.int32)], False, (200, 60, 0), 2)
+        for k in range(5):
+            y = int(h - m - (h - 2 * m) * k / 4)
+            cv2.putText(img, f"{dmax * k / 4:.2f}", (5, y + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1)
+            x = int(m + (w - 20 - m) * k / 4)
+            cv2.putText(img, f"{tmax * k / 4:.1f}", (x - 10, h - m + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1)
+    cv2.imwrite(str(path), img)
+
+
+def run(args) -> int:
+    if bool(args.modbus) == bool(args.serial):
+        raise UsageError("give --modbus HOST[:PORT] or --serial DEVICE (or set RANGECFG_MODBUS)")
+    src = ModbusSource(args.modbus) if args.modbus else SerialSource(args.serial, args.baud)
+    samples: list[Sample] = []
+    t_end = time.monotonic() + args.seconds if args.seconds else None
+    last_frame: tuple[float, int] | None = None
+    fps = None
+    live = None
+    if not args.json:
+        from rich.console import Console
+        from rich.live import Live
+
+        live = Live(_view(None, None), console=Console(stderr=False), refresh_per_second=10)
+        live.start()
+    try:
+        while True:
+            s = src.read()
+            if s is not None:
+                if s.frame is not None:
+                    if last_frame and s.frame > last_frame[1] and s.wall_s > last_frame[0]:
+                        fps = (s.frame - last_frame[1]) / (s.wall_s - last_frame[0])
+                    if not last_frame or s.wall_s - last_frame[0] >= 1.0:
+                        last_frame = (s.wall_s, s.frame)
+                if s.fps is None:
+                    s.fps = round(fps, 2) if fps else None
+                samples.append(s)
+                if args.json:
+                    print(json.dumps(s.record()), flush=True)
+                elif live:
+                    live.update(_view(s, s.fps))
+            if args.count and len(samples) >= args.count:
+                break
+            if t_end and time.monotonic() > t_end:
+                break
+            if args.modbus:
+                time.sleep(0.1)  # 10 Hz: above the 5 Hz a person needs, far below what the server takes
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if live:
+            live.stop()
+        src.close()
+    if args.plot:
+        plot(samples, Path(args.plot))
+    if not samples:
+        print("rangecfg: no data received", file=sys.stderr)
+        return 1
+    return 0

@@ -1,0 +1,43 @@
+"""One schema, two readers: `ranged --check-config` and `rangecfg config check` give the same verdicts."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from conftest import ROOT, run_ranged
+
+CONFIGS = sorted((ROOT / "tests" / "data" / "configs").glob("*.toml")) + sorted((ROOT / "examples").glob("*.toml"))
+LINE = re.compile(r"^(.*?):(\d+): (\S+): (.*)$")
+
+
+def verdicts(text: str) -> set[tuple[int, str]]:
+    out = set()
+    for line in text.splitlines():
+        m = LINE.match(line)
+        if m:
+            out.add((int(m.group(2)), m.group(3)))
+    return out
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.name)
+def test_both_readers_agree(path: Path) -> None:
+    daemon = run_ranged(["--check-config", "-c", str(path)])
+    tool = subprocess.run([sys.executable, "-m", "rangecfg.cli", "config", "check", str(path)], capture_output=True,
+                          text=True, check=False)
+    assert daemon.returncode == tool.returncode, (daemon.stdout, tool.stdout + tool.stderr)
+    assert (daemon.returncode == 0) == path.name.startswith(("good", "demo")), daemon.stdout
+    d, t = verdicts(daemon.stdout), verdicts(tool.stdout)
+    if path.name != "bad-syntax.toml":  # both name line 3; the parsers' messages differ
+        assert d == t, f"daemon only: {sorted(d - t)}\ntool only: {sorted(t - d)}"
+    else:
+        assert {k for _, k in d} == {k for _, k in t} == {"(syntax)"}
+        assert {ln for ln, _ in d} == {ln for ln, _ in t} == {3}
+    # The messages are the same words too (the schema's hints), apart from the syntax error.
+    if path.name != "bad-syntax.toml":
+        assert sorted(daemon.stdout.splitlines()) == sorted(
+            line for line in tool.stdout.splitlines() if LINE.match(line)) or d == set()

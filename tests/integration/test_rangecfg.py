@@ -1,0 +1,159 @@
+"""rangecfg as a technician uses it, run as a subprocess: config init/check/show/set, monitor, conventions."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import pytest
+
+from conftest import RANGED, mono_config, run_ranged
+
+
+def rangecfg(*args: str, env: dict | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
+    e = dict(os.environ)
+    e.update(env or {})
+    return subprocess.run([sys.executable, "-m", "rangecfg.cli", *args], capture_output=True, text=True,
+                          timeout=timeout, env=e)
+
+
+@pytest.mark.parametrize("use", ["mono", "stereo", "count"])
+def test_config_init_writes_a_commented_config(tmp_path: Path, use: str) -> None:
+    out = tmp_path / "ranged.toml"
+    r = rangecfg("config", "init", "--use", use, "--camera", "v4l2:/dev/video4", "-o", str(out))
+    assert r.returncode == 0, r.stderr
+    text = out.read_text()
+    assert "#" in text and "v4l2:/dev/video4" in text
+    # Valid by the schema's structure (files it names, such as calib/mono.yaml, come later).
+    r = rangecfg("config", "check", str(out))
+    problems = [x for x in r.stdout.splitlines() if x.startswith(f"{out}:") and not x.endswith(": ok")]
+    assert all("calibration" in p and "not found" in p for p in problems), r.stdout
+    assert rangecfg("config", "init", "--use", use, "-o", str(out)).returncode == 2  # no overwrite
+
+
+def test_config_set_keeps_comments_and_refuses_invalid(tmp_path: Path) -> None:
+    cfg = tmp_path / "ranged.toml"
+    rangecfg("config", "init", "--use", "mono", "-o", str(cfg))
+    before = cfg.read_text()
+    r = rangecfg("config", "set", str(cfg), "zone.stop.distance_m", "0.7")
+    assert r.returncode == 0, r.stderr
+    after = cfg.read_text()
+    assert "distance_m = 0.7" in after
+    assert after.count("#") == before.count("#")  # comments kept
+    assert len(after.splitlines()) == len(before.splitlines())  # layout kept
+    for key, value in (("object.red_box.size_m", "0.25"), ("camera.source", "v4l2:/dev/video2"),
+                       ("outputs.modbus.tcp", '"0.0.0.0:1502"'), ("zone.warn.hysteresis_m", "0.1")):
+        assert rangecfg("config", "set", str(cfg), key, value).returncode == 0, key
+    text = cfg.read_text()
+    assert 'source = "v4l2:/dev/video2"' in text and "size_m = 0.25" in text
+    # A set that makes the config invalid changes nothing.
+    snapshot = cfg.read_text()
+    r = rangecfg("config", "set", str(cfg), "zone.stop.distance_m", "-1")
+    assert r.returncode == 2 and "not changed" in r.stderr and "zone.stop.distance_m" in r.stdout
+    r = rangecfg("config", "set", str(cfg), "zone.stop.distanse_m", "1")
+    assert r.returncode == 2 and "unknown key" in r.stdout
+    r = rangecfg("config", "set", str(cfg), "zone.nope.distance_m", "1")
+    assert r.returncode == 2 and "no [[zone]] named 'nope'" in r.stderr
+    assert cfg.read_text() == snapshot
+
+
+def test_config_show_effective_applies_modbus_written_settings(tmp_path: Path) -> None:
+    cfg = tmp_path / "ranged.toml"
+    rangecfg("config", "init", "--use", "mono", "-o", str(cfg))
+    state = tmp_path / "state"
+    rangecfg("config", "set", str(cfg), "state.path", json.dumps(str(state)))
+    state.mkdir()
+    (state / "settings.json").write_text(json.dumps({"zones": [{"name": "stop", "distance_m": 1.2,
+                                                                "hysteresis_m": 0.05}]}))
+    r = rangecfg("config", "show", "--effective", str(cfg))
+    assert r.returncode == 0, r.stderr
+    assert "zone.stop.distance_m = 1.2 (written over Modbus)" in r.stdout
+    assert "distance_m = 1.2" in r.stdout
+    plain = rangecfg("config", "show", str(cfg)).stdout
+    assert "distance_m = 0.80" in plain
+
+
+def test_environment_default_config(tmp_path: Path) -> None:
+    cfg = tmp_path / "ranged.toml"
+    rangecfg("config", "init", "--use", "count", "-o", str(cfg))
+    r = rangecfg("config", "check", env={"RANGECFG_CONFIG": str(cfg)})
+    assert r.returncode == 0 and r.stdout.strip().endswith(": ok")
+
+
+def test_help_everywhere_and_no_tracebacks() -> None:
+    for args in (["--help"], ["synth", "--help"], ["calibrate", "mono", "--help"], ["calibrate", "stereo", "--help"],
+                 ["focal", "--help"], ["pattern", "--help"], ["config", "init", "--help"],
+                 ["config", "check", "--help"],
+                 ["config", "show", "--help"], ["config", "set", "--help"], ["monitor", "--help"],
+                 ["registers", "--help"]):
+        r = rangecfg(*args)
+        assert r.returncode == 0 and "example:" in r.stdout, args
+    for args in (["config", "check", "/nonexistent.toml"], ["monitor"], ["monitor", "--modbus", "bad:port:x"],
+                 ["nonsense"], ["config", "set", "/nonexistent.toml", "a.b", "1"]):
+        r = rangecfg(*args)
+        assert r.returncode == 2, (args, r.returncode, r.stderr)
+        assert "Traceback" not in r.stderr, args
+    r = rangecfg("monitor", "--modbus", "127.0.0.1:1")  # nothing listens: a failure, not a usage error
+    assert r.returncode == 1 and "cannot connect" in r.stderr
+
+
+def test_registers_from_the_daemons_definition() -> None:
+    r = rangecfg("registers", "--json")
+    assert r.returncode == 0
+    assert json.loads(r.stdout) == json.loads(run_ranged(["--print-register-map"]).stdout)
+    table = rangecfg("registers").stdout
+    assert "fault_bits" in table and "zone0_distance_mm" in table
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_monitor_over_modbus_tcp(recordings, tmp_path: Path) -> None:
+    rec = recordings("approach", frames=300)  # 10 s at the recorded rate
+    port = _port()
+    cfg = mono_config(tmp_path, rec["source"], rec["calibration"],
+                      extra=f'[outputs.modbus]\ntcp = "127.0.0.1:{port}"')
+    proc = subprocess.Popen([str(RANGED), "-c", str(cfg)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(1.0)
+        plot = tmp_path / "plot.png"
+        r = rangecfg("monitor", "--modbus", f"127.0.0.1:{port}", "--json", "--seconds", "2", "--plot", str(plot))
+        assert r.returncode == 0, r.stderr
+        records = [json.loads(x) for x in r.stdout.splitlines()]
+        assert len(records) >= 10  # at least 5 updates a second
+        assert all(x["nearest_m"] is None or 0.3 < x["nearest_m"] < 3.5 for x in records)
+        assert records[-1]["frame"] > records[0]["frame"]
+        assert records[-1]["zones"][0]["output"] in ("on", "off")
+        assert cv2.imread(str(plot)) is not None
+        # The live view (rich) also runs, for a person.
+        r = rangecfg("monitor", "--seconds", "1", env={"RANGECFG_MODBUS": f"127.0.0.1:{port}"})
+        assert r.returncode == 0 and "nearest" in r.stdout
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+
+
+def test_monitor_over_a_serial_pty(recordings, tmp_path: Path, pty_pair) -> None:
+    rec = recordings("approach", frames=150)
+    cfg = mono_config(tmp_path, rec["source"], rec["calibration"],
+                      extra=f'[outputs.serial]\ndevice = "{pty_pair.a}"\nformat = "ascii"')
+    proc = subprocess.Popen([str(RANGED), "-c", str(cfg)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        r = rangecfg("monitor", "--serial", str(pty_pair.b), "--json", "--seconds", "2.5")
+        assert r.returncode == 0, r.stderr
+        records = [json.loads(x) for x in r.stdout.splitlines()]
+        assert len(records) >= 5
+        assert all(x["frame"] is not None for x in records)
+        assert any(x["nearest_m"] for x in records)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
