@@ -37,13 +37,22 @@ add_custom_command(
 
 file(GLOB_RECURSE RANGED_LIB_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 list(REMOVE_ITEM RANGED_LIB_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/main.cpp)
+# libgpiod: bookworm ships 1.6 (v1 API), trixie 2.x (v2 API). One backend file per API, chosen here.
+pkg_check_modules(GPIOD REQUIRED IMPORTED_TARGET libgpiod)
+if(GPIOD_VERSION VERSION_GREATER_EQUAL 2)
+  list(REMOVE_ITEM RANGED_LIB_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/io/gpio_libgpiod_v1.cpp)
+  message(STATUS "GPIO: libgpiod ${GPIOD_VERSION}, v2 backend")
+else()
+  list(REMOVE_ITEM RANGED_LIB_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/io/gpio_libgpiod_v2.cpp)
+  message(STATUS "GPIO: libgpiod ${GPIOD_VERSION}, v1 backend")
+endif()
 
 add_library(ranged_core STATIC ${RANGED_LIB_SOURCES} ${SCHEMA_CPP})
 target_include_directories(ranged_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_compile_options(ranged_core PRIVATE ${RANGED_WARNINGS})
 target_compile_definitions(ranged_core PUBLIC RANGED_VERSION="${PROJECT_VERSION}")
 pkg_check_modules(MODBUS REQUIRED IMPORTED_TARGET libmodbus>=3.1.6)
-target_link_libraries(ranged_core PUBLIC ${OpenCV_LIBS} PkgConfig::TOMLPP PkgConfig::MODBUS nlohmann_json::nlohmann_json Threads::Threads)
+target_link_libraries(ranged_core PUBLIC ${OpenCV_LIBS} PkgConfig::TOMLPP PkgConfig::MODBUS PkgConfig::GPIOD nlohmann_json::nlohmann_json Threads::Threads)
 # Library headers are not ours to fix: include them as system headers so our warning level applies to our code.
 target_include_directories(ranged_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 

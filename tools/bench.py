@@ -266,11 +266,43 @@ def counting_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     return rows
 
 
+def response_table(build: Path, cache: Path, tmp: Path) -> list[str]:
+    """Frame arrival to output change on the simulated GPIO chip, for an intruder that appears suddenly."""
+    info = recording(cache, "intruder")
+    log = tmp / "gpio.jsonl"
+    cfg = config_for(tmp, info, False)
+    cfg.write_text(cfg.read_text() + '\n[[zone]]\nname = "stop"\nkind = "stop"\ndistance_m = 0.8\ngpio_line = 17\n'
+                   f'\n[outputs.gpio]\nchip = "sim:{log}"\n')
+    r = subprocess.run(pinned([str(build / "ranged"), "-c", str(cfg), "--jsonl", str(tmp / "r.jsonl")]),
+                       capture_output=True, text=True, check=False)
+    if r.returncode != 0:
+        raise SystemExit(f"bench: ranged failed: {r.stderr}")
+    truth = [json.loads(x) for x in Path(info["truth"]).read_text().splitlines()]
+    appear = [i for i in range(1, len(truth)) if truth[i]["objects"] and not truth[i - 1]["objects"]]
+    events = [json.loads(x) for x in log.read_text().splitlines()]
+    offs = [e for e in events if e["line"] == 17 and e["why"] == "set" and not e["energized"]]
+    lat = sorted(e["since_arrival_ms"] for e in offs if "since_arrival_ms" in e)
+    frames_late = [min((e["frame"] - a for e in offs if e["frame"] >= a), default=None) for a in appear]
+    proc = [json.loads(x)["latency_ms"] for x in (tmp / "r.jsonl").read_text().splitlines()]
+    proc.sort()
+    period_ms = 1000 / 30
+    confirm = 2
+    p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))] if lat else float("nan")
+    return ["| intrusions | output off at frame (after appearance) | confirming frame's arrival to output change ms "
+            "(median / p99 / max) | frame processing ms (median / p99) | configured confirmation ms | "
+            "worst case = confirmation + p99 ms |",
+            "| --- | --- | --- | --- | --- | --- |",
+            f"| {len(appear)} | {sorted(set(frames_late))} | {lat[len(lat) // 2]:.2f} / {p99:.2f} / {lat[-1]:.2f} | "
+            f"{proc[len(proc) // 2]:.2f} / {proc[min(len(proc) - 1, int(0.99 * len(proc)))]:.2f} | "
+            f"{(confirm - 1) * period_ms:.1f} (2 frames at 30 fps) | {(confirm - 1) * period_ms + p99:.1f} |"]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--build", default="build")
     ap.add_argument("--cache", default=os.environ.get("RANGED_BENCH_CACHE", "/tmp/ranged-bench"))
-    ap.add_argument("--only", choices=["speed", "accuracy", "counting", "modbus"], help="print one table only")
+    ap.add_argument("--only", choices=["speed", "accuracy", "counting", "response", "modbus"],
+                    help="print one table only")
     args = ap.parse_args()
     build = ROOT / args.build
     cache = Path(args.cache)
@@ -284,6 +316,11 @@ def main() -> int:
         if args.only in (None, "counting"):
             print("## Line counting on synthesized recordings with known crossings (640x480, the daemon)\n")
             print("\n".join(counting_table(build, cache, tmp)))
+            print()
+        if args.only in (None, "response"):
+            print("## Response time: an intruder appears suddenly at 0.6 m in a 0.8 m stop zone (the daemon at its "
+                  "recorded 30 fps, pinned to core 0, simulated GPIO chip)\n")
+            print("\n".join(response_table(build, cache, tmp)))
             print()
         if args.only in (None, "modbus"):
             print("## Modbus TCP: read of input registers 0-7 over loopback while the daemon runs the demo "

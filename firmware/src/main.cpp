@@ -14,6 +14,7 @@
 
 namespace {
 extern "C" void on_stop_signal(int) { ranged::request_stop(); }
+extern "C" void on_reload_signal(int) { ranged::request_reload(); }
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -73,8 +74,16 @@ int main(int argc, char** argv) {
     std::signal(SIGTERM, on_stop_signal);
     std::signal(SIGINT, on_stop_signal);
     std::signal(SIGPIPE, SIG_IGN);  // a closed reader is a failed sink, not a dead daemon
+    std::signal(SIGHUP, on_reload_signal);
     try {
-        return run_daemon(loaded.config, opt);
+        Carry carry;
+        Config current = loaded.config;
+        for (;;) {
+            Config next;
+            const int rc = run_daemon(current, opt, carry, next);
+            if (rc != kExitReload) return rc;
+            current = next;
+        }
     } catch (const std::exception& e) {
         log::error(std::string("unexpected: ") + e.what());
         return 1;

@@ -359,7 +359,7 @@ def _rules(root: dict, chk: Checker, sch: dict) -> None:
                 chk.add(L.key("zone", i, "gpio_line"), k + ".gpio_line", "gpio_line needs an [outputs.gpio] table")
             claim(z.get("gpio_line"), k + ".gpio_line", L.key("zone", i, "gpio_line"))
     if gpio is not None:
-        for key in ("fault_line", "heartbeat_line"):
+        for key in ("fault_line", "heartbeat_line", "reset_line", "count_reset_line"):
             if _is_num(gpio.get(key)):
                 claim(gpio.get(key), f"outputs.gpio.{key}", L.key("outputs.gpio", -1, key))
     modbus = outputs.get("modbus") if isinstance(outputs.get("modbus"), dict) else None

@@ -528,6 +528,19 @@ def _flicker() -> dict[str, Any]:
             "lines": [{"name": "door", "from_px": [320, 0], "to_px": [320, 479]}]}
 
 
+def _intruder() -> dict[str, Any]:
+    # An object appears suddenly at 0.6 m (inside a 0.8 m zone) for 20 frames, then vanishes for 20, eight
+    # times: the response-time benchmark's scene. Keyframes jump between two exposures.
+    kfs: list[list[float]] = [[0, 9.0, 0.0, 0.6]]
+    for k in range(8):
+        t_in, t_out = (30 + 40 * k) / 30.0, (50 + 40 * k) / 30.0
+        kfs += [[t_in - 0.02, 9.0, 0.0, 0.6], [t_in - 0.01, 0.05, 0.0, 0.6], [t_out - 0.02, 0.05, 0.0, 0.6],
+                [t_out - 0.01, 9.0, 0.0, 0.6]]
+    return {"name": "intruder", "frames": 360, "fps": 30.0,
+            "camera": {"shutter_fraction": 0.2},
+            "objects": [{"id": 1, "class": "red", "size_m": 0.2, "keyframes": kfs}]}
+
+
 def _stereo_approach() -> dict[str, Any]:
     d = _approach()
     d["name"] = "stereo-approach"
@@ -538,6 +551,7 @@ def _stereo_approach() -> dict[str, Any]:
 
 
 PRESETS = {"demo": _demo, "approach": _approach, "fast": _fast, "crowd": _crowd, "flicker": _flicker,
+           "intruder": _intruder,
            "distances": _distances, "multi": _multi, "empty": _empty,
            "crossing": _crossing, "stereo-approach": _stereo_approach}
 

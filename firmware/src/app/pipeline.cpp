@@ -17,6 +17,7 @@
 #include "capture/source.hpp"
 #include "common/log.hpp"
 #include "io/console_sink.hpp"
+#include "io/gpio_sink.hpp"
 #include "app/state_store.hpp"
 #include "common/control.hpp"
 #include "io/jsonl_sink.hpp"
@@ -33,6 +34,7 @@ namespace ranged {
 namespace {
 
 std::atomic<bool> g_stop{false};
+std::atomic<bool> g_reload{false};
 
 using Clock = std::chrono::steady_clock;
 
@@ -56,6 +58,7 @@ std::string fmt(double x, int digits = 2) {
 }  // namespace
 
 void request_stop() { g_stop = true; }
+void request_reload() { g_reload = true; }
 
 std::vector<ConfigProblem> check_referenced_files(const Config& c) {
     std::vector<ConfigProblem> out;
@@ -77,7 +80,7 @@ std::vector<ConfigProblem> check_referenced_files(const Config& c) {
     return out;
 }
 
-int run_daemon(const Config& config, const Options& opt) {
+int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& reloaded) {
     if (config.stereo || !opt.left.empty()) {
         log::error("stereo ranging is not part of this build yet; use a [camera] config");
         return 2;
@@ -140,12 +143,19 @@ int run_daemon(const Config& config, const Options& opt) {
             log::info("counts restored from " + config.state.path + "/counts.json");
         }
     }
+    if (motion && !carry.counts.empty() && !store.enabled()) motion->set_counts(carry.counts);
     ControlState control(zone_settings);
     uint64_t applied_version = control.version();
 
     const bool lossless = !source->live();
     std::vector<std::unique_ptr<Sink>> sinks;
     try {
+        // GPIO first: the outputs follow the decision before any slower sink runs.
+        if (config.gpio) {
+            auto g = std::make_unique<GpioSink>(config, control);
+            log::info("GPIO outputs on " + g->describe() + " (all de-energized until the first good frame)");
+            sinks.push_back(std::move(g));
+        }
         std::optional<std::string> jsonl = opt.jsonl ? opt.jsonl : config.jsonl_path;
         if (jsonl) sinks.push_back(std::make_unique<JsonlSink>(*jsonl, lossless));
         if (config.serial) sinks.push_back(std::make_unique<SerialSink>(*config.serial, lossless));
@@ -205,6 +215,21 @@ int run_daemon(const Config& config, const Options& opt) {
     int exit_code = 0;
 
     while (!g_stop) {
+        if (g_reload.exchange(false)) {
+            // The new config must pass every check before the old one is given up.
+            LoadResult next = load_config(config.file);
+            if (next.ok())
+                for (auto& p : check_referenced_files(next.config)) next.problems.push_back(p);
+            if (!next.ok()) {
+                log::error("SIGHUP: the new config is refused; the running one stays in force:");
+                for (const auto& p : next.problems) log::error("  " + p.format());
+            } else {
+                log::info("SIGHUP: " + config.file + " is valid; restarting with it");
+                reloaded = next.config;
+                exit_code = kExitReload;
+                break;
+            }
+        }
         Frame frame;
         const TakeStatus st = mailbox.take(frame, std::chrono::milliseconds(config.faults.stale_ms));
         if (st == TakeStatus::Closed) break;
@@ -299,6 +324,7 @@ int run_daemon(const Config& config, const Options& opt) {
         r.stages = {{"health", ms_between(t0, t1)}, {"detect", mt.detect_ms}, {"measure", mt.measure_ms},
                     {"motion", ms_between(t2, t3)}, {"zones", ms_between(t3, t4)}};
         r.latency_ms = static_cast<double>(monotonic_ns() - frame.arrival_ns) / 1e6;
+        r.arrival_ns = frame.arrival_ns;
         if (modbus) modbus->set_dropped_frames(mailbox.dropped());
         for (auto& s : sinks) s->publish(r);
         const double total = ms_between(t0, Clock::now());
@@ -314,6 +340,7 @@ int run_daemon(const Config& config, const Options& opt) {
         std::string err;
         if (!store.save_counts(motion->counts(), err)) log::error("counts not saved at exit: " + err);
     }
+    if (motion) carry.counts = motion->counts();
     for (auto& s : sinks) s->finish();
 
     const double wall_s = std::chrono::duration<double>(Clock::now() - t_start).count();

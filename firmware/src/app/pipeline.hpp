@@ -2,6 +2,7 @@
 #pragma once
 
 #include "app/options.hpp"
+#include "common/report.hpp"
 #include "config/config.hpp"
 
 namespace ranged {
@@ -9,10 +10,19 @@ namespace ranged {
 // Checks the files a config names (calibration, state folder) without opening any device.
 std::vector<ConfigProblem> check_referenced_files(const Config& config);
 
-// Runs until the source ends, --frames is reached or a stop signal arrives. Returns the exit code.
-int run_daemon(const Config& config, const Options& options);
+// What survives a reload (SIGHUP) without a [state] folder: the counts.
+struct Carry {
+    std::vector<LineReport> counts;
+};
 
-// Asks a running loop to stop (signal handlers call it).
+constexpr int kExitReload = -1;  // run_daemon's return: SIGHUP brought a valid new config; run again with it
+
+// Runs until the source ends, --frames is reached or a stop signal arrives. Returns the exit code, or
+// kExitReload with `reloaded` filled when SIGHUP brought a config that passed every check.
+int run_daemon(const Config& config, const Options& options, Carry& carry, Config& reloaded);
+
+// Signal handlers call these (they only set flags).
 void request_stop();
+void request_reload();
 
 }  // namespace ranged

@@ -2,6 +2,7 @@
 #include "capture/file_source.hpp"
 
 #include <algorithm>
+#include <cstdlib>
 #include <filesystem>
 #include <system_error>
 
@@ -31,11 +32,20 @@ bool FileSource::open(std::string& error) {
         return true;
     }
     std::error_code ec;
-    if (!fs::is_regular_file(path_, ec)) {
+    // A FIFO is a stream that may stall like a camera (tests feed one); a device node plays too.
+    if (!fs::is_regular_file(path_, ec) && !fs::is_fifo(path_, ec) && !fs::is_character_file(path_, ec)) {
         error = "file:" + path_ + ": no such file";
         return false;
     }
-    if (!video_.open(path_, cv::CAP_FFMPEG) && !video_.open(path_, cv::CAP_ANY)) {
+    stream_ = !fs::is_regular_file(path_, ec);
+    // FFmpeg probes up to 5 MB of a stream before its first frame; a live stream must start at once and not
+    // buffer (a frame that waits in a buffer is a stale frame). OpenCV reads these options at open.
+    const char* had = std::getenv("OPENCV_FFMPEG_CAPTURE_OPTIONS");  // a user's own options win
+    if (stream_ && !had)
+        ::setenv("OPENCV_FFMPEG_CAPTURE_OPTIONS", "probesize;32768|analyzeduration;0|fflags;nobuffer", 1);
+    const bool opened = video_.open(path_, cv::CAP_FFMPEG) || video_.open(path_, cv::CAP_ANY);
+    if (stream_ && !had) ::unsetenv("OPENCV_FFMPEG_CAPTURE_OPTIONS");
+    if (!opened) {
         // A single still image is a one-frame sequence.
         if (!cv::imread(path_, cv::IMREAD_COLOR).empty()) {
             images_.push_back(path_);

@@ -13,7 +13,8 @@ public:
     FileSource(std::string path, double default_fps) : path_(std::move(path)), default_fps_(default_fps) {}
     bool open(std::string& error) override;
     ReadStatus read(Frame& frame) override;
-    bool live() const override { return false; }
+    // A FIFO or device node is a live stream (it may stall, it is not paced); a regular file is a recording.
+    bool live() const override { return stream_; }
     double fps() const override { return fps_; }
     std::string describe() const override;
 
@@ -24,6 +25,7 @@ private:
     std::vector<std::string> images_;  // empty: a video
     cv::VideoCapture video_;
     int64_t next_index_ = 0;
+    bool stream_ = false;
 };
 
 }  // namespace ranged

@@ -46,6 +46,7 @@ struct Report {
     int64_t frame = 0;
     double time_s = 0;
     double latency_ms = 0;
+    int64_t arrival_ns = 0;  // CLOCK_MONOTONIC arrival of the frame (response-time measurement)
     std::optional<double> nearest_m;
     std::vector<ObjectReport> objects;  // nearest first
     std::vector<LineReport> lines;

@@ -127,6 +127,10 @@ struct GpioConfig {
     std::string chip = "gpiochip0";
     std::optional<int> fault_line;
     std::optional<int> heartbeat_line;
+    bool active_low = false;
+    std::optional<int> reset_line;
+    std::optional<int> count_reset_line;
+    int debounce_ms = 50;
 };
 
 struct StateConfig {

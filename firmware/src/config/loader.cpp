@@ -452,6 +452,9 @@ void check_rules(const toml::table& root, Config& c, Checker& chk) {
         const View v(root.at_path("outputs.gpio").as_table(), schema()["tables"]["outputs.gpio"]);
         if (c.gpio->fault_line) claim(*c.gpio->fault_line, "outputs.gpio.fault_line", v.line("fault_line"));
         if (c.gpio->heartbeat_line) claim(*c.gpio->heartbeat_line, "outputs.gpio.heartbeat_line", v.line("heartbeat_line"));
+        if (c.gpio->reset_line) claim(*c.gpio->reset_line, "outputs.gpio.reset_line", v.line("reset_line"));
+        if (c.gpio->count_reset_line)
+            claim(*c.gpio->count_reset_line, "outputs.gpio.count_reset_line", v.line("count_reset_line"));
     }
 
     if (c.modbus && c.modbus->tcp.empty() && c.modbus->rtu.empty())
@@ -664,7 +667,9 @@ LoadResult load_from(const std::string& text, const std::string& file) {
     }
     if (const auto* t = table("outputs.gpio")) {
         const View v(t, tables["outputs.gpio"]);
-        c.gpio = GpioConfig{v.str("chip"), v.opt_int("fault_line"), v.opt_int("heartbeat_line")};
+        c.gpio = GpioConfig{v.str("chip"),          v.opt_int("fault_line"),       v.opt_int("heartbeat_line"),
+                            v.boolean("active_low"), v.opt_int("reset_line"),      v.opt_int("count_reset_line"),
+                            v.integer("debounce_ms")};
     }
     if (const auto* t = table("outputs.jsonl")) {
         const View v(t, tables["outputs.jsonl"]);

@@ -1,0 +1,217 @@
+"""Zones, GPIO outputs and fail-safe behaviour, on the simulated GPIO chip (these machines have no GPIO chip;
+the libgpiod backend is tested against a kernel gpio-sim chip in the VM rig, where it can run)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import cv2
+
+from conftest import RANGED, mono_config, read_jsonl, read_truth, run_ranged, write_config
+
+GPIO = """
+[[zone]]
+name = "warn"
+kind = "warn"
+distance_m = 1.5
+hysteresis_m = 0.1
+gpio_line = 17
+
+[outputs.gpio]
+chip = "sim:{log}"
+fault_line = 22
+heartbeat_line = 27
+"""
+
+
+def gpio_events(log: Path) -> list[dict]:
+    return [json.loads(x) for x in log.read_text().splitlines()]
+
+
+def level_by_frame(events: list[dict], line: int, frames: int) -> list[bool]:
+    """The output's state after each frame, from the simulated chip's change log."""
+    state, out, i = False, [], 0
+    ev = [e for e in events if e["line"] == line]
+    for f in range(frames):
+        while i < len(ev) and ev[i]["frame"] <= f and ev[i]["why"] != "release":
+            state = ev[i]["energized"]
+            i += 1
+        out.append(state)
+    return out
+
+
+def stop_config(tmp: Path, rec: dict, log: Path, extra: str = "") -> Path:
+    cfg = mono_config(tmp, rec["source"], rec["calibration"], extra=GPIO.format(log=log) + extra)
+    text = cfg.read_text().replace('distance_m = 0.80\n', 'distance_m = 0.80\nhysteresis_m = 0.1\ngpio_line = 18\n')
+    cfg.write_text(text)
+    return cfg
+
+
+def test_approach_warn_stop_retreat_with_hysteresis(recordings, tmp_path: Path) -> None:
+    rec = recordings("approach")
+    log = tmp_path / "gpio.jsonl"
+    out = tmp_path / "o.jsonl"
+    r = run_ranged(["-c", str(stop_config(tmp_path, rec, log)), "--fast", "--jsonl", str(out)])
+    assert r.returncode == 0, r.stderr
+    records = read_jsonl(out)
+    events = gpio_events(log)
+    n = len(records)
+    for line, zone in ((18, "stop"), (17, "warn")):
+        levels = level_by_frame(events, line, n)
+        for rec_, lv in zip(records, levels, strict=True):
+            z = next(x for x in rec_["zones"] if x["name"] == zone)
+            assert lv == (z["output"] == "on"), (zone, rec_["frame"])
+    truth = read_truth(rec)
+    stop = level_by_frame(events, 18, n)
+    for t, on in zip(truth, stop, strict=True):
+        d = t["objects"][0]["distance_m"]
+        if d < 0.75:
+            assert not on, t["frame"]
+        if d > 0.95:  # beyond distance_m + hysteresis_m with the filter's lag
+            assert on, t["frame"]
+    # Release happens only beyond 0.9 m on the way out (hysteresis), not at 0.8 m.
+    release = next(i for i in range(1, n) if stop[i] and not stop[i - 1] and i > 150)
+    assert truth[release]["objects"][0]["distance_m"] > 0.9
+    # Heartbeat toggles once per frame; every output is de-energized at the end.
+    beats = [e for e in events if e["line"] == 27 and e["why"] == "set"]
+    assert len(beats) == n
+    assert all(not e["energized"] for e in events if e["why"] == "release")
+
+
+def test_flicker_at_the_threshold_does_not_chatter(tmp_path: Path) -> None:
+    from rangecfg import synth
+
+    sc = synth.load_scene("distances")
+    sc.frames = 90
+    kfs = []
+    for i in range(90):  # 0.78 m and 0.82 m on alternate frames, around the 0.80 m threshold
+        z = 0.78 if i % 2 else 0.82
+        kfs += [(i / 30 - 0.004, 0.0, 0.0, z), (i / 30 + 0.004, 0.0, 0.0, z)]
+    sc.objects[0].keyframes = kfs
+    rec = synth.render_scene(sc, tmp_path / "flicker")
+    log = tmp_path / "gpio.jsonl"
+    assert run_ranged(["-c", str(stop_config(tmp_path, rec, log)), "--fast"]).returncode == 0
+    changes = [e for e in gpio_events(log) if e["line"] == 18 and e["why"] == "set"]
+    assert len(changes) <= 3, changes  # on at the first good frame, then at most one alarm and nothing more
+
+
+def test_camera_stall_de_energizes_and_recovers(recordings, tmp_path: Path) -> None:
+    rec = recordings("approach", frames=60)
+    fifo = tmp_path / "camera.mjpeg"
+    os.mkfifo(fifo)
+
+    def writer() -> None:
+        cap = cv2.VideoCapture(rec["source"][5:])
+        with open(fifo, "wb") as f:
+            for i in range(60):
+                ok, img = cap.read()
+                f.write(cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 95])[1].tobytes())
+                f.flush()
+                time.sleep(1 / 30)
+                if i == 29:
+                    time.sleep(1.5)  # the camera stalls for 1.5 s
+
+    t = threading.Thread(target=writer)
+    t.start()
+    log = tmp_path / "gpio.jsonl"
+    cfg = write_config(tmp_path / "c.toml", f'[camera]\nsource = "file:{fifo}"\n'
+                                            f'[outputs.gpio]\nchip = "sim:{log}"\nfault_line = 22\n')
+    r = run_ranged(["-c", str(cfg)], timeout=60)
+    t.join()
+    assert r.returncode == 0, r.stderr
+    assert "fault stale_frames" in r.stderr
+    fault = [e for e in gpio_events(log) if e["line"] == 22 and e["why"] == "set"]
+    states = [e["energized"] for e in fault]
+    assert states[:3] == [True, False, True], fault  # well, stalled (off), recovered (on)
+    assert 450 < fault[1]["since_arrival_ms"] < 1500  # off after stale_ms (500 ms) without a frame
+
+
+def test_sigterm_de_energizes_and_sigkill_stops_the_heartbeat(recordings, tmp_path: Path) -> None:
+    rec = recordings("approach", frames=240)
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        log = tmp_path / f"gpio-{sig.name}.jsonl"
+        proc = subprocess.Popen([str(RANGED), "-c", str(stop_config(tmp_path, rec, log))],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        time.sleep(2.0)
+        proc.send_signal(sig)
+        rc = proc.wait(timeout=20)
+        t_stop = time.monotonic_ns()
+        events = gpio_events(log)
+        time.sleep(0.5)
+        assert gpio_events(log) == events  # nothing changes any more
+        if sig == signal.SIGTERM:
+            assert rc == 0
+            assert "outputs de-energized" in proc.stderr.read()
+            tail = [e for e in events if e["why"] == "release"]
+            assert {e["line"] for e in tail} >= {17, 18, 22} and not any(e["energized"] for e in tail)
+        else:
+            assert rc == -signal.SIGKILL
+            # After a kill the lines are where they were (libgpiod promises nothing more): the heartbeat
+            # stopped toggling, which is what the external watchdog relay watches.
+            assert not any(e["why"] == "release" for e in events)
+            assert max(e["t_ns"] for e in events if e["line"] == 27) < t_stop
+
+
+def test_sighup_applies_a_valid_config_and_refuses_a_bad_one(recordings, tmp_path: Path) -> None:
+    rec = recordings("approach", frames=240)
+    log = tmp_path / "gpio.jsonl"
+    cfg = stop_config(tmp_path, rec, log)
+    proc = subprocess.Popen([str(RANGED), "-c", str(cfg), "--jsonl", str(tmp_path / "o.jsonl")],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    good = cfg.read_text()
+    try:
+        time.sleep(1.0)
+        cfg.write_text(good.replace("distance_m = 0.80", "distanse_m = 0.80"))
+        proc.send_signal(signal.SIGHUP)
+        time.sleep(1.0)
+        assert proc.poll() is None
+        cfg.write_text(good.replace("distance_m = 0.80", "distance_m = 1.25"))
+        proc.send_signal(signal.SIGHUP)
+        time.sleep(1.5)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+    err = proc.stderr.read()
+    assert "SIGHUP: the new config is refused; the running one stays in force" in err
+    assert "zone.stop.distanse_m: unknown key" in err
+    assert "is valid; restarting with it" in err
+
+
+def test_latched_zone_needs_the_reset_input(recordings, tmp_path: Path) -> None:
+    rec = recordings("approach")
+    log = tmp_path / "gpio.jsonl"
+    cfg = stop_config(tmp_path, rec, log, extra="reset_line = 5\ndebounce_ms = 30\n")
+    cfg.write_text(cfg.read_text().replace("gpio_line = 18\n", "gpio_line = 18\nlatch = true\n"))
+    proc = subprocess.Popen([str(RANGED), "-c", str(cfg), "--jsonl", str(tmp_path / "o.jsonl")],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(10.5)  # past the retreat: the latched zone still alarms
+        (Path(str(log) + ".inputs")).write_text("5 1\n")  # press the reset button
+        time.sleep(0.5)
+        (Path(str(log) + ".inputs")).write_text("5 0\n")
+        time.sleep(0.5)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+    assert "GPIO reset input: latched zones released" in proc.stderr.read()
+    records = read_jsonl(tmp_path / "o.jsonl")
+    stop = [next(z for z in r["zones"] if z["name"] == "stop") for r in records]
+    assert stop[300]["alarm"]  # latched long after the object left the zone
+    assert not stop[-1]["alarm"]  # released by the input
+
+
+def test_gpio_errors_are_clear_at_start(recordings, tmp_path: Path) -> None:
+    rec = recordings("approach", frames=10)
+    cfg = stop_config(tmp_path, rec, tmp_path / "x.jsonl")
+    cfg.write_text(cfg.read_text().replace(f'chip = "sim:{tmp_path / "x.jsonl"}"', 'chip = "gpiochip-none"'))
+    r = run_ranged(["-c", str(cfg), "--fast"])
+    assert r.returncode == 2 and 'GPIO chip "gpiochip-none": cannot open' in r.stderr
+    cfg.write_text(cfg.read_text().replace("fault_line = 22", "fault_line = 18"))
+    r = run_ranged(["--check-config", "-c", str(cfg)])
+    assert r.returncode == 2 and "gpio line 18 is already used by zone.stop.gpio_line" in r.stdout
