@@ -112,6 +112,33 @@ def cmd_monitor(args: argparse.Namespace) -> int:
     return monitor.run(args)
 
 
+def cmd_counts(args: argparse.Namespace) -> int:
+    """Resets counts over Modbus (coil 96 for every line, 80 + k for line k); needs write_enable."""
+    from pymodbus.client import ModbusTcpClient
+
+    if not args.modbus:
+        raise UsageError("--modbus HOST[:PORT] is needed (or set RANGECFG_MODBUS)")
+    host, _, port = args.modbus.partition(":")
+    if not host or (port and not port.isdigit()):
+        raise UsageError(f"--modbus: expected HOST[:PORT], found '{args.modbus}'")
+    if args.line is not None and not 0 <= args.line < 16:
+        raise UsageError(f"--line: expected 0 to 15, found {args.line}")
+    c = ModbusTcpClient(host, port=int(port or 502), timeout=2)
+    if not c.connect():
+        raise Failure(f"--modbus: cannot connect to {host}:{port or 502}")
+    try:
+        coil = 96 if args.line is None else 80 + args.line
+        r = c.write_coil(coil, True, device_id=args.unit)
+        if r.isError():
+            why = {1: "writes are off (set [outputs.modbus] write_enable = true)", 2: "no such line"}.get(
+                getattr(r, "exception_code", 0), str(r))
+            raise Failure(f"count reset refused: {why}")
+    finally:
+        c.close()
+    print("counts reset" + ("" if args.line is None else f" for line {args.line}"))
+    return 0
+
+
 def cmd_config(args: argparse.Namespace) -> int:
     from rangecfg import config_cmds
 
@@ -233,6 +260,15 @@ def _parser() -> argparse.ArgumentParser:
     mo.add_argument("--seconds", type=float, help="stop after this long")
     mo.add_argument("--count", type=int, help="stop after this many updates")
     mo.set_defaults(handler=cmd_monitor)
+
+    cr = sub.add_parser("counts", help="reset line counts on a running sensor (over Modbus)",
+                        epilog="example: rangecfg counts reset --modbus 192.0.2.10:502 --line 0")
+    cr.add_argument("action", choices=["reset"])
+    cr.add_argument("--modbus", default=os.environ.get("RANGECFG_MODBUS"), help="HOST[:PORT] (default "
+                                                                                "$RANGECFG_MODBUS)")
+    cr.add_argument("--line", type=int, help="one line (config order); default every line")
+    cr.add_argument("--unit", type=int, default=1, help="Modbus unit id (default 1)")
+    cr.set_defaults(handler=cmd_counts)
 
     r = sub.add_parser("registers", help="print the Modbus register map (from the daemon's one definition)",
                        epilog="example: rangecfg registers --json")

@@ -105,11 +105,19 @@ def test_counts_reset_over_modbus(recordings, tmp_path: Path) -> None:
         time.sleep(0.2)
         after = c.read_input_registers(16, count=4, device_id=1).registers
         c.close()
+        # The same through rangecfg.
+        import sys
+
+        r = subprocess.run([sys.executable, "-m", "rangecfg.cli", "counts", "reset", "--modbus",
+                            f"127.0.0.1:{port}"], capture_output=True, text=True, timeout=30)
+        assert r.returncode == 0 and "counts reset" in r.stdout, r.stderr
     finally:
         proc.terminate()
         proc.wait(timeout=20)
-    assert after == [0, 0, 0, 0], (before, after)
-    assert "counts of line 0 reset" in proc.stderr.read()
+    # Reset to zero; a crossing in the 0.2 s before the read may already count again.
+    assert sum(after) < sum(before), (before, after)
+    err = proc.stderr.read()
+    assert "counts of line 0 reset" in err and "all counts reset" in err
 
 
 def test_bad_motion_settings_are_refused(tmp_path: Path) -> None:
@@ -130,3 +138,42 @@ hysteresis_px = -1
     assert "motion.scale: expected (0.1 to 1), found 2" in r.stdout
     assert 'motion.anchor: "feet" is not one of "centre", "bottom"' in r.stdout
     assert "line.door.hysteresis_px" in r.stdout
+
+
+def test_line_at_the_image_border_counts(recordings, tmp_path: Path) -> None:
+    """A line along the left border (x = 2): objects leaving the view there, and entering, cross it."""
+    rec = recordings("crowd")
+    scene = json.loads((Path(rec["dir"]) / "scene.json").read_text())
+    # Each object crosses the whole view: leftward ones leave across the line ("in": right to left),
+    # rightward ones enter across it ("out").
+    leftward = sum(1 for o in scene["objects"] if o["keyframes"][3][1] < o["keyframes"][2][1])
+    rightward = len(scene["objects"]) - leftward
+    cfg = write_config(tmp_path / "c.toml", f'[camera]\nsource = "{rec["source"]}"\n[motion]\nenabled = true\n'
+                                            '[[line]]\nname = "edge"\nfrom_px = [2, 0]\nto_px = [2, 479]\n')
+    out = tmp_path / "o.jsonl"
+    assert run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(out)]).returncode == 0
+    final = read_jsonl(out)[-1]["lines"][0]
+    print(f"border line: leftward {leftward}, rightward {rightward}; counted in {final['in']} out {final['out']}")
+    assert (final["in"], final["out"]) == (leftward, rightward)
+
+
+def test_count_reset_input(recordings, tmp_path: Path) -> None:
+    rec = recordings("crossing")
+    log = tmp_path / "gpio.jsonl"
+    cfg = counting_config(tmp_path, rec, extra=f'[outputs.gpio]\nchip = "sim:{log}"\ncount_reset_line = 6\n'
+                                               'debounce_ms = 20\n')
+    proc = subprocess.Popen([str(RANGED), "-c", str(cfg), "--jsonl", str(tmp_path / "o.jsonl")],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(5.5)
+        Path(str(log) + ".inputs").write_text("6 1\n")
+        time.sleep(0.4)
+        Path(str(log) + ".inputs").write_text("6 0\n")
+        time.sleep(0.3)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+    assert "GPIO count-reset input: every line's counts reset" in proc.stderr.read()
+    counts = [r["lines"][0]["in"] + r["lines"][0]["out"] for r in read_jsonl(tmp_path / "o.jsonl")]
+    peak = max(counts)
+    assert peak >= 1 and counts[-1] < peak  # reset to zero, then counting on

@@ -83,6 +83,12 @@ std::vector<MotionCounter::Blob> MotionCounter::find_blobs(const cv::Mat& bgr) {
     return blobs;
 }
 
+double MotionCounter::lines_band_max() const {
+    double band = 0;
+    for (const auto& l : lines_) band = std::max(band, l.hysteresis_px);
+    return band;
+}
+
 void MotionCounter::observe(Track& t, cv::Point2d p) {
     for (size_t k = 0; k < lines_.size(); ++k) {
         const double d = signed_distance(lines_[k], p);
@@ -101,8 +107,12 @@ void MotionCounter::observe(Track& t, cv::Point2d p) {
                 else ++counts_[k].out;
             }
         }
-        if (t.confirmed || t.side[k] == 0) t.side[k] = side;
-        t.last_outside[k] = p;
+        // An unconfirmed track keeps its first side and where it had it, so that a crossing made while it was
+        // being confirmed still counts once it is.
+        if (t.confirmed || t.side[k] == 0) {
+            t.side[k] = side;
+            t.last_outside[k] = p;
+        }
     }
 }
 
@@ -144,11 +154,22 @@ std::vector<LineReport> MotionCounter::process(const cv::Mat& bgr) {
         if (!t.confirmed && t.seen >= config_.confirm_frames) t.confirmed = true;
         observe(t, t.anchor);
     }
+    const cv::Rect frame_rect(0, 0, bgr.cols, bgr.rows);
+    auto touches_border = [&](const cv::Rect& b) {
+        return b.x <= 1 || b.y <= 1 || b.x + b.width >= bgr.cols - 1 || b.y + b.height >= bgr.rows - 1;
+    };
     for (size_t i = 0; i < tracks_.size(); ++i) {
         if (t_used[i]) continue;
         Track& t = tracks_[i];
         ++t.missed;
-        t.anchor += t.velocity;  // bridge an occlusion on its velocity; counts only on seen positions
+        t.anchor += t.velocity;  // bridge an occlusion on its velocity; counts only on seen positions...
+        // ...except when it has just left the view: its blob was clipped by the border, so its centre never
+        // reached a line along that border. Its position two frames on (outside) decides such a line.
+        if (t.missed == 1 && t.confirmed && touches_border(t.bbox)) {
+            const cv::Point2d beyond = t.anchor + t.velocity;
+            if (!frame_rect.contains(cv::Point(static_cast<int>(beyond.x), static_cast<int>(beyond.y))))
+                observe(t, beyond);
+        }
     }
     tracks_.erase(std::remove_if(tracks_.begin(), tracks_.end(),
                                  [&](const Track& t) {
@@ -159,6 +180,17 @@ std::vector<LineReport> MotionCounter::process(const cv::Mat& bgr) {
         if (b_used[j]) continue;
         Track t{next_id_++, blobs[j].anchor, {0, 0}, blobs[j].bbox, 1, 0, config_.confirm_frames <= 1,
                 std::vector<int>(lines_.size(), 0), std::vector<cv::Point2d>(lines_.size(), blobs[j].anchor)};
+        const cv::Rect& b = blobs[j].bbox;
+        if (touches_border(b)) {
+            // Born at the border: it came from outside. Its first side, for each line, is that of a point just
+            // beyond the border it touches, so a line along that border sees it cross on the way in.
+            cv::Point2d outside = t.anchor;
+            if (b.x <= 1) outside.x = -lines_band_max() - 2;
+            else if (b.x + b.width >= bgr.cols - 1) outside.x = bgr.cols + lines_band_max() + 2;
+            else if (b.y <= 1) outside.y = -lines_band_max() - 2;
+            else outside.y = bgr.rows + lines_band_max() + 2;
+            observe(t, outside);
+        }
         observe(t, t.anchor);
         tracks_.push_back(t);
     }

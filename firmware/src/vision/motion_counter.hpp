@@ -46,6 +46,7 @@ private:
 
     std::vector<Blob> find_blobs(const cv::Mat& bgr);
     void observe(Track& t, cv::Point2d p);
+    double lines_band_max() const;
 
     std::vector<LineConfig> lines_;
     MotionConfig config_;
