@@ -215,6 +215,15 @@ class Checker:
                     self.add(line, ik, f"expected {_fmt(lo)} to {_fmt(hi)}, found {_fmt(item)}")
                     ok = False
             return ok
+        if t == "int_array_list":
+            if not isinstance(v, list):
+                self.add(line, key, "expected an array of arrays")
+                return False
+            inner = dict(spec, type="int_array")
+            ok = True
+            for i, item in enumerate(v):
+                ok = self.value(item, inner, f"{key}[{i}]", line) and ok
+            return ok
         if t == "point_px":
             return self.point(v, key, line)
         if t == "polygon_px":
@@ -318,6 +327,11 @@ def _rules(root: dict, chk: Checker, sch: dict) -> None:
                 chk.add(L.table("object", i), k + (".hsv_max" if has_min else ".hsv_min"),
                         'method "hsv" needs hsv_min and hsv_max')
             else:
+                for r, x in enumerate(o.get("hsv_ranges", []) if isinstance(o.get("hsv_ranges"), list) else []):
+                    if isinstance(x, list) and len(x) == 6 and all(_is_int(y) for y in x) and \
+                            (x[1] > x[4] or x[2] > x[5]):
+                        chk.add(L.key("object", i, "hsv_ranges"), f"{k}.hsv_ranges[{r}]",
+                                "saturation or value range is inverted (min above max)")
                 lo, hi = o["hsv_min"], o["hsv_max"]
                 if isinstance(lo, list) and isinstance(hi, list) and len(lo) == 3 and len(hi) == 3 and \
                         all(_is_num(x) for x in lo + hi):
@@ -327,8 +341,9 @@ def _rules(root: dict, chk: Checker, sch: dict) -> None:
                     if lo[2] > hi[2]:
                         chk.add(L.key("object", i, "hsv_min"), k + ".hsv_min",
                                 "value range is inverted (min above max)")
-        elif has_min or has_max:
-            chk.add(L.key("object", i, "hsv_min" if has_min else "hsv_max"), k + ".hsv_min",
+        elif has_min or has_max or "hsv_ranges" in o:
+            which = "hsv_min" if has_min else "hsv_max" if has_max else "hsv_ranges"
+            chk.add(L.key("object", i, which), k + ".hsv_min",
                     'method "difference" takes channel, not HSV ranges')
         if _get(o, T["object"], "min_area_px") > _get(o, T["object"], "max_area_px"):
             chk.add(L.key("object", i, "min_area_px"), k + ".min_area_px", "min_area_px is above max_area_px")

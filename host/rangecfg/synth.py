@@ -455,7 +455,8 @@ def _distances() -> dict[str, Any]:
 
 
 def _multi() -> dict[str, Any]:
-    spec = [("red", -0.6, 2.0), ("green", -0.2, 1.2), ("blue", 0.25, 2.8), ("yellow", 0.7, 1.6), ("white", 0.0, 3.5)]
+    spec = [("red", -0.6, 2.0), ("green", -0.2, 1.2), ("blue", 0.25, 2.8), ("yellow", 0.7, 1.6), ("white", 0.0, 3.5),
+            ("black", 0.45, 2.2)]
     objs = []
     for i, (c, x, z) in enumerate(spec):
         objs.append({"id": i + 1, "class": c, "size_m": 0.2,

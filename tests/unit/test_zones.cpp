@@ -98,3 +98,13 @@ TEST(ZoneInput, ClassFilterAndRegion) {
     EXPECT_DOUBLE_EQ(*in.distance_m, 1.5);
     EXPECT_FALSE(in.intrusion);
 }
+
+TEST(Zone, OnDelayInMilliseconds) {
+    auto c = stop_zone();
+    c.on_delay_ms = 100;
+    ZoneLogic z(c);
+    EXPECT_FALSE(z.update(0.5, false, 0.000, true).alarm);
+    EXPECT_FALSE(z.update(0.5, false, 0.033, true).alarm);  // 2 frames, but only 33 ms
+    EXPECT_FALSE(z.update(0.5, false, 0.067, true).alarm);
+    EXPECT_TRUE(z.update(0.5, false, 0.100, true).alarm);
+}

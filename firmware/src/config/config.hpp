@@ -47,6 +47,7 @@ struct ObjectClass {
     DetectMethod method = DetectMethod::Hsv;
     std::array<int, 3> hsv_min{0, 0, 0};
     std::array<int, 3> hsv_max{179, 255, 255};
+    std::vector<std::array<int, 6>> extra_ranges;  // hsv_ranges: more [h, s, v min, h, s, v max], OR-ed
     int channel = 2;  // BGR index for method difference: 0 blue, 1 green, 2 red
     double size_m = 0;
     Dimension dimension = Dimension::Width;
@@ -65,6 +66,7 @@ struct ZoneConfig {
     double distance_m = 0;
     double hysteresis_m = 0.05;
     int on_delay_frames = 2;
+    int on_delay_ms = 0;
     int hold_ms = 0;
     bool latch = false;
     std::vector<std::string> objects;  // empty: every class

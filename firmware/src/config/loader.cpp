@@ -125,6 +125,19 @@ public:
             }
             return ok;
         }
+        if (type == "int_array_list") {
+            const auto* arr = v.as_array();
+            if (!arr) {
+                problem(line, key, "expected an array of arrays");
+                return false;
+            }
+            json inner = spec;
+            inner["type"] = "int_array";
+            bool ok = true;
+            for (size_t i = 0; i < arr->size(); ++i)
+                ok = check_value(*arr->get(i), inner, key + "[" + std::to_string(i) + "]") && ok;
+            return ok;
+        }
         if (type == "point_px") return check_point(v, key);
         if (type == "polygon_px") {
             const auto* arr = v.as_array();
@@ -411,14 +424,20 @@ void check_rules(const toml::table& root, Config& c, Checker& chk) {
                 chk.problem(line_of(*oarr->get(i)), k + (v.has("hsv_min") ? ".hsv_max" : ".hsv_min"),
                             "method \"hsv\" needs hsv_min and hsv_max");
             } else {
+                for (size_t r = 0; r < o.extra_ranges.size(); ++r) {
+                    const auto& x = o.extra_ranges[r];
+                    if (x[1] > x[4] || x[2] > x[5])
+                        chk.problem(v.line("hsv_ranges"), k + ".hsv_ranges[" + std::to_string(r) + "]",
+                                    "saturation or value range is inverted (min above max)");
+                }
                 if (o.hsv_min[1] > o.hsv_max[1])
                     chk.problem(v.line("hsv_min"), k + ".hsv_min", "saturation range is inverted (min above max)");
                 if (o.hsv_min[2] > o.hsv_max[2])
                     chk.problem(v.line("hsv_min"), k + ".hsv_min", "value range is inverted (min above max)");
             }
-        } else if (v.has("hsv_min") || v.has("hsv_max")) {
-            chk.problem(v.line(v.has("hsv_min") ? "hsv_min" : "hsv_max"), k + ".hsv_min",
-                        "method \"difference\" takes channel, not HSV ranges");
+        } else if (v.has("hsv_min") || v.has("hsv_max") || v.has("hsv_ranges")) {
+            chk.problem(v.line(v.has("hsv_min") ? "hsv_min" : v.has("hsv_max") ? "hsv_max" : "hsv_ranges"),
+                        k + ".hsv_min", "method \"difference\" takes channel, not HSV ranges");
         }
         if (o.min_area_px > o.max_area_px)
             chk.problem(v.line("min_area_px"), k + ".min_area_px", "min_area_px is above max_area_px");
@@ -586,6 +605,15 @@ LoadResult load_from(const std::string& text, const std::string& file) {
         o.method = v.str("method") == "difference" ? DetectMethod::Difference : DetectMethod::Hsv;
         o.hsv_min = to3(v.nums("hsv_min"), o.hsv_min);
         o.hsv_max = to3(v.nums("hsv_max"), o.hsv_max);
+        if (auto* n = v.node("hsv_ranges"); n && n->is_array()) {
+            for (auto&& item : *n->as_array()) {
+                const auto* a = item.as_array();
+                if (!a || a->size() != 6) continue;
+                std::array<int, 6> r{};
+                for (size_t i = 0; i < 6; ++i) r[i] = static_cast<int>(a->get(i)->value<double>().value_or(0));
+                o.extra_ranges.push_back(r);
+            }
+        }
         const std::string ch = v.str("channel");
         o.channel = ch == "blue" ? 0 : ch == "green" ? 1 : 2;
         o.size_m = v.num("size_m");
@@ -604,6 +632,7 @@ LoadResult load_from(const std::string& text, const std::string& file) {
         z.distance_m = v.num("distance_m");
         z.hysteresis_m = v.num("hysteresis_m");
         z.on_delay_frames = v.integer("on_delay_frames");
+        z.on_delay_ms = v.integer("on_delay_ms");
         z.hold_ms = v.integer("hold_ms");
         z.latch = v.boolean("latch");
         z.objects = v.strs("objects");

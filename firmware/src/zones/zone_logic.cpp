@@ -10,9 +10,10 @@ namespace ranged {
 ZoneReport ZoneLogic::update(std::optional<double> distance_m, bool intrusion, double time_s, bool ok) {
     const bool below = intrusion || (distance_m && *distance_m < c_.distance_m);
     const bool clear = !intrusion && (!distance_m || *distance_m > c_.distance_m + c_.hysteresis_m);
+    if (below && below_frames_ == 0) below_since_s_ = time_s;
     below_frames_ = below ? below_frames_ + 1 : 0;
     above_frames_ = clear ? above_frames_ + 1 : 0;
-    if (!alarm_ && below_frames_ >= c_.on_delay_frames) {
+    if (!alarm_ && below_frames_ >= c_.on_delay_frames && (time_s - below_since_s_) * 1000.0 >= c_.on_delay_ms - 1e-6) {
         alarm_ = true;
         alarm_since_s_ = time_s;
         if (c_.latch) latched_ = true;

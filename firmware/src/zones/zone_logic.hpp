@@ -29,6 +29,7 @@ private:
     bool alarm_ = false;
     bool latched_ = false;
     int below_frames_ = 0;
+    double below_since_s_ = 0;
     int above_frames_ = 0;
     double alarm_since_s_ = 0;
 };
