@@ -1,6 +1,6 @@
 # A thin front: CMake builds the daemon, pip installs the host tool into .venv. Every target is idempotent.
 .DEFAULT_GOAL := all
-.PHONY: all deps build venv test unit integration lint demo bench fuzz clean
+.PHONY: all deps build venv test unit integration lint demo bench fuzz install clean
 
 BUILD     ?= build
 VENV      ?= .venv
@@ -52,6 +52,11 @@ demo: all
 
 bench: all
 	$(PY) tools/bench.py --build $(BUILD)
+
+# make install DESTDIR=/tmp/stage: the daemon, units, sysusers/tmpfiles, udev rules, config and docs.
+PREFIX ?= /usr
+install: build
+	DESTDIR=$(DESTDIR) cmake --install $(BUILD) --prefix $(PREFIX)
 
 FUZZ_SECONDS ?= 600
 FLOOD_FRAMES ?= 100000

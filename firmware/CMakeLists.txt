@@ -52,7 +52,8 @@ target_include_directories(ranged_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_compile_options(ranged_core PRIVATE ${RANGED_WARNINGS})
 target_compile_definitions(ranged_core PUBLIC RANGED_VERSION="${PROJECT_VERSION}")
 pkg_check_modules(MODBUS REQUIRED IMPORTED_TARGET libmodbus>=3.1.6)
-target_link_libraries(ranged_core PUBLIC ${OpenCV_LIBS} PkgConfig::TOMLPP PkgConfig::MODBUS PkgConfig::GPIOD nlohmann_json::nlohmann_json Threads::Threads)
+pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
+target_link_libraries(ranged_core PUBLIC ${OpenCV_LIBS} PkgConfig::TOMLPP PkgConfig::MODBUS PkgConfig::GPIOD PkgConfig::SYSTEMD nlohmann_json::nlohmann_json Threads::Threads)
 # Library headers are not ours to fix: include them as system headers so our warning level applies to our code.
 target_include_directories(ranged_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 
@@ -82,8 +83,17 @@ if(RANGED_TESTS)
   gtest_discover_tests(ranged_unit WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/..)
 endif()
 
-install(TARGETS ranged RUNTIME DESTINATION bin)
-install(FILES ${SCHEMA_JSON} DESTINATION share/ranged RENAME config.schema.json)
+include(GNUInstallDirs)
+install(TARGETS ranged RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(FILES ${SCHEMA_JSON} DESTINATION ${CMAKE_INSTALL_DATADIR}/ranged RENAME config.schema.json)
+# The appliance: units and system files from systemd/ (paths as Debian's systemd expects them).
+set(SYSTEMD_DIR ${CMAKE_CURRENT_SOURCE_DIR}/../systemd)
+install(FILES ${SYSTEMD_DIR}/ranged.service DESTINATION lib/systemd/system)
+install(FILES ${SYSTEMD_DIR}/ranged.sysusers DESTINATION lib/sysusers.d RENAME ranged.conf)
+install(FILES ${SYSTEMD_DIR}/ranged.tmpfiles DESTINATION lib/tmpfiles.d RENAME ranged.conf)
+install(FILES ${SYSTEMD_DIR}/60-ranged.rules DESTINATION lib/udev/rules.d)
+install(FILES ${SYSTEMD_DIR}/ranged.toml DESTINATION /etc/ranged)
+install(DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/../docs/ DESTINATION ${CMAKE_INSTALL_DOCDIR})
 
 # make fuzz: libFuzzer on the Modbus request handler (needs clang: CXX=clang++-14).
 option(RANGED_FUZZ "Build the libFuzzer target" OFF)

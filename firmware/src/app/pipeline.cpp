@@ -18,6 +18,7 @@
 #include "common/log.hpp"
 #include "io/console_sink.hpp"
 #include "io/gpio_sink.hpp"
+#include "app/notify.hpp"
 #include "app/state_store.hpp"
 #include "common/control.hpp"
 #include "io/jsonl_sink.hpp"
@@ -201,6 +202,9 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
 
     Mailbox<Frame> mailbox(lossless ? MailboxPolicy::Lossless : MailboxPolicy::Newest);
     CaptureThread capture(*source, mailbox, lossless && !opt.fast, opt.frames.value_or(0));
+    // Outputs are requested de-energized and the servers listen: now systemd may consider us started.
+    notify::ready();
+    auto last_status = Clock::now();
 
     std::vector<double> proc_ms;
     std::map<std::string, std::vector<double>> stage_ms;
@@ -215,6 +219,7 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
     int exit_code = 0;
 
     while (!g_stop) {
+        notify::loop_alive();
         if (g_reload.exchange(false)) {
             // The new config must pass every check before the old one is given up.
             LoadResult next = load_config(config.file);
@@ -333,7 +338,17 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
         if (source->live() && total > frame_period_ms)
             log::rate_limited(log::Level::Warn, "overrun", "processing took " + fmt(total) + " ms, over the frame period");
         last = r;
+        if (Clock::now() - last_status >= std::chrono::seconds(1)) {
+            last_status = Clock::now();
+            const double secs = std::chrono::duration<double>(last_status - t_start).count();
+            std::string codes;
+            for (const auto& f : fault_codes(r.faults)) codes += (codes.empty() ? "" : ",") + f;
+            notify::status(fmt(secs > 0 ? static_cast<double>(processed) / secs : 0, 1) + " fps, nearest " +
+                           (r.nearest_m ? fmt(*r.nearest_m, 3) + " m" : std::string("none")) + ", faults " +
+                           (codes.empty() ? std::string("none") : codes));
+        }
     }
+    notify::stopping();
     if (g_stop) log::info("stop requested: outputs de-energized");
     capture.stop();
     if (store.enabled() && motion) {

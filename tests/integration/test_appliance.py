@@ -1,0 +1,81 @@
+"""The appliance files: make install DESTDIR=..., then systemd-analyze verify against the staged root."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from conftest import ROOT
+
+
+def test_staged_install_verifies(tmp_path: Path) -> None:
+    if not shutil.which("systemd-analyze"):
+        pytest.skip("systemd-analyze is not installed")
+    stage = tmp_path / "stage"
+    r = subprocess.run(["make", "-s", "-C", str(ROOT), "install", f"DESTDIR={stage}"], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    for f in ("usr/bin/ranged", "usr/lib/systemd/system/ranged.service", "usr/lib/sysusers.d/ranged.conf",
+              "usr/lib/tmpfiles.d/ranged.conf", "usr/lib/udev/rules.d/60-ranged.rules", "etc/ranged/ranged.toml",
+              "usr/share/ranged/config.schema.json", "usr/share/doc/ranged/modbus.md"):
+        assert (stage / f).is_file(), f
+    # The staged root holds only the package; give it the OS basics a real root has (the targets the unit
+    # orders against, /bin/kill for ExecReload), so verify checks the unit and not the stage's bareness.
+    os.symlink("usr/bin", stage / "bin")
+    shutil.copy("/usr/bin/kill", stage / "usr/bin/kill")
+    for t in Path("/usr/lib/systemd/system").glob("*.target"):
+        shutil.copy(t, stage / "usr/lib/systemd/system" / t.name, follow_symlinks=True)
+    r = subprocess.run(["systemd-analyze", "verify", f"--root={stage}", "/lib/systemd/system/ranged.service"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and not r.stderr.strip(), r.stdout + r.stderr
+    # The packaged config passes the daemon's own check inside the stage.
+    r = subprocess.run([str(stage / "usr/bin/ranged"), "--check-config", "-c", str(stage / "etc/ranged/ranged.toml")],
+                       capture_output=True, text=True, timeout=30)
+    assert r.returncode == 0, r.stdout
+
+
+def test_the_unit_says_what_the_sensor_needs() -> None:
+    unit = (ROOT / "systemd" / "ranged.service").read_text()
+    for line in ("Type=notify", "WatchdogSec=", "Restart=on-failure", "User=ranged", "ProtectSystem=strict",
+                 "ReadWritePaths=/var/lib/ranged", "NoNewPrivileges=yes", "PrivateTmp=yes", "ProtectHome=yes",
+                 "SystemCallFilter=@system-service", "AmbientCapabilities=CAP_NET_BIND_SERVICE",
+                 "SupplementaryGroups=video gpio dialout", "RestrictAddressFamilies=", "DeviceAllow=char-gpiochip"):
+        assert line in unit, line
+    sysusers = (ROOT / "systemd" / "ranged.sysusers").read_text()
+    assert "g gpio" in sysusers and "u ranged" in sysusers
+
+
+def test_sd_notify_ready_watchdog_and_status(recordings, tmp_path: Path) -> None:
+    """The daemon under a notify socket, as systemd runs it: READY=1, WATCHDOG=1 pings, STATUS=, STOPPING=1."""
+    import socket
+    import time
+
+    from conftest import RANGED, mono_config
+
+    rec = recordings("approach", frames=90)
+    cfg = mono_config(tmp_path, rec["source"], rec["calibration"])
+    sock_path = tmp_path / "notify.sock"
+    s = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    s.bind(str(sock_path))
+    s.settimeout(0.2)
+    env = dict(os.environ, NOTIFY_SOCKET=str(sock_path), WATCHDOG_USEC="400000")
+    proc = subprocess.Popen([str(RANGED), "-c", str(cfg)], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    env["WATCHDOG_PID"] = str(proc.pid)
+    msgs: list[str] = []
+    t_end = time.monotonic() + 10
+    while time.monotonic() < t_end and proc.poll() is None:
+        try:
+            msgs.append(s.recv(4096).decode())
+        except TimeoutError:
+            pass
+    proc.wait(timeout=10)
+    s.close()
+    assert msgs and msgs[0] == "READY=1", msgs[:3]
+    assert sum(m == "WATCHDOG=1" for m in msgs) >= 10  # every 100 ms (a quarter of 400 ms) for 3 s
+    assert any(m.startswith("STATUS=") and "fps, nearest" in m for m in msgs)
+    assert msgs[-1] == "STOPPING=1"
