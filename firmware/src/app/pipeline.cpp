@@ -277,7 +277,7 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
             const cv::Size size = frame.image.size();
             if (!calibration && config.camera->focal_px) calibration = focal_only_calibration(*config.camera->focal_px, size);
             if (calibration && calibration->image_size != size) {
-                log::error(calibration->file + ": calibrated for " + std::to_string(calibration->image_size.width) + "x" +
+                log::error("camera.calibration: " + calibration->file + ": calibrated for " + std::to_string(calibration->image_size.width) + "x" +
                            std::to_string(calibration->image_size.height) + " but the camera gives " +
                            std::to_string(size.width) + "x" + std::to_string(size.height) + " (fault no_calibration)");
                 calibration.reset();
