@@ -47,12 +47,7 @@ def recording(cache: Path, preset: str, size: str = "640x480", exposure: float =
               seed: int = 1) -> dict:
     scene = synth.load_scene(preset)
     w, h = (int(v) for v in size.split("x"))
-    sx, sy = w / scene.camera.width_px, h / scene.camera.height_px
-    scene.camera.width_px, scene.camera.height_px = w, h
-    scene.camera.focal_px *= sx
-    for ln in scene.lines:
-        ln["from_px"] = [ln["from_px"][0] * sx, ln["from_px"][1] * sy]
-        ln["to_px"] = [ln["to_px"][0] * sx, ln["to_px"][1] * sy]
+    synth.resize_scene(scene, w, h)
     scene.camera.exposure_gain = exposure
     scene.seed = seed
     if frames:

@@ -51,12 +51,9 @@ def cmd_synth(args: argparse.Namespace) -> int:
             w, h = (int(v) for v in args.size.lower().split("x"))
         except ValueError as e:
             raise UsageError(f"--size: expected WIDTHxHEIGHT such as 640x480, found '{args.size}'") from e
-        sx, sy = w / scene.camera.width_px, h / scene.camera.height_px
-        scene.camera.width_px, scene.camera.height_px = w, h
-        scene.camera.focal_px *= sx
-        for ln in scene.lines:
-            ln["from_px"] = [ln["from_px"][0] * sx, ln["from_px"][1] * sy]
-            ln["to_px"] = [ln["to_px"][0] * sx, ln["to_px"][1] * sy]
+        if w < 16 or h < 16:
+            raise UsageError(f"--size: at least 16x16, found '{args.size}'")
+        synth.resize_scene(scene, w, h)
     if args.seed is not None:
         scene.seed = args.seed
     if args.baseline_m is not None:

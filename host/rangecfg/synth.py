@@ -371,6 +371,16 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
     }
 
 
+def resize_scene(scene: Scene, width_px: int, height_px: int) -> None:
+    """Renders the same scene at another size: the focal length and the lines scale with the image."""
+    sx, sy = width_px / scene.camera.width_px, height_px / scene.camera.height_px
+    scene.camera.width_px, scene.camera.height_px = width_px, height_px
+    scene.camera.focal_px *= sx
+    for ln in scene.lines:
+        ln["from_px"] = [ln["from_px"][0] * sx, ln["from_px"][1] * sy]
+        ln["to_px"] = [ln["to_px"][0] * sx, ln["to_px"][1] * sy]
+
+
 def _require(d: dict[str, Any], key: str, where: str) -> Any:
     if key not in d:
         raise SceneError(f"{where}: missing key '{key}'")
