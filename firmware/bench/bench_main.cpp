@@ -18,6 +18,9 @@
 #include "vision/mono_ranger.hpp"
 #include "vision/motion_counter.hpp"
 #include "vision/paper_pipeline.hpp"
+#include "vision/stereo_ranger.hpp"
+#include <opencv2/imgproc.hpp>
+#include <opencv2/calib3d.hpp>
 
 using namespace ranged;
 using Clock = std::chrono::steady_clock;
@@ -33,7 +36,7 @@ double pct(std::vector<double> v, double p) {
 
 int usage() {
     std::fprintf(stderr,
-                 "usage: ranged_bench --pipeline mono|paper|motion|mog2 --source URI [-c CONFIG] [--calibration FILE]\n"
+                 "usage: ranged_bench --pipeline mono|paper|motion|mog2|stereo|bm|sgbm --source URI [-c CONFIG] [--calibration FILE]\n"
                  "                    [--warmup N]\n");
     return 2;
 }
@@ -82,6 +85,24 @@ int main(int argc, char** argv) {
         return 2;
     }
 
+    std::optional<StereoRanger> stereo;
+    cv::Mat m1x, m1y, m2x, m2y;
+    if (cfg.stereo) {
+        StereoCalibration sc;
+        if (!load_stereo_calibration(cfg.stereo->calibration, sc, err)) {
+            std::fprintf(stderr, "%s\n", err.c_str());
+            return 2;
+        }
+        stereo.emplace(*cfg.stereo, sc, cfg.objects, cfg.zones);
+        cv::initUndistortRectifyMap(sc.M1, sc.D1, sc.R1, sc.P1, sc.image_size, CV_32FC1, m1x, m1y);
+        cv::initUndistortRectifyMap(sc.M2, sc.D2, sc.R2, sc.P2, sc.image_size, CV_32FC1, m2x, m2y);
+    }
+    StereoConfig full_cfg = cfg.stereo ? *cfg.stereo : StereoConfig{};
+    StereoConfig sgbm_cfg = full_cfg;
+    sgbm_cfg.matcher = "sgbm";
+    sgbm_cfg.block_size = 3;  // OpenCV's stereo_match sample: SGBM with a 3x3 block
+    auto bm_full = StereoRanger::make_matcher(full_cfg);
+    auto sgbm_full = StereoRanger::make_matcher(sgbm_cfg);
     MonoRanger ranger(cfg.objects);
     ranger.set_calibration(cal);
     MotionCounter motion(cfg.lines, cfg.motion);
@@ -120,6 +141,28 @@ int main(int argc, char** argv) {
             nlohmann::json c = nlohmann::json::array();
             for (const auto& l : counts) c.push_back({{"name", l.name}, {"in", l.in}, {"out", l.out}});
             rec["lines"] = c;
+        } else if (pipeline == "stereo" || pipeline == "bm" || pipeline == "sgbm") {
+            if (!stereo || f.right.empty()) return usage();
+            if (pipeline == "stereo") {
+                auto sr = stereo->process(f.image, f.right);
+                ms["rectify"] = sr.rectify_ms;
+                ms["match"] = sr.match_ms;
+                ms["measure"] = sr.measure_ms;
+                rec["distance_m"] = sr.objects.empty() || !sr.objects[0].distance_m ? nlohmann::json(nullptr)
+                                                                                    : nlohmann::json(*sr.objects[0].distance_m);
+                nlohmann::json zs = nlohmann::json::array();
+                for (const auto& z : sr.zone_depth_m) zs.push_back(z ? nlohmann::json(*z) : nlohmann::json(nullptr));
+                rec["zones_m"] = zs;
+            } else {
+                // Full frame, rectification included, as a straightforward implementation would do it.
+                cv::Mat lg, rg, lr, rr, d;
+                cv::cvtColor(f.image, lg, cv::COLOR_BGR2GRAY);
+                cv::cvtColor(f.right, rg, cv::COLOR_BGR2GRAY);
+                cv::remap(lg, lr, m1x, m1y, cv::INTER_LINEAR);
+                cv::remap(rg, rr, m2x, m2y, cv::INTER_LINEAR);
+                (pipeline == "bm" ? bm_full : sgbm_full)->compute(lr, rr, d);
+                ms[pipeline] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+            }
         } else if (pipeline == "mog2") {
             cv::Mat fg;
             mog2->apply(f.image, fg);

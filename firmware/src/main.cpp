@@ -65,7 +65,7 @@ int main(int argc, char** argv) {
     bool fatal = false;
     for (const auto& p : loaded.problems) {
         // A bad calibration file is not fatal: the daemon runs with fault no_calibration (outputs off).
-        if (p.in_referenced_file && p.key == "camera.calibration") continue;
+        if (p.in_referenced_file && (p.key == "camera.calibration" || p.key == "stereo.calibration")) continue;
         std::fprintf(stderr, "%s\n", p.format().c_str());
         fatal = true;
     }

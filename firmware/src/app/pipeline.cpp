@@ -28,6 +28,9 @@
 #include "vision/image_health.hpp"
 #include "vision/mono_ranger.hpp"
 #include "vision/motion_counter.hpp"
+#include "vision/stereo_calibration.hpp"
+#include "vision/stereo_ranger.hpp"
+#include "capture/pair_source.hpp"
 #include "zones/zone_logic.hpp"
 
 namespace ranged {
@@ -69,9 +72,23 @@ std::vector<ConfigProblem> check_referenced_files(const Config& c) {
         if (!load_mono_calibration(c.camera->calibration, cal, err)) out.push_back({c.file, c.line_of("camera.calibration"), "camera.calibration", err, true});
     }
     if (c.stereo && !c.stereo->calibration.empty()) {
-        std::error_code ec;
-        if (!std::filesystem::is_regular_file(c.stereo->calibration, ec))
-            out.push_back({c.file, c.line_of("stereo.calibration"), "stereo.calibration", c.stereo->calibration + ": calibration file not found", true});
+        StereoCalibration sc;
+        std::string err;
+        if (!load_stereo_calibration(c.stereo->calibration, sc, err)) {
+            out.push_back({c.file, c.line_of("stereo.calibration"), "stereo.calibration", err, true});
+        } else {
+            // Nothing nearer than f * B / (min_disparity + num_disparities) can be matched: such a zone
+            // would never see what it guards.
+            const double min_m = sc.focal_px() * std::abs(sc.baseline_m()) /
+                                 std::max(1, c.stereo->min_disparity + c.stereo->num_disparities);
+            for (const auto& z : c.zones) {
+                if (z.source != ZoneSource::Stereo || z.distance_m >= min_m) continue;
+                const std::string key = "zone." + z.name + ".distance_m";
+                out.push_back({c.file, c.line_of(key), key,
+                               fmt(z.distance_m, 3) + " m is nearer than the matcher's minimum range " + fmt(min_m, 3) +
+                                   " m (f*B / (min_disparity + num_disparities)); raise num_disparities or the distance"});
+            }
+        }
     }
     if (!c.state.path.empty()) {
         std::error_code ec;
@@ -82,15 +99,25 @@ std::vector<ConfigProblem> check_referenced_files(const Config& c) {
 }
 
 int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& reloaded) {
-    if (config.stereo || !opt.left.empty()) {
-        log::error("stereo ranging is not part of this build yet; use a [camera] config");
-        return 2;
-    }
-    const std::string uri = opt.source.empty() ? config.camera->source : opt.source;
+    const bool stereo_mode = config.stereo.has_value();
     SourceOptions so;
-    so.default_fps = config.camera->fps;
+    so.default_fps = stereo_mode ? config.stereo->fps : config.camera->fps;
     std::string error;
-    auto source = make_source(uri, so, error);
+    std::unique_ptr<FrameSource> source;
+    if (stereo_mode && opt.source.empty() && (!opt.left.empty() || config.stereo->source.empty())) {
+        const std::string l = opt.left.empty() ? config.stereo->left : opt.left;
+        const std::string r = opt.right.empty() ? config.stereo->right : opt.right;
+        auto a = make_source(l, so, error);
+        auto b = a ? make_source(r, so, error) : nullptr;
+        if (a && b) source = std::make_unique<PairSource>(std::move(a), std::move(b));
+    } else {
+        const std::string uri = !opt.source.empty() ? opt.source : stereo_mode ? config.stereo->source : config.camera->source;
+        source = make_source(uri, so, error);
+        if (source && stereo_mode && uri.rfind("sbs:", 0) != 0) {
+            log::error("stereo needs a side-by-side source (sbs:URI) or --left and --right, not " + uri);
+            return 2;
+        }
+    }
     if (!source || !source->open(error)) {
         log::error(error);
         return 2;
@@ -99,8 +126,19 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
     // Calibration: a problem here is a fault (outputs off, no ranging), not a refusal to start,
     // so counting and the other outputs keep working while the technician fixes it.
     std::optional<MonoCalibration> calibration;
+    std::optional<StereoRanger> stereo;
     std::string calibration_error;
-    if (!config.camera->calibration.empty()) {
+    if (stereo_mode) {
+        StereoCalibration sc;
+        if (load_stereo_calibration(config.stereo->calibration, sc, calibration_error)) {
+            stereo.emplace(*config.stereo, sc, config.objects, config.zones);
+            log::info("stereo: " + sc.file + " (rms " + fmt(sc.rms_px, 3) + " px), f " + fmt(sc.focal_px(), 1) +
+                      " px, baseline " + fmt(1000 * std::abs(sc.baseline_m()), 1) + " mm, minimum range " +
+                      fmt(stereo->min_range_m(), 3) + " m");
+        } else {
+            log::error(calibration_error + " (fault no_calibration: no stereo ranging)");
+        }
+    } else if (!config.camera->calibration.empty()) {
         MonoCalibration cal;
         if (load_mono_calibration(config.camera->calibration, cal, calibration_error)) {
             calibration = cal;
@@ -108,7 +146,8 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
             log::error(calibration_error + " (fault no_calibration: no ranging)");
         }
     }
-    const bool needs_ranging = !config.objects.empty();
+    bool needs_ranging = !config.objects.empty();
+    for (const auto& z : config.zones) needs_ranging = needs_ranging || z.source == ZoneSource::Stereo;
     MonoRanger ranger(config.objects);
     std::optional<MotionCounter> motion;
     if (config.motion.enabled) motion.emplace(config.lines, config.motion);
@@ -189,10 +228,11 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
     const double response_ms = frame_period_ms /*capture*/ + (confirm + lag) * frame_period_ms + frame_period_ms;
     {
         std::ostringstream os;
-        os << "ranged " << RANGED_VERSION << ": mono, source " << source->describe() << ", "
-           << (calibration ? "calibration " + calibration->file + " (" + fmt(calibration->reprojection_error_px, 3) +
+        os << "ranged " << RANGED_VERSION << ": " << (stereo_mode ? "stereo" : "mono") << ", source " << source->describe() << ", "
+           << (stereo_mode ? std::string(stereo ? "stereo calibration loaded" : "no stereo calibration")
+               : calibration ? "calibration " + calibration->file + " (" + fmt(calibration->reprojection_error_px, 3) +
                                  " px" + (calibration->calibration_time.empty() ? "" : ", " + calibration->calibration_time) + ")"
-               : config.camera->focal_px ? "focal_px " + fmt(*config.camera->focal_px, 1)
+               : config.camera && config.camera->focal_px ? "focal_px " + fmt(*config.camera->focal_px, 1)
                                          : std::string("no calibration"))
            << ", " << config.objects.size() << " object classes, " << config.zones.size() << " zones, "
            << config.lines.size() << " lines; worst-case response " << fmt(response_ms, 0) << " ms ("
@@ -275,7 +315,18 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
         if (!calibration_checked) {
             calibration_checked = true;
             const cv::Size size = frame.image.size();
-            if (!calibration && config.camera->focal_px) calibration = focal_only_calibration(*config.camera->focal_px, size);
+            if (stereo) {
+                const StereoCalibration& sc = stereo->calibration();
+                if (sc.image_size != size || frame.right.size() != size) {
+                    log::error("stereo.calibration: " + sc.file + ": calibrated for " +
+                               std::to_string(sc.image_size.width) + "x" + std::to_string(sc.image_size.height) +
+                               " but the cameras give " + std::to_string(size.width) + "x" +
+                               std::to_string(size.height) + " (fault no_calibration)");
+                    stereo.reset();
+                }
+            }
+            if (!stereo_mode && !calibration && config.camera->focal_px)
+                calibration = focal_only_calibration(*config.camera->focal_px, size);
             if (calibration && calibration->image_size != size) {
                 log::error("camera.calibration: " + calibration->file + ": calibrated for " + std::to_string(calibration->image_size.width) + "x" +
                            std::to_string(calibration->image_size.height) + " but the camera gives " +
@@ -287,10 +338,24 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
 
         FaultBits faults = health.check(frame.image);
         const auto t1 = Clock::now();
-        if (needs_ranging && !calibration) faults |= fault_bit(Fault::NoCalibration);
+        if (needs_ranging && (stereo_mode ? !stereo.has_value() : !calibration)) faults |= fault_bit(Fault::NoCalibration);
         if (frame.corrupt_before > 0) faults |= fault_bit(Fault::CorruptFrame);
         MonoTimings mt;
-        if (!config.objects.empty()) r.objects = ranger.process(frame.image, &mt);
+        std::vector<std::optional<double>> stereo_zone_m(config.zones.size());
+        if (stereo_mode) {
+            if (frame.right.empty() || frame.right.size() != frame.image.size()) {
+                faults |= fault_bit(Fault::CorruptFrame);
+            } else if (stereo) {
+                StereoResult sr = stereo->process(frame.image, frame.right);
+                r.objects = std::move(sr.objects);
+                stereo_zone_m = sr.zone_depth_m;
+                if (sr.low_valid_disparity) faults |= fault_bit(Fault::LowValidDisparity);
+                mt.detect_ms = sr.rectify_ms;
+                mt.measure_ms = sr.match_ms + sr.measure_ms;
+            }
+        } else if (!config.objects.empty()) {
+            r.objects = ranger.process(frame.image, &mt);
+        }
         const auto t2 = Clock::now();
         if (motion) {
             r.lines = motion->process(frame.image);
@@ -312,14 +377,18 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
 
         for (const auto& o : r.objects)
             if (o.distance_m && (!r.nearest_m || *o.distance_m < *r.nearest_m)) r.nearest_m = o.distance_m;
+        for (const auto& d : stereo_zone_m)
+            if (d && (!r.nearest_m || *d < *r.nearest_m)) r.nearest_m = d;
         for (auto& s : sinks)
             if (s->stats().failed) faults |= fault_bit(Fault::SinkFailed);
         r.faults = faults;
         if (faults == 0) ever_good = true;
         // Until the first good frame every output stays de-energized (start-up is not "all well").
         const bool ok = faults == 0 && ever_good;
-        for (auto& z : zones) {
-            const ZoneInput in = zone_input(z.config(), r.objects);
+        for (size_t k = 0; k < zones.size(); ++k) {
+            auto& z = zones[k];
+            const ZoneInput in = z.config().source == ZoneSource::Stereo ? ZoneInput{stereo_zone_m[k], false}
+                                                                         : zone_input(z.config(), r.objects);
             r.zones.push_back(z.update(in.distance_m, in.intrusion, r.time_s, ok));
         }
         const auto t4 = Clock::now();

@@ -32,6 +32,9 @@ public:
     // Lag of the temporal filter in frames (it enters the response time).
     int filter_lag_frames() const;
 
+    // The class's colour mask of a BGR image (hsv: its HSV, needed for method hsv). Used by the stereo ranger.
+    void class_mask(const ObjectClass& c, const cv::Mat& bgr, const cv::Mat& hsv, cv::Mat& mask) const;
+
 private:
     struct Track {
         int id;
@@ -49,7 +52,6 @@ private:
     };
 
     void build_masks(const cv::Mat& small_bgr, const cv::Mat& small_hsv, std::vector<cv::Mat>& masks) const;
-    void class_mask(const ObjectClass& c, const cv::Mat& bgr, const cv::Mat& hsv, cv::Mat& mask) const;
     std::optional<Candidate> measure(size_t class_index, const cv::Mat& bgr, cv::Rect roi) const;
     std::vector<ObjectReport> track(std::vector<Candidate>& candidates);
 

@@ -1,0 +1,159 @@
+"""Stereo ranging on synthesized pairs with ground truth, and the calibration checks around it."""
+
+from __future__ import annotations
+
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from conftest import read_jsonl, read_truth, run_ranged, shared_data, write_config
+
+F_PX, B_M = 700.0, 0.06
+
+
+def stereo_config(tmp: Path, source: str, calibration: str, zone_m: float = 1.0, extra: str = "") -> Path:
+    return write_config(tmp / "stereo.toml", f"""[stereo]
+source = "{source}"
+calibration = "{calibration}"
+num_disparities = 96
+block_size = 15
+
+[[object]]
+name = "red"
+hsv_min = [170, 100, 40]
+hsv_max = [10, 255, 255]
+size_m = 0.2
+
+[[zone]]
+name = "near"
+kind = "stop"
+source = "stereo"
+distance_m = {zone_m}
+region_px = [[200, 120], [440, 120], [440, 360], [200, 360]]
+min_area_px = 400
+{extra}""")
+
+
+@pytest.fixture(scope="module")
+def stereo_rec(tmp_path_factory) -> dict:
+    from rangecfg import synth
+
+    sc = synth.load_scene("stereo-approach")
+    sc.frames = 150
+    out = tmp_path_factory.mktemp("stereo")
+    info = synth.render_scene(sc, out)
+    info["dir"] = out
+    return info
+
+
+def test_object_depth_within_the_physical_bound(stereo_rec, tmp_path: Path) -> None:
+    cfg = stereo_config(tmp_path, stereo_rec["source"], stereo_rec["calibration"])
+    out = tmp_path / "o.jsonl"
+    r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(out)])
+    assert r.returncode == 0, r.stderr
+    records, truth = read_jsonl(out), read_truth(stereo_rec)
+    assert "stereo" in r.stderr and "minimum range 0.43" in r.stderr
+    rows = []
+    for lo, hi in ((0.5, 1.0), (1.0, 2.0), (2.0, 3.1)):
+        err, bound = [], []
+        for x, t in zip(records, truth, strict=True):
+            z = t["objects"][0]["distance_m"]
+            if lo <= z < hi and x["objects"] and x["objects"][0]["distance_m"]:
+                err.append(abs(x["objects"][0]["distance_m"] - z))
+                bound.append(z * z / (F_PX * B_M) * 0.25)  # a quarter-pixel disparity error
+        rows.append((lo, hi, statistics.median(err), 1.5 * statistics.median(bound)))
+        print(f"{lo}-{hi} m: median error {1000 * rows[-1][2]:.1f} mm, 1.5 x bound {1000 * rows[-1][3]:.1f} mm")
+        assert len(err) >= 10
+        assert rows[-1][2] <= rows[-1][3]
+    # Zone mode: the nearest obstacle in the region is the object (the background is 6 m away).
+    zerr = [abs(x["zones"][0]["distance_m"] - t["objects"][0]["distance_m"]) / t["objects"][0]["distance_m"]
+            for x, t in zip(records, truth, strict=True) if x["zones"][0]["distance_m"]]
+    assert len(zerr) > 100 and statistics.median(zerr) < 0.03
+    alarms = [x["zones"][0]["alarm"] for x in records]
+    assert any(alarms) and not all(alarms)
+
+
+def _broken(src: Path, dst: Path, edit) -> Path:
+    fs = cv2.FileStorage(str(src), cv2.FILE_STORAGE_READ)
+    keys = ["M1", "D1", "M2", "D2", "R", "T", "E", "F", "R1", "R2", "P1", "P2", "Q"]
+    data = {k: fs.getNode(k).mat() for k in keys}
+    w, h = fs.getNode("image_width").real(), fs.getNode("image_height").real()
+    fs.release()
+    edit(data)
+    out = cv2.FileStorage(str(dst), cv2.FILE_STORAGE_WRITE)
+    out.write("image_width", int(w))
+    out.write("image_height", int(h))
+    for k, v in data.items():
+        if v is not None:
+            out.write(k, v)
+    out.release()
+    return dst
+
+
+@pytest.mark.parametrize("name, edit, message", [
+    ("missing", lambda d: d.update(Q=None), "Q: missing"),
+    ("size", lambda d: d.update(M1=np.eye(2)), "M1: expected a 3x3 matrix, found 2x2"),
+    ("nan", lambda d: d["P1"].__setitem__((0, 0), np.nan), "P1: values must be finite"),
+    ("baseline", lambda d: d["P2"].__setitem__((0, 3), 0.0), "the baseline is zero"),
+])
+def test_broken_calibration_files(stereo_rec, tmp_path: Path, name: str, edit, message: str) -> None:
+    bad = _broken(Path(stereo_rec["calibration"]), tmp_path / f"{name}.yaml", edit)
+    cfg = stereo_config(tmp_path, stereo_rec["source"], str(bad))
+    r = run_ranged(["--check-config", "-c", str(cfg)])
+    assert r.returncode == 2 and message in r.stdout, r.stdout
+    # Started anyway: no stereo ranging, the fault, outputs off; it does not crash.
+    out = tmp_path / "o.jsonl"
+    r = run_ranged(["-c", str(cfg), "--fast", "--frames", "5", "--jsonl", str(out)])
+    assert r.returncode == 0, r.stderr
+    assert all("no_calibration" in x["faults"] and x["zones"][0]["output"] == "off" for x in read_jsonl(out))
+
+
+def test_zone_nearer_than_the_minimum_range_is_refused(stereo_rec, tmp_path: Path) -> None:
+    cfg = stereo_config(tmp_path, stereo_rec["source"], stereo_rec["calibration"], zone_m=0.3)
+    r = run_ranged(["--check-config", "-c", str(cfg)])
+    assert r.returncode == 2
+    assert "zone.near.distance_m: 0.300 m is nearer than the matcher's minimum range 0.43" in r.stdout
+
+
+def test_calibration_for_another_size_is_refused(stereo_rec, tmp_path: Path) -> None:
+    bad = _broken(Path(stereo_rec["calibration"]), tmp_path / "s.yaml", lambda d: None)
+    bad.write_text(bad.read_text().replace("image_width: 640", "image_width: 1280"))
+    cfg = stereo_config(tmp_path, stereo_rec["source"], str(bad))
+    r = run_ranged(["-c", str(cfg), "--fast", "--frames", "3", "--jsonl", str(tmp_path / "o.jsonl")])
+    assert r.returncode == 0
+    assert "stereo.calibration:" in r.stderr and "calibrated for 1280x480 but the cameras give 640x480" in r.stderr
+
+
+def test_the_opencv_pairs_through_left_and_right(tmp_path: Path) -> None:
+    """A calibration made from OpenCV's stereo set, then the daemon on the same pairs as --left/--right."""
+    d = shared_data("opencv-stereo-calib")
+    cal = tmp_path / "stereo.yaml"
+    r = subprocess.run([sys.executable, "-m", "rangecfg.cli", "calibrate", "stereo", "--left", f"{d}/left*.jpg",
+                        "--right", f"{d}/right*.jpg", "--board", "chess:9x6", "--square-m", "0.025", "-o", str(cal)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    cfg = write_config(tmp_path / "c.toml", f"""[stereo]
+left = "file:{d}/left*.jpg"
+right = "file:{d}/right*.jpg"
+calibration = "{cal}"
+num_disparities = 64
+[[zone]]
+name = "board"
+kind = "warn"
+source = "stereo"
+distance_m = 1.0
+min_area_px = 2000
+""")
+    out = tmp_path / "o.jsonl"
+    r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(out)])
+    assert r.returncode == 0, r.stderr
+    records = read_jsonl(out)
+    assert len(records) == 13 and all("no_calibration" not in x["faults"] for x in records)
+    # The board is held about 0.3-0.6 m from cameras 83 mm apart.
+    near = [x["zones"][0]["distance_m"] for x in records if x["zones"][0]["distance_m"]]
+    assert near and 0.15 < statistics.median(near) < 1.5
