@@ -238,6 +238,53 @@ def modbus_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     return rows
 
 
+STEREO_CONFIG = """
+[stereo]
+source = "{source}"
+calibration = "{calib}"
+num_disparities = 96
+block_size = 15
+
+[[object]]
+name = "red"
+hsv_min = [170, 100, 40]
+hsv_max = [10, 255, 255]
+size_m = 0.2
+
+[[zone]]
+name = "near"
+kind = "stop"
+source = "stereo"
+distance_m = 1.0
+region_px = [[{x0}, {y0}], [{x1}, {y0}], [{x1}, {y1}], [{x0}, {y1}]]
+min_area_px = 400
+"""
+
+
+def stereo_table(build: Path, cache: Path, tmp: Path) -> list[str]:
+    rows = ["| size | ours: zone + object (stages median/p99 ms) | ours median / p99 ms | full-frame BM median ms "
+            "| full-frame SGBM (3x3) median ms | BM / ours | SGBM / ours |",
+            "| --- | --- | --- | --- | --- | --- | --- |"]
+    info = recording(cache, "stereo-approach", frames=150)
+    w, h = 640, 480
+    cfg = tmp / "stereo.toml"
+    cfg.write_text(STEREO_CONFIG.format(source=info["source"], calib=info["calibration"], x0=w * 5 // 16,
+                                        y0=h // 4, x1=w * 11 // 16, y1=h * 3 // 4))
+    res = {}
+    for p in ("stereo", "bm", "sgbm"):
+        cmd = pinned([str(build / "ranged_bench"), "--pipeline", p, "--source", info["source"], "-c", str(cfg)])
+        r = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        if r.returncode != 0:
+            raise SystemExit(f"bench: {' '.join(cmd)} failed:\n{r.stderr}")
+        res[p] = json.loads(r.stdout)
+    a = res["stereo"]
+    stages = ", ".join(f"{k} {v['median_ms']:.2f}/{v['p99_ms']:.2f}" for k, v in a["stages"].items())
+    rows.append(f"| {w}x{h}, 96 disparities, block 15 | {stages} | {a['median_ms']:.2f} / {a['p99_ms']:.2f} | "
+                f"{res['bm']['median_ms']:.2f} | {res['sgbm']['median_ms']:.2f} | "
+                f"{res['bm']['median_ms'] / a['median_ms']:.2f}x | {res['sgbm']['median_ms'] / a['median_ms']:.2f}x |")
+    return rows
+
+
 def counting_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     rows = ["| scenario | crossings (truth in/out) | counted in/out | missed | double or wrong-direction |",
             "| --- | --- | --- | --- | --- |"]
@@ -296,7 +343,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--build", default="build")
     ap.add_argument("--cache", default=os.environ.get("RANGED_BENCH_CACHE", "/tmp/ranged-bench"))
-    ap.add_argument("--only", choices=["speed", "accuracy", "counting", "response", "modbus"],
+    ap.add_argument("--only", choices=["speed", "stereo", "accuracy", "counting", "response", "modbus"],
                     help="print one table only")
     args = ap.parse_args()
     build = ROOT / args.build
@@ -307,6 +354,11 @@ def main() -> int:
         if args.only in (None, "speed"):
             print("## Speed: one core (taskset -c 0), OpenCV with 1 thread; decode excluded\n")
             print("\n".join(speed_table(build, cache, tmp)))
+            print()
+        if args.only in (None, "stereo"):
+            print("## Stereo: one core, rectification included; a stop zone over the middle quarter of the image and "
+                  "one object class (synthesized pair, B = 6 cm, f = 700 px)\n")
+            print("\n".join(stereo_table(build, cache, tmp)))
             print()
         if args.only in (None, "counting"):
             print("## Line counting on synthesized recordings with known crossings (640x480, the daemon)\n")
