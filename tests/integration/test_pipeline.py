@@ -168,3 +168,15 @@ to_px = [383, 144]
     records = read_jsonl(out)
     assert len(records) == 485  # decoded frames (the container's frame count is wrong)
     print("hallway counts:", records[-1]["lines"])
+
+
+def test_fault_changes_are_logged_once_each(recordings, tmp_path: Path) -> None:
+    rec = recordings("approach", frames=20, fmt="png")
+    frames = tmp_path / "frames"
+    shutil.copytree(Path(rec["dir"]) / "frames", frames)
+    (frames / "frame_000007.png").write_bytes(b"broken")
+    cfg = mono_config(tmp_path, f"file:{frames}/frame_*.png", rec["calibration"])
+    r = run_ranged(["-c", str(cfg), "--fast"])
+    assert r.returncode == 0
+    assert r.stderr.count("fault raised: corrupt_frame") == 1
+    assert r.stderr.count("fault cleared: corrupt_frame at frame 9") == 1

@@ -59,6 +59,18 @@ std::string fmt(double x, int digits = 2) {
     return b;
 }
 
+// One log line per fault raised or cleared (the journal then tells a technician what happened and when).
+void log_fault_changes(FaultBits& logged, FaultBits now, int64_t frame) {
+    if (now == logged) return;
+    for (const auto& info : kFaultTable) {
+        const FaultBits b = fault_bit(info.fault);
+        if ((now & b) && !(logged & b))
+            log::warn("fault raised: " + std::string(info.code) + " (" + info.meaning + ") at frame " + std::to_string(frame));
+        if (!(now & b) && (logged & b)) log::info("fault cleared: " + std::string(info.code) + " at frame " + std::to_string(frame));
+    }
+    logged = now;
+}
+
 }  // namespace
 
 void request_stop() { g_stop = true; }
@@ -250,6 +262,7 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
     std::map<std::string, std::vector<double>> stage_ms;
     uint64_t processed = 0, measured_frames = 0;
     bool calibration_checked = false;
+    FaultBits logged_faults = 0;
     bool counts_dirty = false;
     double last_save_s = -1e9;
     std::vector<LineReport> last_counts;
@@ -382,6 +395,7 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
         for (auto& s : sinks)
             if (s->stats().failed) faults |= fault_bit(Fault::SinkFailed);
         r.faults = faults;
+        log_fault_changes(logged_faults, faults, r.frame);
         if (faults == 0) ever_good = true;
         // Until the first good frame every output stays de-energized (start-up is not "all well").
         const bool ok = faults == 0 && ever_good;
