@@ -10,13 +10,12 @@ namespace {
 bool all_finite(const cv::Mat& m) { return cv::checkRange(m, true, nullptr, -1e12, 1e12); }
 }  // namespace
 
-bool load_mono_calibration(const std::string& path, MonoCalibration& out, std::string& error) {
+bool open_calibration_file(const std::string& path, cv::FileStorage& fs, std::string& error) {
     std::error_code ec;
     if (!std::filesystem::is_regular_file(path, ec)) {
         error = path + ": calibration file not found";
         return false;
     }
-    cv::FileStorage fs;
     try {
         if (!fs.open(path, cv::FileStorage::READ)) {
             error = path + ": not an OpenCV FileStorage file";
@@ -26,6 +25,12 @@ bool load_mono_calibration(const std::string& path, MonoCalibration& out, std::s
         error = path + ": not a readable calibration file (" + std::string(e.err) + ")";
         return false;
     }
+    return true;
+}
+
+bool load_mono_calibration(const std::string& path, MonoCalibration& out, std::string& error) {
+    cv::FileStorage fs;
+    if (!open_calibration_file(path, fs, error)) return false;
     MonoCalibration c;
     c.file = path;
     try {

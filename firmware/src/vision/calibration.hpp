@@ -20,6 +20,9 @@ struct MonoCalibration {
     double fy() const { return camera_matrix.at<double>(1, 1); }
 };
 
+// Opens a calibration file for reading; false and a message naming the file when it is missing or unreadable.
+bool open_calibration_file(const std::string& path, cv::FileStorage& fs, std::string& error);
+
 // Reads and checks an OpenCV FileStorage calibration; false and a message naming the file and key otherwise.
 bool load_mono_calibration(const std::string& path, MonoCalibration& out, std::string& error);
 

@@ -1,27 +1,15 @@
 // Loads the file rangecfg calibrate stereo writes (OpenCV FileStorage: M1 D1 M2 D2 R T R1 R2 P1 P2 Q).
 #include "vision/stereo_calibration.hpp"
 
+#include "vision/calibration.hpp"
+
 #include <cmath>
-#include <filesystem>
 
 namespace ranged {
 
 bool load_stereo_calibration(const std::string& path, StereoCalibration& c, std::string& error) {
-    std::error_code ec;
-    if (!std::filesystem::is_regular_file(path, ec)) {
-        error = path + ": calibration file not found";
-        return false;
-    }
     cv::FileStorage fs;
-    try {
-        if (!fs.open(path, cv::FileStorage::READ)) {
-            error = path + ": not an OpenCV FileStorage file";
-            return false;
-        }
-    } catch (const cv::Exception& e) {
-        error = path + ": not a readable calibration file (" + std::string(e.err) + ")";
-        return false;
-    }
+    if (!open_calibration_file(path, fs, error)) return false;
     struct Want {
         const char* key;
         cv::Mat* m;
