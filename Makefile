@@ -65,7 +65,7 @@ fuzz: all
 	CXX=clang++-14 cmake -S firmware -B $(BUILD)-fuzz -G Ninja -DRANGED_FUZZ=ON -DRANGED_TESTS=OFF -DRANGED_BENCH=OFF
 	cmake --build $(BUILD)-fuzz --target ranged_fuzz_modbus
 	@mkdir -p $(BUILD)-fuzz/corpus
-	$(BUILD)-fuzz/ranged_fuzz_modbus -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 \
+	$(BUILD)-fuzz/ranged_fuzz_modbus -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 -artifact_prefix=$(BUILD)-fuzz/ \
 	    $(BUILD)-fuzz/corpus firmware/fuzz/corpus
 	$(PY) tools/modbus_flood.py --build $(BUILD) --frames $(FLOOD_FRAMES)
 
