@@ -12,6 +12,7 @@ import pytest
 from conftest import ROOT, run_ranged
 
 CONFIGS = sorted((ROOT / "tests" / "data" / "configs").glob("*.toml")) + sorted((ROOT / "examples").glob("*.toml"))
+DEMO_DIR = "/tmp/ranged-demo"
 LINE = re.compile(r"^(.*?):(\d+): (\S+): (.*)$")
 
 
@@ -25,7 +26,14 @@ def verdicts(text: str) -> set[tuple[int, str]]:
 
 
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.name)
-def test_both_readers_agree(path: Path) -> None:
+def test_both_readers_agree(path: Path, tmp_path: Path, recordings) -> None:
+    text = path.read_text()
+    if DEMO_DIR in text:
+        # The demo config names the files `make demo` renders; a fresh machine has none yet, so it is
+        # checked against the same scene rendered here (a few frames: the calibration is the same).
+        demo = recordings("demo", frames=3)
+        path = tmp_path / path.name
+        path.write_text(text.replace(DEMO_DIR, str(demo["dir"])))
     daemon = run_ranged(["--check-config", "-c", str(path)])
     tool = subprocess.run([sys.executable, "-m", "rangecfg.cli", "config", "check", str(path)], capture_output=True,
                           text=True, check=False)

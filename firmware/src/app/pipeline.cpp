@@ -296,6 +296,8 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
             Report idle = last;
             idle.has_frame = false;
             idle.faults |= fault_bit(Fault::StaleFrames);
+            if (capture.stats().camera_lost) idle.faults |= fault_bit(Fault::CameraLost);
+            log_fault_changes(logged_faults, idle.faults, idle.frame);
             for (auto& z : idle.zones) z.output_on = false;
             log::rate_limited(log::Level::Warn, "stale", "no frame for " + std::to_string(config.faults.stale_ms) + " ms (fault stale_frames)");
             for (auto& s : sinks) s->publish_idle(idle);
@@ -445,7 +447,7 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
     std::ostringstream os;
     os << "summary: " << processed << " frames processed in " << fmt(wall_s, 2) << " s ("
        << fmt(wall_s > 0 ? static_cast<double>(processed) / wall_s : 0, 1) << " fps), " << capture.stats().corrupt
-       << " corrupt frames skipped, " << mailbox.dropped() << " dropped by the newest-frame policy, " << measured_frames
+       << " corrupt frames skipped, " << mailbox.dropped() << " dropped by the newest-frame policy (" << source->driver_drops() << " more in the driver), " << measured_frames
        << " frames with objects; processing median " << fmt(percentile(proc_ms, 0.5)) << " ms, p99 "
        << fmt(percentile(proc_ms, 0.99)) << " ms";
     for (const auto& l : last.lines) os << "; line " << l.name << " in " << l.in << " out " << l.out;

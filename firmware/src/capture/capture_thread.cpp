@@ -34,9 +34,12 @@ void CaptureThread::run() {
                                                               source_.describe() + " could not be decoded; skipped");
             continue;
         }
+        if (st == ReadStatus::Timeout) continue;
         if (st == ReadStatus::Lost) {
             ++stats_.lost;
-            break;
+            if (!source_.live()) break;
+            reopen();
+            continue;
         }
         if (paced_) {
             if (first_time_s < 0) first_time_s = f.time_s;
@@ -51,6 +54,32 @@ void CaptureThread::run() {
     }
     stats_.ended = true;
     mailbox_.close();
+}
+
+// A live camera that is gone (unplugged, driver reset) is re-opened with backoff: 0.25 s doubling to
+// 4 s, so a camera that returns is back within 4 s and a missing one costs little CPU. The frame loop
+// meanwhile raises camera_lost and stale_frames and keeps every output in its safe state.
+void CaptureThread::reopen() {
+    stats_.camera_lost = true;
+    log::error(source_.describe() + ": camera lost (fault camera_lost); re-opening with backoff");
+    source_.close();
+    auto backoff = std::chrono::milliseconds(250);
+    std::string error, last_error;
+    while (!stop_) {
+        const auto until = std::chrono::steady_clock::now() + backoff;
+        while (!stop_ && std::chrono::steady_clock::now() < until)
+            std::this_thread::sleep_for(std::chrono::milliseconds(50));
+        if (stop_) return;
+        if (source_.open(error)) {
+            ++stats_.reopened;
+            stats_.camera_lost = false;
+            log::info(source_.describe() + ": camera back (camera_lost cleared)");
+            return;
+        }
+        if (error != last_error) log::warn("re-open failed: " + error);
+        last_error = error;
+        backoff = std::min(backoff * 2, std::chrono::milliseconds(4000));
+    }
 }
 
 }  // namespace ranged

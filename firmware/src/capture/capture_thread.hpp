@@ -15,6 +15,8 @@ struct CaptureStats {
     std::atomic<uint64_t> corrupt{0};
     std::atomic<uint64_t> lost{0};
     std::atomic<bool> ended{false};
+    std::atomic<bool> camera_lost{false};  // a live camera is gone and is being re-opened
+    std::atomic<uint64_t> reopened{0};
 };
 
 class CaptureThread {
@@ -27,6 +29,7 @@ public:
 
 private:
     void run();
+    void reopen();
 
     FrameSource& source_;
     Mailbox<Frame>& mailbox_;

@@ -1,4 +1,6 @@
-// Two sources as one stereo pair (--left/--right). Recordings are paired frame by frame.
+// Two sources as one stereo pair (--left/--right). Recordings are paired frame by frame; live cameras
+// by their driver timestamps (CLOCK_MONOTONIC, DESIGN §1): a pair whose stamps differ by more than half
+// a frame period is not a pair, the older frame is dropped (and counted) and its side read again.
 #pragma once
 
 #include <memory>
@@ -12,13 +14,23 @@ public:
     PairSource(std::unique_ptr<FrameSource> left, std::unique_ptr<FrameSource> right)
         : left_(std::move(left)), right_(std::move(right)) {}
     bool open(std::string& error) override;
+    void close() override {
+        left_->close();
+        right_->close();
+    }
     ReadStatus read(Frame& frame) override;
     bool live() const override { return left_->live() || right_->live(); }
     double fps() const override { return left_->fps(); }
     std::string describe() const override { return "pair(" + left_->describe() + ", " + right_->describe() + ")"; }
+    uint64_t driver_drops() const override { return left_->driver_drops() + right_->driver_drops() + unpaired_; }
+    uint64_t unpaired() const { return unpaired_; }
 
 private:
+    ReadStatus read_live(Frame& frame);
+
     std::unique_ptr<FrameSource> left_, right_;
+    uint64_t unpaired_ = 0;
+    int64_t index_ = 0;
 };
 
 }  // namespace ranged

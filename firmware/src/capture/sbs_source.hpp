@@ -11,6 +11,8 @@ class SideBySideSource : public FrameSource {
 public:
     explicit SideBySideSource(std::unique_ptr<FrameSource> inner) : inner_(std::move(inner)) {}
     bool open(std::string& error) override { return inner_->open(error); }
+    void close() override { inner_->close(); }
+    uint64_t driver_drops() const override { return inner_->driver_drops(); }
     ReadStatus read(Frame& frame) override;
     bool live() const override { return inner_->live(); }
     double fps() const override { return inner_->fps(); }

@@ -13,13 +13,16 @@ enum class ReadStatus {
     EndOfStream,  // a file ended: the daemon reports a summary and exits 0
     Corrupt,      // this frame could not be decoded; the next may be fine
     Lost,         // the device is gone; the capture thread re-opens with backoff
+    Timeout,      // a live camera had no frame within its poll interval; ask again
 };
 
 class FrameSource {
 public:
     virtual ~FrameSource() = default;
-    // Opens the source; on failure returns false and says why in `error`.
+    // Opens the source; on failure returns false and says why in `error`. A live source may be opened
+    // again after close() (the capture thread does so when a camera returns).
     virtual bool open(std::string& error) = 0;
+    virtual void close() {}
     // Reads the next frame into `frame` (image, index, time_s).
     virtual ReadStatus read(Frame& frame) = 0;
     // A live camera drops stale frames; a recording never does and plays at its recorded rate.
@@ -27,6 +30,8 @@ public:
     // Nominal frame rate, frames per second.
     virtual double fps() const = 0;
     virtual std::string describe() const = 0;
+    // Frames a live camera had ready that were skipped for a newer one (the newest-frame policy).
+    virtual uint64_t driver_drops() const { return 0; }
 };
 
 struct SourceOptions {

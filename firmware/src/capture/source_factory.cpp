@@ -4,6 +4,7 @@
 #include "capture/file_source.hpp"
 #include "capture/sbs_source.hpp"
 #include "capture/source.hpp"
+#include "capture/v4l2_source.hpp"
 
 namespace ranged {
 
@@ -20,8 +21,13 @@ std::unique_ptr<FrameSource> make_source(const std::string& uri, const SourceOpt
         if (!inner) return nullptr;
         return std::make_unique<SideBySideSource>(std::move(inner));
     }
-    if (starts("v4l2:") || starts("libcamera:")) {
-        error = uri + ": live camera capture is not built into this version (file: and sbs: sources only)";
+    if (starts("v4l2:")) {
+        V4l2Options o;
+        if (!parse_v4l2_uri(uri.substr(5), o, error)) return nullptr;
+        return std::make_unique<V4l2Source>(std::move(o));
+    }
+    if (starts("libcamera:")) {
+        error = uri + ": libcamera capture is not in this build; a CSI camera with a V4L2 node can be read as v4l2:";
         return nullptr;
     }
     error = "\"" + uri + "\": unknown source; expected file:PATH, sbs:URI, v4l2:DEVICE or libcamera:INDEX";
