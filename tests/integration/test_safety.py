@@ -7,6 +7,7 @@ import json
 import os
 import signal
 import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -215,3 +216,28 @@ def test_gpio_errors_are_clear_at_start(recordings, tmp_path: Path) -> None:
     cfg.write_text(cfg.read_text().replace("fault_line = 22", "fault_line = 18"))
     r = run_ranged(["--check-config", "-c", str(cfg)])
     assert r.returncode == 2 and "gpio line 18 is already used by zone.stop.gpio_line" in r.stdout
+
+
+def test_processing_over_budget_is_a_fault(tmp_path: Path) -> None:
+    # A budget no frame can meet (1 ms with motion counting on a 1280x720 frame, which takes a few ms
+    # here): from the fourth frame on, processing_overrun is raised and every output is off. With a
+    # budget every frame meets, the same recording gives no such fault.
+    big = tmp_path / "big"
+    subprocess.run([sys.executable, "-m", "rangecfg.cli", "synth", "approach", "--frames", "30", "--size",
+                    "1280x720", "-o", str(big)], check=True, capture_output=True)
+    for budget_ms, expect in ((1, True), (60000, False)):
+        log = tmp_path / f"gpio-{budget_ms}.jsonl"
+        out = tmp_path / f"o-{budget_ms}.jsonl"
+        rec = {"source": f"file:{big / 'video.mkv'}", "calibration": str(big / "calib.yaml")}
+        cfg = stop_config(tmp_path, rec, log, f"[motion]\nenabled = true\n[faults]\noverrun_ms = {budget_ms}\n")
+        r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(out)])
+        assert r.returncode == 0, r.stderr
+        recs = read_jsonl(out)
+        over = ["processing_overrun" in x["faults"] for x in recs]
+        if expect:
+            assert over[:3] == [False] * 3 and all(over[3:]), over
+            assert all(z["output"] == "off" for x in recs[3:] for z in x["zones"])
+            assert "fault raised: processing_overrun" in r.stderr
+            assert not any(level_by_frame(gpio_events(log), 22, len(recs))[3:]), "the fault output drops out"
+        else:
+            assert not any(over)

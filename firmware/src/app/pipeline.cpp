@@ -233,6 +233,11 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
     }
 
     const double frame_period_ms = 1000.0 / source->fps();
+    // The processing budget: a recording has no deadline unless one is configured.
+    std::optional<double> budget_ms;
+    if (config.faults.overrun_ms) budget_ms = *config.faults.overrun_ms;
+    else if (source->live()) budget_ms = frame_period_ms;
+    int overrun_run = 0;
     const int lag = ranger.filter_lag_frames();
     int confirm = 0;
     for (const auto& z : config.zones) confirm = std::max(confirm, z.on_delay_frames);
@@ -269,6 +274,7 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
     bool ever_good = false;
     Report last;
     const auto t_start = Clock::now();
+    auto last_frame_at = t_start;
     int exit_code = 0;
 
     while (!g_stop) {
@@ -289,20 +295,29 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
             }
         }
         Frame frame;
-        const TakeStatus st = mailbox.take(frame, std::chrono::milliseconds(config.faults.stale_ms));
+        // Wake at least every 100 ms, so a lost camera shows at once and not only after stale_ms.
+        const auto poll_ms = std::chrono::milliseconds(std::min(config.faults.stale_ms, 100));
+        const TakeStatus st = mailbox.take(frame, poll_ms);
         if (st == TakeStatus::Closed) break;
         if (st == TakeStatus::Timeout) {
-            // No frame for stale_ms: every output goes to its safe state until frames return.
+            const bool stale = Clock::now() - last_frame_at >= std::chrono::milliseconds(config.faults.stale_ms);
+            const bool lost = capture.stats().camera_lost;
+            if (!stale && !lost) continue;
+            // No frame for stale_ms, or the camera is gone: every output goes to its safe state until
+            // frames return.
             Report idle = last;
             idle.has_frame = false;
-            idle.faults |= fault_bit(Fault::StaleFrames);
-            if (capture.stats().camera_lost) idle.faults |= fault_bit(Fault::CameraLost);
-            log_fault_changes(logged_faults, idle.faults, idle.frame);
+            if (stale) idle.faults |= fault_bit(Fault::StaleFrames);
+            if (lost) idle.faults |= fault_bit(Fault::CameraLost);
             for (auto& z : idle.zones) z.output_on = false;
-            log::rate_limited(log::Level::Warn, "stale", "no frame for " + std::to_string(config.faults.stale_ms) + " ms (fault stale_frames)");
+            log_fault_changes(logged_faults, idle.faults, idle.frame);
+            if (stale)
+                log::rate_limited(log::Level::Warn, "stale", "no frame for " + std::to_string(config.faults.stale_ms) +
+                                                                 " ms (fault stale_frames)");
             for (auto& s : sinks) s->publish_idle(idle);
             continue;
         }
+        last_frame_at = Clock::now();
         const auto t0 = Clock::now();
         // Commands from outside (Modbus) take effect at a frame boundary, never in the middle of one.
         if (control.version() != applied_version) {
@@ -355,6 +370,8 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
         const auto t1 = Clock::now();
         if (needs_ranging && (stereo_mode ? !stereo.has_value() : !calibration)) faults |= fault_bit(Fault::NoCalibration);
         if (frame.corrupt_before > 0) faults |= fault_bit(Fault::CorruptFrame);
+        // Set from the frames before this one: their processing ran over the budget.
+        if (overrun_run >= config.faults.overrun_frames) faults |= fault_bit(Fault::ProcessingOverrun);
         MonoTimings mt;
         std::vector<std::optional<double>> stereo_zone_m(config.zones.size());
         if (stereo_mode) {
@@ -420,8 +437,13 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
         const double total = ms_between(t0, Clock::now());
         proc_ms.push_back(total);
         for (const auto& sgt : r.stages) stage_ms[sgt.name].push_back(sgt.ms);
-        if (source->live() && total > frame_period_ms)
-            log::rate_limited(log::Level::Warn, "overrun", "processing took " + fmt(total) + " ms, over the frame period");
+        if (budget_ms && total > *budget_ms) {
+            ++overrun_run;
+            log::rate_limited(log::Level::Warn, "overrun", "processing took " + fmt(total) + " ms, over the budget of " +
+                                                               fmt(*budget_ms) + " ms");
+        } else {
+            overrun_run = 0;
+        }
         last = r;
         if (Clock::now() - last_status >= std::chrono::seconds(1)) {
             last_status = Clock::now();

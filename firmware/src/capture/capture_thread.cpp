@@ -49,6 +49,7 @@ void CaptureThread::run() {
         f.corrupt_before = corrupt_run;
         corrupt_run = 0;
         f.arrival_ns = monotonic_ns();
+        stats_.camera_lost = false;
         ++stats_.frames;
         if (!mailbox_.put(std::move(f))) break;
     }
@@ -72,8 +73,9 @@ void CaptureThread::reopen() {
         if (stop_) return;
         if (source_.open(error)) {
             ++stats_.reopened;
-            stats_.camera_lost = false;
-            log::info(source_.describe() + ": camera back (camera_lost cleared)");
+            // camera_lost stays until the first good frame is delivered: an open camera is not yet
+            // a working one.
+            log::info(source_.describe() + ": camera back; re-opened");
             return;
         }
         if (error != last_error) log::warn("re-open failed: " + error);

@@ -32,10 +32,15 @@ int xioctl(int fd, unsigned long request, void* arg) {
     return r;
 }
 
+// Four characters, as v4l2-ctl prints them; bit 31 marks a big-endian variant.
 std::string fourcc_name(uint32_t f) {
-    std::string s(4, ' ');
-    for (int i = 0; i < 4; ++i) s[static_cast<size_t>(i)] = static_cast<char>((f >> (8 * i)) & 0xff);
-    return s;
+    std::string s;
+    for (int i = 0; i < 4; ++i) {
+        const char c = static_cast<char>((f >> (8 * i)) & 0x7f);
+        s += (c >= 0x20 && c < 0x7f) ? c : '?';
+    }
+    while (!s.empty() && s.back() == ' ') s.pop_back();
+    return (f & (1u << 31)) ? s + "-BE" : s;
 }
 
 uint32_t fourcc_of(const std::string& name) {

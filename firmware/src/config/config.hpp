@@ -78,6 +78,8 @@ struct ZoneConfig {
 
 struct FaultConfig {
     int stale_ms = 500;
+    std::optional<int> overrun_ms;  // unset: the frame period, for live cameras only
+    int overrun_frames = 3;
     int frozen_frames = 30;
     int dark_level = 12;
     double saturated_fraction = 0.6;

@@ -645,6 +645,8 @@ LoadResult load_from(const std::string& text, const std::string& file) {
     {
         const View v(table("faults"), tables["faults"]);
         c.faults.stale_ms = v.integer("stale_ms");
+        c.faults.overrun_ms = v.opt_int("overrun_ms");
+        c.faults.overrun_frames = v.integer("overrun_frames");
         c.faults.frozen_frames = v.integer("frozen_frames");
         c.faults.dark_level = v.integer("dark_level");
         c.faults.saturated_fraction = v.num("saturated_fraction");
