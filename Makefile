@@ -1,6 +1,6 @@
 # A thin front: CMake builds the daemon, pip installs the host tool into .venv. Every target is idempotent.
 .DEFAULT_GOAL := all
-.PHONY: all deps build venv test unit integration lint demo bench fuzz install clean
+.PHONY: all deps build venv test unit integration lint test-vm gpio-v2 demo bench fuzz install clean
 
 BUILD     ?= build
 VENV      ?= .venv
@@ -37,15 +37,38 @@ unit: build
 	cd $(BUILD) && ctest --output-on-failure
 
 lint: venv
-	$(VENV)/bin/ruff check --config host/pyproject.toml host tests/integration tools
+	$(VENV)/bin/ruff check --config host/pyproject.toml host tests/integration tests/vm tools
 
 integration: all
 	$(VENV)/bin/pytest -q -c host/pyproject.toml --rootdir . tests/integration
+
+# Tests that need kernel drivers this machine lacks (vivid, the virtual camera) run in a VM that boots
+# Debian's kernel over this machine's root file system (tools/vm/vm.py).
+VM_DATA := $(BUILD)/vm/data
+test-vm: all $(VM_DATA)/approach/.ok
+	$(PY) tools/vm/vm.py run -- $(VENV)/bin/pytest -q -c host/pyproject.toml --rootdir . -p no:cacheprovider --durations=12 tests/vm
+
+# The libgpiod v2 backend (trixie's API), compiled and unit-tested here against libgpiod 2.2 built from
+# the PyPI gpiod sdist's C sources: bookworm packages only libgpiod 1.6.
+GPIOD2 := $(abspath $(BUILD))/libgpiod2
+gpio-v2: all
+	@tools/build-libgpiod2 $(GPIOD2) $(VENV)/bin/pip
+	@test -f $(BUILD)-gpiod2/build.ninja || PKG_CONFIG_PATH=$(GPIOD2)/lib/pkgconfig \
+	    cmake -S firmware -B $(BUILD)-gpiod2 -G Ninja -DRANGED_BENCH=OFF $(CMAKE_FLAGS)
+	@cmake --build $(BUILD)-gpiod2
+	cd $(BUILD)-gpiod2 && ctest --output-on-failure -Q
+
+# Recordings for the VM's tests, rendered here: rendering under emulation would be slow.
+$(VM_DATA)/approach/.ok: host/rangecfg/synth.py
+	$(VENV)/bin/rangecfg synth approach -o $(VM_DATA)/approach
+	@touch $@
 
 test: all
 	@$(MAKE) --no-print-directory unit
 	@$(MAKE) --no-print-directory lint
 	@$(MAKE) --no-print-directory integration
+	@$(MAKE) --no-print-directory gpio-v2
+	@$(MAKE) --no-print-directory test-vm
 
 demo: all
 	$(PY) tools/demo.py --build $(BUILD) --dir $(DEMO_DIR)

@@ -47,6 +47,15 @@ else()
   message(STATUS "GPIO: libgpiod ${GPIOD_VERSION}, v1 backend")
 endif()
 
+# libcamera (CSI cameras): compiled when found.
+pkg_check_modules(LIBCAMERA IMPORTED_TARGET libcamera)
+if(NOT LIBCAMERA_FOUND)
+  list(REMOVE_ITEM RANGED_LIB_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/capture/libcamera_source.cpp)
+  message(STATUS "libcamera: not found; libcamera: sources are refused at start")
+else()
+  message(STATUS "libcamera: ${LIBCAMERA_VERSION}")
+endif()
+
 add_library(ranged_core STATIC ${RANGED_LIB_SOURCES} ${SCHEMA_CPP})
 target_include_directories(ranged_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_compile_options(ranged_core PRIVATE ${RANGED_WARNINGS})
@@ -56,6 +65,12 @@ pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
 target_link_libraries(ranged_core PUBLIC ${OpenCV_LIBS} PkgConfig::TOMLPP PkgConfig::MODBUS PkgConfig::GPIOD PkgConfig::SYSTEMD nlohmann_json::nlohmann_json Threads::Threads)
 # Library headers are not ours to fix: include them as system headers so our warning level applies to our code.
 target_include_directories(ranged_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+if(LIBCAMERA_FOUND)
+  target_link_libraries(ranged_core PUBLIC PkgConfig::LIBCAMERA)
+  target_compile_definitions(ranged_core PUBLIC RANGED_HAVE_LIBCAMERA=1)
+  # libcamera's headers, like OpenCV's, are not held to our warning level.
+  target_include_directories(ranged_core SYSTEM PUBLIC ${LIBCAMERA_INCLUDE_DIRS})
+endif()
 
 add_executable(ranged src/main.cpp)
 target_compile_options(ranged PRIVATE ${RANGED_WARNINGS})

@@ -5,6 +5,9 @@
 #include "capture/sbs_source.hpp"
 #include "capture/source.hpp"
 #include "capture/v4l2_source.hpp"
+#ifdef RANGED_HAVE_LIBCAMERA
+#include "capture/libcamera_source.hpp"
+#endif
 
 namespace ranged {
 
@@ -27,8 +30,14 @@ std::unique_ptr<FrameSource> make_source(const std::string& uri, const SourceOpt
         return std::make_unique<V4l2Source>(std::move(o));
     }
     if (starts("libcamera:")) {
-        error = uri + ": libcamera capture is not in this build; a CSI camera with a V4L2 node can be read as v4l2:";
+#ifdef RANGED_HAVE_LIBCAMERA
+        LibcameraOptions o;
+        if (!parse_libcamera_uri(uri.substr(10), o, error)) return nullptr;
+        return std::make_unique<LibcameraSource>(std::move(o));
+#else
+        error = uri + ": this build has no libcamera (libcamera-dev was not found at build time)";
         return nullptr;
+#endif
     }
     error = "\"" + uri + "\": unknown source; expected file:PATH, sbs:URI, v4l2:DEVICE or libcamera:INDEX";
     return nullptr;

@@ -34,8 +34,8 @@ public:
                 const int e = errno;
                 gpiod_line_update(line);
                 const char* holder = gpiod_line_consumer(line);
-                error = name_ + " line " + std::to_string(offset) + ": cannot request it (" + std::strerror(e) + ")" +
-                        (holder ? std::string("; held by \"") + holder + "\"" : std::string());
+                error = name_ + ": cannot request line " + std::to_string(offset) + " (" + std::strerror(e) + ")" +
+                        (holder ? "; line " + std::to_string(offset) + " is held by \"" + holder + "\"" : std::string());
                 return false;
             }
             lines_[offset] = line;

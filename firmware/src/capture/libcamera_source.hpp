@@ -1,0 +1,83 @@
+// libcamera: a CSI camera (or any camera libcamera drives) through libcamera's request loop, in the
+// way rpicam-apps does it: configure one stream, allocate its buffers, keep every request queued,
+// take the newest completed one; a camera that stops completing requests for timeout_ms is treated as
+// lost, and the capture thread stops and restarts it.
+//
+// URI: libcamera:INDEX or libcamera:ID[?width=640&height=480&fps=30&buffers=4&timeout_ms=1000]
+// INDEX counts the cameras in libcamera's order (0 = the first); ID is libcamera's camera id.
+#pragma once
+
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+
+#include "capture/source.hpp"
+
+namespace libcamera {
+class Camera;
+class CameraManager;
+class FrameBuffer;
+class FrameBufferAllocator;
+class Request;
+class Stream;
+}  // namespace libcamera
+
+namespace ranged {
+
+struct LibcameraOptions {
+    std::string camera = "0";
+    int width_px = 640;
+    int height_px = 480;
+    double fps = 30.0;
+    int buffers = 4;
+    int timeout_ms = 1000;
+};
+
+bool parse_libcamera_uri(const std::string& spec, LibcameraOptions& out, std::string& error);
+
+class LibcameraSource : public FrameSource {
+public:
+    explicit LibcameraSource(LibcameraOptions options);
+    ~LibcameraSource() override;
+    LibcameraSource(const LibcameraSource&) = delete;
+    LibcameraSource& operator=(const LibcameraSource&) = delete;
+
+    bool open(std::string& error) override;
+    void close() override;
+    ReadStatus read(Frame& frame) override;
+    bool live() const override { return true; }
+    double fps() const override { return opt_.fps; }
+    std::string describe() const override;
+    uint64_t driver_drops() const override { return drops_; }
+
+private:
+    void on_request_completed(libcamera::Request* request);
+    void on_camera_removed(std::shared_ptr<libcamera::Camera> camera);
+    bool convert(libcamera::FrameBuffer* buffer, cv::Mat& out) const;
+
+    LibcameraOptions opt_;
+    std::unique_ptr<libcamera::CameraManager> manager_;
+    std::shared_ptr<libcamera::Camera> camera_;
+    std::unique_ptr<libcamera::FrameBufferAllocator> allocator_;
+    libcamera::Stream* stream_ = nullptr;
+    std::vector<std::unique_ptr<libcamera::Request>> requests_;
+    std::map<const libcamera::FrameBuffer*, std::pair<void*, size_t>> maps_;  // mmap of each buffer
+    uint32_t pixel_format_ = 0;  // DRM fourcc of the configured stream
+    int width_ = 0, height_ = 0, stride_ = 0;
+    std::string id_;
+
+    std::mutex mutex_;
+    std::condition_variable cv_;
+    std::deque<libcamera::Request*> completed_;
+    bool removed_ = false;
+    bool started_ = false;
+    int64_t last_frame_ns_ = 0;
+    int64_t next_index_ = 0;
+    uint64_t drops_ = 0;
+};
+
+}  // namespace ranged

@@ -1,0 +1,40 @@
+"""Tests that need kernel drivers: they run inside the VM of tools/vm/vm.py (make test-vm)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+RANGED = ROOT / "build" / "ranged"
+
+
+def need_module(name: str) -> None:
+    if not Path(f"/sys/module/{name}").exists():
+        pytest.skip(f"needs the kernel module {name}: run in the test VM (make test-vm)")
+
+
+def write_config(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+def run_ranged(args: list[str], timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run([str(RANGED), *args], capture_output=True, text=True, timeout=timeout, check=False)
+
+
+def read_jsonl(path: Path) -> list[dict]:
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def wait_for(predicate, timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")

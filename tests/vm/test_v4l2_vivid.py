@@ -1,0 +1,146 @@
+"""V4L2 capture against the kernel's virtual camera, vivid (two capture devices, /dev/video0 and 1).
+
+vivid offers YUYV and GREY among many formats, sizes up to 1280x720 for its webcam input, a gain
+control with automatic gain, no exposure control, and a "disconnect" button that unplugs the device
+until its last file handle is closed: the same sequence a USB camera pulled out and put back gives.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import statistics
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from pymodbus.client import ModbusTcpClient
+
+from conftest import RANGED, need_module, read_jsonl, run_ranged, wait_for, write_config
+
+
+@pytest.fixture(autouse=True)
+def _vivid() -> None:
+    need_module("vivid")
+
+
+def counting_config(tmp: Path, source: str, extra: str = "") -> Path:
+    # Counting only: no object classes, so no calibration is needed; the motion counter runs per frame.
+    return write_config(tmp / "ranged.toml", f'[camera]\nsource = "{source}"\n[motion]\nenabled = true\n{extra}')
+
+
+def v4l2_ctl(*args: str) -> str:
+    return subprocess.run(["v4l2-ctl", *args], capture_output=True, text=True, check=True).stdout
+
+
+@pytest.mark.parametrize("fmt", ["YUYV", "GREY"])
+def test_streams_with_driver_timestamps(tmp_path: Path, fmt: str) -> None:
+    cfg = counting_config(tmp_path, f"v4l2:/dev/video0?width=640&height=480&fps=25&format={fmt}")
+    out = tmp_path / "r.jsonl"
+    r = run_ranged(["-c", str(cfg), "--frames", "40", "--jsonl", str(out)])
+    assert r.returncode == 0, r.stderr
+    assert f"640x480 {fmt} 25 fps" in r.stderr
+    recs = read_jsonl(out)
+    # A live camera keeps the newest frame: under emulation the frame loop is slower than 25 fps, so
+    # some of the 40 captured frames are dropped, never queued.
+    assert 10 <= len(recs) <= 40
+    assert "dropped by the newest-frame policy" in r.stderr
+    frames = [x["frame"] for x in recs]
+    times = [x["time_s"] for x in recs]
+    # Driver timestamps: CLOCK_MONOTONIC, strictly increasing, one frame period (25 fps) per frame index.
+    periods = [(t1 - t0) / (f1 - f0) for f0, f1, t0, t1 in zip(frames, frames[1:], times, times[1:], strict=False)]
+    assert all(p > 0 for p in periods)
+    assert statistics.median(periods) == pytest.approx(0.04, rel=0.1)
+    assert abs(time.monotonic() - times[-1]) < 5.0, "timestamps should be on CLOCK_MONOTONIC"
+    assert all(x["faults"] == [] for x in recs[5:]), recs[5]
+
+
+def test_gain_is_set_manually(tmp_path: Path) -> None:
+    cfg = counting_config(tmp_path, "v4l2:/dev/video0?gain=42")
+    r = run_ranged(["-c", str(cfg), "--frames", "3"])
+    assert r.returncode == 0, r.stderr
+    got = v4l2_ctl("-d", "/dev/video0", "--get-ctrl", "gain_automatic,gain")
+    assert "gain_automatic: 0" in got and "gain: 42" in got, got
+
+
+@pytest.mark.parametrize(("query", "message"), [
+    ("format=MJPG", "format MJPG is not offered; the camera has YUYV"),
+    ("width=641&height=480", "size 641x480 is not offered in YUYV"),
+    ("exposure_us=1000", "the camera has no exposure_auto control"),
+    ("gain=999", "gain 999 is outside the camera's range 0 to 255"),
+    ("widht=640", "unknown option \"widht\""),
+])
+def test_what_the_camera_cannot_do_is_refused_at_start(tmp_path: Path, query: str, message: str) -> None:
+    cfg = counting_config(tmp_path, f"v4l2:/dev/video0?{query}")
+    r = run_ranged(["-c", str(cfg), "--frames", "3"])
+    assert r.returncode == 2, r.stderr
+    assert message in r.stderr, r.stderr
+
+
+def test_a_node_that_is_not_a_camera_is_refused(tmp_path: Path) -> None:
+    cfg = counting_config(tmp_path, "v4l2:/dev/null")
+    r = run_ranged(["-c", str(cfg)])
+    assert r.returncode == 2
+    assert "/dev/null: not a V4L2 device" in r.stderr
+
+
+def fault_bits_by_code() -> dict[str, int]:
+    table = json.loads(run_ranged(["--print-fault-table"]).stdout)
+    return {f["code"]: 1 << f["bit"] for f in table}
+
+
+def test_unplugged_camera_raises_camera_lost_and_comes_back(tmp_path: Path) -> None:
+    bits = fault_bits_by_code()
+    out = tmp_path / "r.jsonl"
+    cfg = counting_config(tmp_path, "v4l2:/dev/video0?fps=25",
+                          '[faults]\nstale_ms = 300\n[outputs.modbus]\ntcp = "127.0.0.1:15020"\n')
+    log = (tmp_path / "stderr.log").open("w+")
+    p = subprocess.Popen([str(RANGED), "-c", str(cfg), "--jsonl", str(out)], stderr=log, text=True)
+    client = ModbusTcpClient("127.0.0.1", port=15020, timeout=2)
+    seen: list[int] = []
+
+    def fault_register() -> int:
+        rr = client.read_input_registers(7, count=1)
+        assert not rr.isError(), rr
+        seen.append(rr.registers[0])
+        return rr.registers[0]
+
+    try:
+        wait_for(lambda: out.exists() and len(read_jsonl(out)) > 20, 20, "frames before the unplug")
+        assert client.connect()
+        assert fault_register() == 0
+        # vivid stays unplugged until its last file handle closes: hold one for 2 s, as a cable out for 2 s.
+        holder = os.open("/dev/video0", os.O_RDWR)
+        v4l2_ctl("-d", "/dev/video0", "-c", "disconnect=1")
+        # The PLC sees camera_lost (and stale_frames) in the fault register while the camera is out.
+        wait_for(lambda: fault_register() & bits["camera_lost"], 10, "fault camera_lost on Modbus")
+        time.sleep(2.0)
+        assert fault_register() & bits["camera_lost"] and seen[-1] & bits["stale_frames"]
+        assert "camera back" not in Path(log.name).read_text()
+        os.close(holder)
+        wait_for(lambda: "camera back" in Path(log.name).read_text(), 15, "the camera to be re-opened")
+        n = len(read_jsonl(out))
+        wait_for(lambda: len(read_jsonl(out)) > n + 20, 10, "frames after the re-open")
+        wait_for(lambda: fault_register() == 0, 5, "the fault register to clear")
+    finally:
+        client.close()
+        p.send_signal(signal.SIGTERM)
+        rc = p.wait(10)
+    text = Path(log.name).read_text()
+    assert rc == 0, text
+    assert "fault raised: camera_lost" in text and "fault cleared: camera_lost" in text, text
+    assert read_jsonl(out)[-1]["faults"] == []
+
+
+def test_a_stable_by_path_name_opens_the_same_camera(tmp_path: Path) -> None:
+    # udev names each node by where it is plugged (by-path) and, for USB cameras, by serial (by-id):
+    # the names a config should use, since /dev/videoN numbers follow probe order.
+    links = sorted(Path("/dev/v4l/by-path").glob("platform-vivid*-video-index0"))
+    if not links:
+        pytest.skip("udev made no /dev/v4l/by-path link for vivid")
+    cfg = counting_config(tmp_path, f"v4l2:{links[0]}")
+    r = run_ranged(["-c", str(cfg), "--frames", "5"])
+    assert r.returncode == 0, r.stderr
+    assert f"v4l2:{links[0]} (640x480 YUYV" in r.stderr
