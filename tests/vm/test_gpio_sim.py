@@ -136,8 +136,10 @@ def test_camera_unplugged_drops_the_fault_relay(tmp_path: Path, sim: SimChip, ra
     # A real camera and a real chip: healthy frames energize the fault output; the camera pulled out
     # de-energizes it until frames return.
     need_module("vivid")
-    cfg = config(tmp_path, "v4l2:/dev/video1?fps=25", None, sim.path, "[motion]\nenabled = true\n")
-    cfg.write_text(cfg.read_text() + "[faults]\nstale_ms = 300\n")
+    # vivid's bars must move, or the daemon sees a frozen image (a fault of its own).
+    subprocess.run(["v4l2-ctl", "-d", "/dev/video1", "-c", "horizontal_movement=4"], check=True)
+    cfg = config(tmp_path, "v4l2:/dev/video1?fps=25", None, sim.path,
+                 "[motion]\nenabled = true\n[faults]\nstale_ms = 300\n")
     p = subprocess.Popen([str(ranged), "-c", str(cfg)], stderr=subprocess.DEVNULL)
     try:
         wait_for(lambda: sim.value(FAULT) == 1, 30, "the fault output to energize")

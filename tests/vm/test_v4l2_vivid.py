@@ -24,6 +24,10 @@ from conftest import RANGED, need_module, read_jsonl, run_ranged, wait_for, writ
 @pytest.fixture(autouse=True)
 def _vivid() -> None:
     need_module("vivid")
+    # vivid's colour bars stand still by default: to the daemon that is a frozen image (fault
+    # image_frozen after [faults] frozen_frames identical frames). Let them move, as a scene does.
+    for dev in ("/dev/video0", "/dev/video1"):
+        v4l2_ctl("-d", dev, "-c", "horizontal_movement=4")
 
 
 def counting_config(tmp: Path, source: str, extra: str = "") -> Path:
@@ -54,7 +58,7 @@ def test_streams_with_driver_timestamps(tmp_path: Path, fmt: str) -> None:
     assert all(p > 0 for p in periods)
     assert statistics.median(periods) == pytest.approx(0.04, rel=0.1)
     assert abs(time.monotonic() - times[-1]) < 5.0, "timestamps should be on CLOCK_MONOTONIC"
-    assert all(x["faults"] == [] for x in recs[5:]), recs[5]
+    assert all(x["faults"] == [] for x in recs[5:]), [x["faults"] for x in recs]
 
 
 def test_gain_is_set_manually(tmp_path: Path) -> None:
