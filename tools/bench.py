@@ -285,6 +285,69 @@ def stereo_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     return rows
 
 
+# Middlebury scenes (../shared/data/middlebury, SOURCES.md): left, right, ground truth, its scale, border.
+MIDDLEBURY = {
+    "tsukuba": ("tsukuba/scene1.row3.col3.ppm", "tsukuba/scene1.row3.col4.ppm", "tsukuba/truedisp.row3.col3.pgm",
+                16, 18),
+    "venus": ("venus/im2.ppm", "venus/im6.ppm", "venus/disp2.pgm", 8, 0),
+}
+
+
+def _opencv_sample_disparity(cv2, left, right, matcher: str, num_disp: int):
+    """OpenCV's samples/cpp/stereo_match.cpp with its defaults (no -blocksize given): BM 9x9, SGBM 3x3."""
+    if matcher == "bm":
+        m = cv2.StereoBM_create(num_disp, 9)
+        m.setPreFilterCap(31)
+        m.setTextureThreshold(10)
+        m.setUniquenessRatio(15)
+    else:
+        m = cv2.StereoSGBM_create(0, num_disp, 3, 8 * 3 * 9, 32 * 3 * 9, 1, 63, 10, 100, 32, cv2.STEREO_SGBM_MODE_SGBM)
+        return m.compute(left, right)
+    m.setSpeckleWindowSize(100)
+    m.setSpeckleRange(32)
+    m.setDisp12MaxDiff(1)
+    return m.compute(cv2.cvtColor(left, cv2.COLOR_BGR2GRAY), cv2.cvtColor(right, cv2.COLOR_BGR2GRAY))
+
+
+def middlebury_table(build: Path, cache: Path, tmp: Path) -> list[str]:
+    import cv2
+    import numpy as np
+
+    data = ROOT.parent / "shared" / "data" / "middlebury"
+    if not data.is_dir():
+        return [f"SKIP: {data} is missing"]
+    rows = ["| scene | matcher | bad > 1 px (% of known) | bad > 2 px | density (% of known with a disparity) | "
+            "mean abs error px |", "| --- | --- | --- | --- | --- | --- |"]
+    for scene, (lf, rf, gf, scale, border) in MIDDLEBURY.items():
+        left, right = cv2.imread(str(data / lf)), cv2.imread(str(data / rf))
+        gt = cv2.imread(str(data / gf), cv2.IMREAD_GRAYSCALE).astype(np.float32) / scale
+        known = gt > 0
+        if border:
+            known[:border, :] = known[-border:, :] = known[:, :border] = known[:, -border:] = False
+        w = left.shape[1]
+        num_disp = ((w // 8) + 15) & -16  # stereo_match's rule, for both
+        runs = {}
+        for matcher in ("bm", "sgbm"):
+            runs[f"OpenCV stereo_match defaults, {matcher.upper()}"] = (
+                _opencv_sample_disparity(cv2, left, right, matcher, num_disp).astype(np.float32) / 16)
+            out = tmp / f"{scene}-{matcher}.png"
+            cmd = [str(build / "ranged_bench"), "--disparity", str(data / lf), str(data / rf), str(out), "--matcher",
+                   matcher, "--num-disparities", str(num_disp)]
+            subprocess.run(cmd, check=True)
+            runs[f"ours (daemon defaults), {matcher.upper()}"] = (
+                cv2.imread(str(out), cv2.IMREAD_UNCHANGED).astype(np.float32) / 16)
+        for name, disp in runs.items():
+            valid = known & (disp > 0)
+            err = np.abs(disp - gt)
+            # A pixel with no disparity counts as bad (Middlebury's convention for sparse results).
+            bad1 = 100 * np.count_nonzero(known & ~((disp > 0) & (err <= 1))) / np.count_nonzero(known)
+            bad2 = 100 * np.count_nonzero(known & ~((disp > 0) & (err <= 2))) / np.count_nonzero(known)
+            dens = 100 * np.count_nonzero(valid) / np.count_nonzero(known)
+            mae = float(err[valid].mean()) if valid.any() else float("nan")
+            rows.append(f"| {scene} | {name} | {bad1:.1f} | {bad2:.1f} | {dens:.1f} | {mae:.2f} |")
+    return rows
+
+
 def counting_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     rows = ["| scenario | crossings (truth in/out) | counted in/out | missed | double or wrong-direction |",
             "| --- | --- | --- | --- | --- |"]
@@ -343,7 +406,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--build", default="build")
     ap.add_argument("--cache", default=os.environ.get("RANGED_BENCH_CACHE", "/tmp/ranged-bench"))
-    ap.add_argument("--only", choices=["speed", "stereo", "accuracy", "counting", "response", "modbus"],
+    ap.add_argument("--only", choices=["speed", "stereo", "middlebury", "accuracy", "counting", "response", "modbus"],
                     help="print one table only")
     args = ap.parse_args()
     build = ROOT / args.build
@@ -359,6 +422,11 @@ def main() -> int:
             print("## Stereo: one core, rectification included; a stop zone over the middle quarter of the image and "
                   "one object class (synthesized pair, B = 6 cm, f = 700 px)\n")
             print("\n".join(stereo_table(build, cache, tmp)))
+            print()
+        if args.only in (None, "middlebury"):
+            print("## Stereo matching on Middlebury (tsukuba, venus): bad-pixel rates against ground truth, the "
+                  "daemon's matcher beside OpenCV's stereo_match sample with its defaults (same disparity range)\n")
+            print("\n".join(middlebury_table(build, cache, tmp)))
             print()
         if args.only in (None, "counting"):
             print("## Line counting on synthesized recordings with known crossings (640x480, the daemon)\n")

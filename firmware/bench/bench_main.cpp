@@ -21,6 +21,7 @@
 #include "vision/stereo_ranger.hpp"
 #include <opencv2/imgproc.hpp>
 #include <opencv2/calib3d.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 using namespace ranged;
 using Clock = std::chrono::steady_clock;
@@ -37,13 +38,42 @@ double pct(std::vector<double> v, double p) {
 int usage() {
     std::fprintf(stderr,
                  "usage: ranged_bench --pipeline mono|paper|motion|mog2|stereo|bm|sgbm --source URI [-c CONFIG] [--calibration FILE]\n"
-                 "                    [--warmup N]\n");
+                 "                    [--warmup N]\n"
+                 "       ranged_bench --disparity LEFT RIGHT OUT.png [--matcher bm|sgbm] [--num-disparities N] [--block-size N]\n");
     return 2;
+}
+
+// The daemon's matcher (StereoRanger::make_matcher with the config defaults, as a [stereo] table
+// that sets only these keys) on one rectified pair; OUT is a 16-bit PNG of disparity x 16, 0 = none.
+int disparity_main(int argc, char** argv) {
+    StereoConfig c;
+    std::vector<std::string> files;
+    for (int i = 2; i < argc; ++i) {
+        const std::string a = argv[i];
+        auto next = [&]() -> std::string { return i + 1 < argc ? argv[++i] : ""; };
+        if (a == "--matcher") c.matcher = next();
+        else if (a == "--num-disparities") c.num_disparities = std::stoi(next());
+        else if (a == "--block-size") c.block_size = std::stoi(next());
+        else files.push_back(a);
+    }
+    if (files.size() != 3) return usage();
+    const cv::Mat l = cv::imread(files[0], cv::IMREAD_GRAYSCALE), r = cv::imread(files[1], cv::IMREAD_GRAYSCALE);
+    if (l.empty() || r.empty() || l.size() != r.size()) {
+        std::fprintf(stderr, "ranged_bench: cannot read the pair %s %s\n", files[0].c_str(), files[1].c_str());
+        return 2;
+    }
+    cv::Mat disp16;
+    StereoRanger::make_matcher(c)->compute(l, r, disp16);
+    cv::Mat out;
+    disp16.setTo(0, disp16 < 0);
+    disp16.convertTo(out, CV_16U);
+    return cv::imwrite(files[2], out) ? 0 : 1;
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
+    if (argc > 1 && std::string(argv[1]) == "--disparity") return disparity_main(argc, argv);
     std::string pipeline, uri, config_path, calib_path;
     int warmup = 5;
     for (int i = 1; i < argc; ++i) {

@@ -35,9 +35,9 @@ BOOT_MODULES = ["virtio_pci", "9pnet_virtio", "9p", "vivid", "configfs",
                 "videobuf2_vmalloc", "videobuf2_dma_contig", "v4l2_tpg"]
 # vivid: two devices, each a single video-capture node (/dev/video0, /dev/video1), webcam input first.
 MODULE_PARAMS = {"vivid": "n_devs=2 node_types=0x1,0x1 input_types=0x00,0x00"}
-# libcamera-ipa holds the IPA module libcamera's vimc pipeline handler needs; libcamera-tools gives `cam`.
+# libcamera-ipa holds the IPA module libcamera's vimc pipeline handler needs.
 HOST_PACKAGES = ["qemu-system-x86", "busybox-static", "cpio", "v4l-utils", "xz-utils", "make", "libcamera-ipa",
-                 "libcamera-tools", "udev"]
+                 "udev"]
 
 
 def sh(cmd: list[str], **kw) -> subprocess.CompletedProcess:
@@ -104,7 +104,9 @@ for m in $(cat /modules.list); do
   insmod /lib/modules/$m $params || echo "vm: insmod $m failed"
 done
 mkdir -p /host
-mount -t 9p -o trans=virtio,version=9p2000.L,ro,msize=524288,cache=loose hostroot /host || { echo "vm: no host root"; poweroff -f; }
+# cache=loose: the share is read-only, so the guest may cache it (libraries load once, not per start).
+P9=trans=virtio,version=9p2000.L,msize=524288
+mount -t 9p -o $P9,ro,cache=loose hostroot /host || { echo "vm: no host root"; poweroff -f; }
 mount -t proc proc /host/proc
 mount -t sysfs sys /host/sys
 mount -t configfs none /host/sys/kernel/config
@@ -115,7 +117,7 @@ mount -t tmpfs tmp /host/dev/shm
 mount -t tmpfs tmp /host/tmp
 mount -t tmpfs run /host/run
 OUT=$(cat /out.path)
-mount -t 9p -o trans=virtio,version=9p2000.L,msize=524288 out /host$OUT || { echo "vm: no out share"; poweroff -f; }
+mount -t 9p -o $P9 out /host$OUT || { echo "vm: no out share"; poweroff -f; }
 ip link set lo up
 echo "vm: up $(cut -d' ' -f1 /proc/uptime) s after boot"
 chroot /host /usr/bin/env -i HOME=/root PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin \
