@@ -1,6 +1,6 @@
 # A thin front: CMake builds the daemon, pip installs the host tool into .venv. Every target is idempotent.
 .DEFAULT_GOAL := all
-.PHONY: all deps build venv test unit integration lint test-vm gpio-v2 demo bench fuzz install clean
+.PHONY: all deps build venv test unit integration lint test-vm gpio-v2 test-platforms deb demo bench fuzz install clean
 
 BUILD     ?= build
 VENV      ?= .venv
@@ -51,12 +51,13 @@ test-vm: all $(VM_DATA)/approach/.ok
 # The libgpiod v2 backend (trixie's API), compiled and unit-tested here against libgpiod 2.2 built from
 # the PyPI gpiod sdist's C sources: bookworm packages only libgpiod 1.6.
 GPIOD2 := $(abspath $(BUILD))/libgpiod2
+# The build is logged to build-gpiod2.log and runs niced: make test runs it beside the integration tests.
 gpio-v2: all
 	@tools/build-libgpiod2 $(GPIOD2) $(VENV)/bin/pip
 	@test -f $(BUILD)-gpiod2/build.ninja || PKG_CONFIG_PATH=$(GPIOD2)/lib/pkgconfig \
-	    cmake -S firmware -B $(BUILD)-gpiod2 -G Ninja -DRANGED_BENCH=OFF $(CMAKE_FLAGS)
-	@cmake --build $(BUILD)-gpiod2
-	cd $(BUILD)-gpiod2 && ctest --output-on-failure -Q
+	    cmake -S firmware -B $(BUILD)-gpiod2 -G Ninja -DRANGED_BENCH=OFF $(CMAKE_FLAGS) > $(BUILD)-gpiod2.log
+	@nice -n 10 cmake --build $(BUILD)-gpiod2 >> $(BUILD)-gpiod2.log 2>&1 || { tail -40 $(BUILD)-gpiod2.log; exit 1; }
+	@cd $(BUILD)-gpiod2 && ctest --output-on-failure -Q && echo "gpio-v2: the libgpiod 2.2 build passes its unit tests"
 
 # Recordings for the VM's tests, rendered here: rendering under emulation would be slow.
 $(VM_DATA)/approach/.ok: host/rangecfg/synth.py
@@ -66,8 +67,7 @@ $(VM_DATA)/approach/.ok: host/rangecfg/synth.py
 test: all
 	@$(MAKE) --no-print-directory unit
 	@$(MAKE) --no-print-directory lint
-	@$(MAKE) --no-print-directory integration
-	@$(MAKE) --no-print-directory gpio-v2
+	@$(MAKE) --no-print-directory -j2 integration gpio-v2
 	@$(MAKE) --no-print-directory test-vm
 
 demo: all
@@ -75,6 +75,18 @@ demo: all
 
 bench: all
 	$(PY) tools/bench.py --build $(BUILD)
+
+# make test-platforms: the daemon built and unit-tested in debootstrap roots of other releases
+# (trixie: OpenCV 4.10, libgpiod 2.2, libcamera 0.4); roots are cached in /var/cache/ranged-platforms.
+test-platforms:
+	@tools/install-deps debootstrap
+	python3 tools/platforms.py
+
+# make deb: build/deb/ranged_VERSION_ARCH.deb with debhelper (debian/), from the same CMake install rules.
+deb: $(BUILD)/.deps-ok
+	@tools/install-deps debhelper
+	debian/rules binary
+	@ls build/deb/*.deb
 
 # make install DESTDIR=/tmp/stage: the daemon, units, sysusers/tmpfiles, udev rules, config and docs.
 PREFIX ?= /usr

@@ -114,7 +114,8 @@ mount -t devtmpfs dev /host/dev
 mkdir -p /host/dev/pts /host/dev/shm
 mount -t devpts devpts /host/dev/pts
 mount -t tmpfs tmp /host/dev/shm
-mount -t tmpfs tmp /host/tmp
+# /tmp stays the host's (read-only): the project may live there, as a CI clone does. Scratch space
+# is a tmpfs at /run, and the command gets TMPDIR=/run/tmp.
 mount -t tmpfs run /host/run
 OUT=$(cat /out.path)
 mount -t 9p -o $P9 out /host$OUT || { echo "vm: no out share"; poweroff -f; }
@@ -188,7 +189,9 @@ def build_oot_modules(work: Path, cache: Path, version: str) -> list[Path]:
 # Run inside the VM's root before the command. udev, as on the device: it makes the /dev/v4l/by-path
 # links, and libcamera enumerates cameras through it. SYSTEMD_IGNORE_CHROOT: the root is a chroot into
 # the 9p share, and udevadm would otherwise ignore every request.
-CMD_PRELUDE = """if [ -x /lib/systemd/systemd-udevd ]; then
+CMD_PRELUDE = """mkdir -p /run/tmp
+export TMPDIR=/run/tmp
+if [ -x /lib/systemd/systemd-udevd ]; then
   export SYSTEMD_IGNORE_CHROOT=1
   /lib/systemd/systemd-udevd > /dev/null 2>&1 &
   udevadm settle --timeout=10 > /dev/null 2>&1 || sleep 2

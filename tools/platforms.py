@@ -1,0 +1,126 @@
+#!/usr/bin/env python3
+"""make test-platforms: build the daemon and run its unit tests against each target's own libraries.
+
+Targets are Debian roots made with debootstrap and kept between runs in the cache folder (default
+/var/cache/ranged-platforms, outside any clone, so fresh clones on one machine share them):
+
+    bookworm-amd64   this machine itself (make test covers it; listed here for the summary)
+    trixie-amd64     a trixie root: OpenCV 4.10, libgpiod 2.2 (the v2 backend), libcamera 0.4
+    bookworm-arm64   SKIP unless RANGED_PLATFORMS_ARM64=1: a root under qemu-user-static (slow)
+    trixie-arm64     as above
+
+The source goes into each root as a `git archive` of HEAD; the build runs in a chroot. The last line is
+`PLATFORMS: <n> passed, <m> failed`, after one line per target (PASS, FAIL or SKIP with the reason).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+BUILD_DEPS = ["build-essential", "cmake", "ninja-build", "pkg-config", "libopencv-dev", "libmodbus-dev",
+              "libgpiod-dev", "libcamera-dev", "libsystemd-dev", "libtomlplusplus-dev", "nlohmann-json3-dev",
+              "libgtest-dev", "git", "ca-certificates"]
+MIRROR = "http://deb.debian.org/debian"
+
+
+def chroot(root: Path, script: str, log) -> int:
+    env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "HOME": "/root", "DEBIAN_FRONTEND": "noninteractive",
+           "LC_ALL": "C.UTF-8"}
+    return subprocess.run(["chroot", str(root), "/bin/sh", "-ec", script], env=env, stdout=log,
+                          stderr=subprocess.STDOUT, check=False).returncode
+
+
+def mount_api(root: Path) -> None:
+    for fs, target in (("proc", "proc"), ("sysfs", "sys"), ("devtmpfs", "dev")):
+        t = root / target
+        if not os.path.ismount(t):
+            subprocess.run(["mount", "-t", fs, fs, str(t)], check=False)
+
+
+def umount_api(root: Path) -> None:
+    for target in ("dev", "sys", "proc"):
+        subprocess.run(["umount", "-l", str(root / target)], check=False, stderr=subprocess.DEVNULL)
+
+
+def prepare(root: Path, suite: str, arch: str, log) -> str | None:
+    """Makes (once) and updates the root; returns a reason to skip, or None."""
+    stamp = root / ".ranged-deps"
+    if not stamp.exists():
+        if root.exists():
+            shutil.rmtree(root)
+        root.parent.mkdir(parents=True, exist_ok=True)
+        r = subprocess.run(["debootstrap", "--variant=minbase", f"--arch={arch}", suite, str(root), MIRROR],
+                           stdout=log, stderr=subprocess.STDOUT, check=False)
+        if r.returncode != 0:
+            return f"debootstrap {suite} {arch} failed (see the log)"
+    mount_api(root)
+    shutil.copy2("/etc/resolv.conf", root / "etc" / "resolv.conf")
+    if not stamp.exists() or stamp.read_text() != " ".join(BUILD_DEPS):
+        install = "apt-get install -y -qq --no-install-recommends " + " ".join(BUILD_DEPS)
+        rc = chroot(root, "apt-get update -qq && " + install, log)
+        if rc != 0:
+            return "installing the build dependencies failed (see the log)"
+        stamp.write_text(" ".join(BUILD_DEPS))
+    return None
+
+
+def build_and_test(root: Path, log) -> bool:
+    src = root / "src" / "ranged"
+    shutil.rmtree(src, ignore_errors=True)
+    src.mkdir(parents=True)
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", "HEAD"], capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(src)], input=archive, check=True)
+    script = ("cd /src/ranged && cmake -S firmware -B build -G Ninja -DRANGED_WERROR=ON -DRANGED_BENCH=OFF && "
+              "cmake --build build && cd build && ctest --output-on-failure")
+    return chroot(root, script, log) == 0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cache", default=os.environ.get("RANGED_PLATFORMS_CACHE", "/var/cache/ranged-platforms"))
+    ap.add_argument("targets", nargs="*", default=["bookworm-amd64", "trixie-amd64", "bookworm-arm64", "trixie-arm64"])
+    args = ap.parse_args()
+    cache = Path(args.cache)
+    cache.mkdir(parents=True, exist_ok=True)
+    results: list[tuple[str, str, str]] = []
+    for target in args.targets:
+        suite, arch = target.split("-")
+        t0 = time.monotonic()
+        if target == "bookworm-amd64":
+            results.append((target, "SKIP", "this machine: make test builds and tests it"))
+            continue
+        if arch != "amd64" and os.environ.get("RANGED_PLATFORMS_ARM64") != "1":
+            results.append((target, "SKIP", "arm64 roots run under qemu-user-static; set RANGED_PLATFORMS_ARM64=1"))
+            continue
+        if os.geteuid() != 0 or not shutil.which("debootstrap"):
+            results.append((target, "SKIP", "needs root and debootstrap"))
+            continue
+        root = cache / target
+        log_path = cache / f"{target}.log"
+        with open(log_path, "w") as log:
+            why = prepare(root, suite, arch, log)
+            if why:
+                results.append((target, "SKIP", why))
+                continue
+            try:
+                ok = build_and_test(root, log)
+            finally:
+                umount_api(root)
+        results.append((target, "PASS" if ok else "FAIL", f"{time.monotonic() - t0:.0f} s; log {log_path}"))
+    for target, verdict, why in results:
+        print(f"{verdict}: {target}: {why}" if verdict != "SKIP" else f"SKIP: {target}: {why}")
+    passed = sum(v == "PASS" for _, v, _ in results)
+    failed = sum(v == "FAIL" for _, v, _ in results)
+    print(f"PLATFORMS: {passed} passed, {failed} failed")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
