@@ -1,6 +1,6 @@
 # A thin front: CMake builds the daemon, pip installs the host tool into .venv. Every target is idempotent.
 .DEFAULT_GOAL := all
-.PHONY: all deps build venv test unit integration lint test-vm gpio-v2 test-platforms deb demo bench fuzz install clean
+.PHONY: all deps build venv test unit integration lint test-vm gpio-v2 test-platforms deb test-deb demo bench fuzz install clean
 
 BUILD     ?= build
 VENV      ?= .venv
@@ -85,8 +85,14 @@ test-platforms:
 # make deb: build/deb/ranged_VERSION_ARCH.deb with debhelper (debian/), from the same CMake install rules.
 deb: $(BUILD)/.deps-ok
 	@tools/install-deps debhelper
+	debian/rules clean > /dev/null
 	debian/rules binary
 	@ls build/deb/*.deb
+
+# make test-deb: the package installed into a clean bookworm root (debootstrap, cached) and checked there.
+test-deb: deb
+	@tools/install-deps debootstrap
+	python3 tools/deb_install_test.py
 
 # make install DESTDIR=/tmp/stage: the daemon, units, sysusers/tmpfiles, udev rules, config and docs.
 PREFIX ?= /usr

@@ -12,6 +12,11 @@ import pytest
 from conftest import ROOT
 
 
+def pkg_dir(package: str, variable: str, default: str) -> str:
+    r = subprocess.run(["pkg-config", f"--variable={variable}", package], capture_output=True, text=True, check=False)
+    return r.stdout.strip() or default
+
+
 def test_staged_install_verifies(tmp_path: Path) -> None:
     if not shutil.which("systemd-analyze"):
         pytest.skip("systemd-analyze is not installed")
@@ -19,17 +24,20 @@ def test_staged_install_verifies(tmp_path: Path) -> None:
     r = subprocess.run(["make", "-s", "-C", str(ROOT), "install", f"DESTDIR={stage}"], capture_output=True, text=True,
                        timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
-    for f in ("usr/bin/ranged", "usr/lib/systemd/system/ranged.service", "usr/lib/sysusers.d/ranged.conf",
-              "usr/lib/tmpfiles.d/ranged.conf", "usr/lib/udev/rules.d/60-ranged.rules", "etc/ranged/ranged.toml",
+    # The unit, sysusers, tmpfiles and udev folders are this release's, from systemd's and udev's .pc files.
+    unitdir = pkg_dir("systemd", "systemdsystemunitdir", "/lib/systemd/system")
+    for f in ("usr/bin/ranged", f"{unitdir}/ranged.service", f"{pkg_dir('systemd', 'sysusersdir', '')}/ranged.conf",
+              f"{pkg_dir('systemd', 'tmpfilesdir', '')}/ranged.conf",
+              f"{pkg_dir('udev', 'udevdir', '/lib/udev')}/rules.d/60-ranged.rules", "etc/ranged/ranged.toml",
               "usr/share/ranged/config.schema.json", "usr/share/doc/ranged/modbus.md"):
-        assert (stage / f).is_file(), f
+        assert (stage / f.lstrip("/")).is_file(), f
     # The staged root holds only the package; give it the OS basics a real root has (the targets the unit
     # orders against, /bin/kill for ExecReload), so verify checks the unit and not the stage's bareness.
     os.symlink("usr/bin", stage / "bin")
     shutil.copy("/usr/bin/kill", stage / "usr/bin/kill")
-    for t in Path("/usr/lib/systemd/system").glob("*.target"):
-        shutil.copy(t, stage / "usr/lib/systemd/system" / t.name, follow_symlinks=True)
-    r = subprocess.run(["systemd-analyze", "verify", f"--root={stage}", "/lib/systemd/system/ranged.service"],
+    for t in Path(unitdir).glob("*.target"):
+        shutil.copy(t, stage / unitdir.lstrip("/") / t.name, follow_symlinks=True)
+    r = subprocess.run(["systemd-analyze", "verify", f"--root={stage}", f"{unitdir}/ranged.service"],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and not r.stderr.strip(), r.stdout + r.stderr
     # The packaged config passes the daemon's own check inside the stage.
