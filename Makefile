@@ -1,6 +1,6 @@
 # A thin front: CMake builds the daemon, pip installs the host tool into .venv. Every target is idempotent.
 .DEFAULT_GOAL := all
-.PHONY: all deps build venv test unit integration lint test-vm gpio-v2 test-platforms deb test-deb demo bench fuzz install clean
+.PHONY: all deps build venv test unit integration lint test-vm test-rig gpio-v2 test-platforms deb test-deb demo bench fuzz install clean
 
 BUILD     ?= build
 VENV      ?= .venv
@@ -46,7 +46,9 @@ integration: all
 # Debian's kernel over this machine's root file system (tools/vm/vm.py).
 VM_DATA := $(BUILD)/vm/data
 test-vm: all $(VM_DATA)/approach/.ok
-	$(PY) tools/vm/vm.py run -- $(VENV)/bin/pytest -q -c host/pyproject.toml --rootdir . -p no:cacheprovider --durations=12 tests/vm
+	$(PY) tools/vm/vm.py run --junit $(BUILD)/vm/out/junit.xml -- $(VENV)/bin/pytest -q -c host/pyproject.toml \
+	    --rootdir . -p no:cacheprovider --durations=12 --junitxml=$(BUILD)/vm/out/junit.xml tests/vm
+test-rig: test-vm
 
 # The libgpiod v2 backend (trixie's API), compiled and unit-tested here against libgpiod 2.2 built from
 # the PyPI gpiod sdist's C sources: bookworm packages only libgpiod 1.6.

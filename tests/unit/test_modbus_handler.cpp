@@ -8,6 +8,7 @@
 
 #include <array>
 #include <atomic>
+#include <chrono>
 #include <thread>
 
 #include "io/modbus_handler.hpp"
@@ -79,7 +80,10 @@ TEST(ModbusHandler, ARequestNeverMixesTwoFrames) {
     Client client;
     int mixed = 0, changed = 0;
     uint16_t last = 0;
-    for (uint16_t tid = 0; tid < 3000; ++tid) {
+    // Serve requests until the publisher has replaced the image many times under them (on a loaded
+    // machine the publisher may not be scheduled for a while), or 10 s have passed.
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+    for (uint16_t tid = 0; (tid < 3000 || changed <= 50) && std::chrono::steady_clock::now() < deadline; ++tid) {
         const uint16_t addr = static_cast<uint16_t>(tid % 14);  // every block of 125 in 0..137
         const auto req = read_input_request(tid, addr, 125);
         ASSERT_TRUE(handler.handle(client.ctx, ModbusTransport::Tcp, req.data(), req.size()));

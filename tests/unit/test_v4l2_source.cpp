@@ -34,7 +34,7 @@ TEST(V4l2Uri, BadOptionsNameTheOptionAndWhatWasExpected) {
     EXPECT_FALSE(parse_v4l2_uri("/dev/video0?widht=640", o, err));
     EXPECT_NE(err.find("unknown option \"widht\""), std::string::npos) << err;
     EXPECT_FALSE(parse_v4l2_uri("/dev/video0?format=H264", o, err));
-    EXPECT_NE(err.find("format=H264: expected auto, MJPG, YUYV or GREY"), std::string::npos) << err;
+    EXPECT_NE(err.find("format=H264: expected auto, MJPG, YUYV, GREY or BGR3"), std::string::npos) << err;
     EXPECT_FALSE(parse_v4l2_uri("/dev/video0?buffers=1", o, err));
     EXPECT_NE(err.find("buffers=1"), std::string::npos) << err;
     EXPECT_FALSE(parse_v4l2_uri("/dev/video0?fps=thirty", o, err));

@@ -34,7 +34,8 @@ BOOT_MODULES = ["virtio_pci", "9pnet_virtio", "9p", "vivid", "configfs",
                 # what the out-of-tree vimc needs
                 "videobuf2_vmalloc", "videobuf2_dma_contig", "v4l2_tpg"]
 # vivid: two devices, each a single video-capture node (/dev/video0, /dev/video1), webcam input first.
-MODULE_PARAMS = {"vivid": "n_devs=2 node_types=0x1,0x1 input_types=0x00,0x00"}
+MODULE_PARAMS = {"vivid": "n_devs=2 node_types=0x1,0x1 input_types=0x00,0x00",
+                 "v4l2loopback": "devices=1 video_nr=10 card_label=ranged-feed"}
 # libcamera-ipa holds the IPA module libcamera's vimc pipeline handler needs.
 HOST_PACKAGES = ["qemu-system-x86", "busybox-static", "cpio", "v4l-utils", "xz-utils", "make", "libcamera-ipa",
                  "udev"]
@@ -150,6 +151,8 @@ OOT_MODULES: dict[str, dict] = {
         "edits": {},
     },
 }
+# v4l2loopback comes from Debian's v4l2loopback-dkms sources (built here, not by dkms): a V4L2 device
+# the tests write a recording into, so the daemon reads frames with ground truth through the kernel.
 
 
 def build_oot_modules(work: Path, cache: Path, version: str) -> list[Path]:
@@ -184,6 +187,28 @@ def build_oot_modules(work: Path, cache: Path, version: str) -> list[Path]:
         sh(["make", "-s", "-C", f"/usr/src/linux-headers-{version}", f"M={d}", "modules"],
            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     return kos
+
+
+def build_v4l2loopback(work: Path, cache: Path, version: str) -> Path:
+    ko = work / "oot" / "v4l2loopback" / "v4l2loopback.ko"
+    if ko.exists():
+        return ko
+    for old in cache.glob("v4l2loopback-dkms_*.deb"):
+        old.unlink()
+    sh(["apt-get", "download", "-q", "v4l2loopback-dkms"], cwd=cache, stdout=subprocess.DEVNULL,
+       stderr=subprocess.DEVNULL)
+    deb = next(cache.glob("v4l2loopback-dkms_*.deb"))
+    unpacked = work / "oot" / "v4l2loopback-deb"
+    shutil.rmtree(unpacked, ignore_errors=True)
+    sh(["dpkg-deb", "-x", str(deb), str(unpacked)])
+    src = next((unpacked / "usr" / "src").glob("v4l2loopback-*"))
+    d = ko.parent
+    shutil.rmtree(d, ignore_errors=True)
+    shutil.copytree(src, d)
+    print(f"vm: building v4l2loopback.ko for {version}", flush=True)
+    sh(["make", "-s", "-C", f"/usr/src/linux-headers-{version}", f"M={d}", "modules"],
+       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return ko
 
 
 # Run inside the VM's root before the command. udev, as on the device: it makes the /dev/v4l/by-path
@@ -247,7 +272,8 @@ def run(command: list[str], timeout_s: float) -> int:
     shutil.rmtree(out, ignore_errors=True)
     out.mkdir(parents=True)
     (out / "cmd.sh").write_text(CMD_PRELUDE + f"cd {shlex.quote(str(ROOT))} && exec {shlex.join(command)}\n")
-    initrd = build_initramfs(work, moddir, out, build_oot_modules(work, work / "cache", version))
+    extra = [*build_oot_modules(work, work / "cache", version), build_v4l2loopback(work, work / "cache", version)]
+    initrd = build_initramfs(work, moddir, out, extra)
     # KVM only when asked: on this project's machines /dev/kvm exists but a nested guest hangs before its
     # first console line, while software emulation boots in seconds (the tests are light).
     use_kvm = os.environ.get("RANGED_VM_ACCEL") == "kvm" and kvm_usable()
@@ -279,17 +305,46 @@ def run(command: list[str], timeout_s: float) -> int:
     return rc
 
 
+def rig_summary(junit: Path) -> int:
+    """One line per check and the RIG: summary, from the tests' JUnit report; returns the failures."""
+    import xml.etree.ElementTree as ET
+
+    passed = failed = 0
+    for case in ET.parse(junit).getroot().iter("testcase"):
+        name = f"{case.get('classname', '').split('.')[-1]}::{case.get('name')}"
+        if case.find("failure") is not None or case.find("error") is not None:
+            failed += 1
+            print(f"FAIL: {name}")
+        elif (skip := case.find("skipped")) is not None:
+            print(f"SKIP: {name}: {skip.get('message', '')}")
+        else:
+            passed += 1
+            print(f"PASS: {name}")
+    print(f"RIG: {passed} checks passed, {failed} failed")
+    return failed
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="verb", required=True)
     r = sub.add_parser("run", help="boot the VM, run a command in this project's folder, power off")
     r.add_argument("--timeout-s", type=float, default=900)
+    r.add_argument("--junit", type=Path, help="after the run, summarize this JUnit report (RIG: line)")
     r.add_argument("command", nargs=argparse.REMAINDER)
     args = ap.parse_args()
     cmd = args.command[1:] if args.command[:1] == ["--"] else args.command
     if not cmd:
         ap.error("run: no command")
-    return run(cmd, args.timeout_s)
+    if not shutil.which("qemu-system-x86_64") and os.geteuid() != 0:
+        print("SKIP: qemu-system-x86_64 is not installed and installing it needs root")
+        return 0
+    rc = run(cmd, args.timeout_s)
+    if args.junit:
+        if not args.junit.exists():
+            print("RIG: 0 checks passed, 1 failed (no test report)")
+            return 1
+        return 1 if rig_summary(args.junit) else rc
+    return rc
 
 
 if __name__ == "__main__":

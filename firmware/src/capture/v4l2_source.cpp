@@ -47,6 +47,7 @@ uint32_t fourcc_of(const std::string& name) {
     if (name == "MJPG") return V4L2_PIX_FMT_MJPEG;
     if (name == "YUYV") return V4L2_PIX_FMT_YUYV;
     if (name == "GREY") return V4L2_PIX_FMT_GREY;
+    if (name == "BGR3") return V4L2_PIX_FMT_BGR24;
     return 0;
 }
 
@@ -97,7 +98,7 @@ bool parse_v4l2_uri(const std::string& spec, V4l2Options& out, std::string& erro
             if (!parse_int(value, 1, 1000, n)) return bad("an integer frame rate, 1 to 1000");
             out.fps = n;
         } else if (key == "format") {
-            if (value != "auto" && !fourcc_of(value)) return bad("auto, MJPG, YUYV or GREY");
+            if (value != "auto" && !fourcc_of(value)) return bad("auto, MJPG, YUYV, GREY or BGR3");
             out.format = value;
         } else if (key == "exposure_us") {
             if (!parse_int(value, 1, 10000000, n)) return bad("an exposure time in microseconds, 1 to 10000000");
@@ -194,12 +195,12 @@ bool V4l2Source::open(std::string& error) {
     } else {
         // Uncompressed first (no decode time, no compression artefacts on the edges we measure);
         // MJPG where USB bandwidth rules YUYV out is chosen with format=MJPG.
-        for (uint32_t f : {V4L2_PIX_FMT_YUYV, V4L2_PIX_FMT_MJPEG, V4L2_PIX_FMT_GREY})
+        for (uint32_t f : {V4L2_PIX_FMT_YUYV, V4L2_PIX_FMT_MJPEG, V4L2_PIX_FMT_GREY, V4L2_PIX_FMT_BGR24})
             if (has(f)) {
                 want = f;
                 break;
             }
-        if (!want) return fail("none of YUYV, MJPG, GREY is offered; the camera has " + offered_names);
+        if (!want) return fail("none of YUYV, MJPG, GREY, BGR3 is offered; the camera has " + offered_names);
     }
 
     v4l2_format fmt{};
@@ -301,6 +302,11 @@ bool V4l2Source::decode(const uint8_t* data, size_t bytes, cv::Mat& out) const {
             if (bytes < static_cast<size_t>(stride_) * static_cast<size_t>(height_)) return false;
             const cv::Mat yuyv(height_, width_, CV_8UC2, const_cast<uint8_t*>(data), static_cast<size_t>(stride_));
             cv::cvtColor(yuyv, out, cv::COLOR_YUV2BGR_YUYV);
+            return true;
+        }
+        case V4L2_PIX_FMT_BGR24: {  // OpenCV's own order (v4l2loopback fed by a recording, some USB cameras)
+            if (bytes < static_cast<size_t>(stride_) * static_cast<size_t>(height_)) return false;
+            cv::Mat(height_, width_, CV_8UC3, const_cast<uint8_t*>(data), static_cast<size_t>(stride_)).copyTo(out);
             return true;
         }
         case V4L2_PIX_FMT_GREY: {

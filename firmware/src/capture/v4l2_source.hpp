@@ -21,7 +21,7 @@ struct V4l2Options {
     int width_px = 640;
     int height_px = 480;
     double fps = 30.0;
-    std::string format = "auto";  // auto | MJPG | YUYV | GREY
+    std::string format = "auto";  // auto | MJPG | YUYV | GREY | BGR3
     std::optional<int> exposure_us;  // manual exposure; unset: the camera's auto exposure
     std::optional<int> gain;         // manual gain in the driver's units; unset: left as it is
     int buffers = 3;                 // fewest that keep up: one being filled, one ready, one being read
