@@ -25,12 +25,13 @@ DATA = ROOT / "build" / "vm" / "data" / "approach"
 DEVICE = "/dev/video10"
 VIDIOC_S_FMT = 0xC0D05605  # _IOWR('V', 5, struct v4l2_format), 208 bytes on 64-bit
 V4L2_BUF_TYPE_VIDEO_OUTPUT = 2
-V4L2_PIX_FMT_BGR24 = int.from_bytes(b"BGR3", "little")
+FOURCC = {"BGR3": int.from_bytes(b"BGR3", "little"), "MJPG": int.from_bytes(b"MJPG", "little")}
 
 
-def open_output(width: int, height: int) -> int:
+def open_output(width: int, height: int, fmt: str) -> int:
     fd = os.open(DEVICE, os.O_RDWR)
-    pix = struct.pack("=12I", width, height, V4L2_PIX_FMT_BGR24, 1, width * 3, width * height * 3, 8, 0, 0, 0, 0, 0)
+    stride = width * 3 if fmt == "BGR3" else 0
+    pix = struct.pack("=12I", width, height, FOURCC[fmt], 1, stride, width * height * 3, 8, 0, 0, 0, 0, 0)
     fmt = bytearray(struct.pack("=I4x", V4L2_BUF_TYPE_VIDEO_OUTPUT) + pix.ljust(200, b"\0"))
     fcntl.ioctl(fd, VIDIOC_S_FMT, fmt)
     return fd
@@ -39,27 +40,31 @@ def open_output(width: int, height: int) -> int:
 class Feeder(threading.Thread):
     """Writes the recording, looping, at its recorded rate; notes when each frame went onto the device."""
 
-    def __init__(self, video: Path, fps: float) -> None:
+    def __init__(self, video: Path, fps: float, fmt: str) -> None:
         super().__init__(daemon=True)
         cap = cv2.VideoCapture(str(video))
-        self.frames = []
+        self.frames: list[bytes] = []
+        self.size = (0, 0)
         while True:
             ok, img = cap.read()
             if not ok:
                 break
-            self.frames.append(img)
+            self.size = (img.shape[1], img.shape[0])
+            # MJPG: each frame a JPEG of its own length, as a USB camera sends them.
+            self.frames.append(img.tobytes() if fmt == "BGR3" else cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY,
+                                                                                           95])[1].tobytes())
+        self.fmt = fmt
         self.fps = fps
         self.written: list[tuple[float, int]] = []  # (CLOCK_MONOTONIC, frame index)
         self.stop = threading.Event()
 
     def run(self) -> None:
-        h, w = self.frames[0].shape[:2]
-        fd = open_output(w, h)
+        fd = open_output(*self.size, self.fmt)
         t0 = time.monotonic()
         k = 0
         while not self.stop.is_set():
             i = k % len(self.frames)
-            os.write(fd, self.frames[i].tobytes())
+            os.write(fd, self.frames[i])
             self.written.append((time.monotonic(), i))
             k += 1
             delay = t0 + k / self.fps - time.monotonic()
@@ -73,17 +78,18 @@ class Feeder(threading.Thread):
         return self.written[j][1] if j >= 0 else None
 
 
-def test_distances_through_v4l2loopback_match_the_truth(tmp_path: Path) -> None:
+@pytest.mark.parametrize("fmt", ["BGR3", "MJPG"])
+def test_distances_through_v4l2loopback_match_the_truth(tmp_path: Path, fmt: str) -> None:
     need_module("v4l2loopback")
     if not (DATA / "video.mkv").exists():
         pytest.skip(f"{DATA} is missing: run through make test-vm, which renders it")
     truth = [json.loads(x) for x in (DATA / "truth.jsonl").read_text().splitlines()]
-    feeder = Feeder(DATA / "video.mkv", 30.0)
+    feeder = Feeder(DATA / "video.mkv", 30.0, fmt)
     feeder.start()
     wait_for(lambda: len(feeder.written) > 5, 30, "the feeder to start")
     out = tmp_path / "r.jsonl"
     cfg = write_config(tmp_path / "ranged.toml", f"""[camera]
-source = "v4l2:{DEVICE}?format=BGR3&fps=30"
+source = "v4l2:{DEVICE}?format={fmt}&fps=30"
 calibration = "{DATA / 'calib.yaml'}"
 [[object]]
 name = "red_box"
@@ -103,7 +109,7 @@ size_m = 0.20
         feeder.join(5)
     err = p.stderr.read()
     assert p.returncode == 0, err
-    assert "BGR3" in err, err
+    assert f"640x480 {fmt}" in err, err
     recs = read_jsonl(out)
     errors = []
     for r in recs:
@@ -116,6 +122,6 @@ size_m = 0.20
     # A moving object (up to 0.5 m/s) read live: the 3-frame filter's lag and the frame matching add to
     # the ranging error, so the bound is looser than the settled-frame figures of make bench.
     med = statistics.median(errors)
-    print(f"v4l2loopback feed: {len(errors)} records matched, median error {100 * med:.2f} %, "
+    print(f"v4l2loopback feed {fmt}: {len(errors)} records matched, median error {100 * med:.2f} %, "
           f"p90 {100 * sorted(errors)[int(0.9 * len(errors))]:.2f} %")
     assert med < 0.03, med
