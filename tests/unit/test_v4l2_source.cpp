@@ -32,7 +32,9 @@ TEST(V4l2Uri, BadOptionsNameTheOptionAndWhatWasExpected) {
     V4l2Options o;
     std::string err;
     EXPECT_FALSE(parse_v4l2_uri("/dev/video0?widht=640", o, err));
-    EXPECT_NE(err.find("unknown option \"widht\""), std::string::npos) << err;
+    EXPECT_NE(err.find("unknown option \"widht\"; expected width, height, fps, format, exposure_us, gain or buffers"),
+              std::string::npos)
+        << err;
     EXPECT_FALSE(parse_v4l2_uri("/dev/video0?format=H264", o, err));
     EXPECT_NE(err.find("format=H264: expected auto, MJPG, YUYV, GREY or BGR3"), std::string::npos) << err;
     EXPECT_FALSE(parse_v4l2_uri("/dev/video0?buffers=1", o, err));
@@ -54,3 +56,25 @@ TEST(V4l2Source, RefusesNodesThatAreNotCameras) {
     EXPECT_NE(err.find("/dev/null: not a V4L2 device"), std::string::npos) << err;
     EXPECT_EQ(null->read(*std::make_unique<Frame>()), ReadStatus::Lost);
 }
+
+#ifdef RANGED_HAVE_LIBCAMERA
+#include "capture/libcamera_source.hpp"
+
+TEST(LibcameraUri, OptionsAndBadOptions) {
+    LibcameraOptions o;
+    std::string err;
+    ASSERT_TRUE(parse_libcamera_uri("1?width=960&height=720&timeout_ms=500", o, err)) << err;
+    EXPECT_EQ(o.camera, "1");
+    EXPECT_EQ(o.width_px, 960);
+    EXPECT_EQ(o.timeout_ms, 500);
+    EXPECT_FALSE(parse_libcamera_uri("0?timeout_ms=10", o, err));
+    EXPECT_NE(err.find("libcamera:0?timeout_ms=10: option timeout_ms=10: expected a timeout in milliseconds, 50 to 60000"),
+              std::string::npos)
+        << err;
+    EXPECT_FALSE(parse_libcamera_uri("0?fsp=30", o, err));
+    EXPECT_NE(err.find("unknown option \"fsp\"; expected width, height, fps, buffers or timeout_ms"), std::string::npos)
+        << err;
+    EXPECT_FALSE(parse_libcamera_uri("", o, err));
+    EXPECT_NE(err.find("no camera"), std::string::npos) << err;
+}
+#endif

@@ -317,8 +317,8 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
             for (auto& s : sinks) s->publish_idle(idle);
             continue;
         }
-        last_frame_at = Clock::now();
         const auto t0 = Clock::now();
+        last_frame_at = t0;
         // Commands from outside (Modbus) take effect at a frame boundary, never in the middle of one.
         if (control.version() != applied_version) {
             applied_version = control.version();

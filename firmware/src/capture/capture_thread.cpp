@@ -72,7 +72,6 @@ void CaptureThread::reopen() {
             std::this_thread::sleep_for(std::chrono::milliseconds(50));
         if (stop_) return;
         if (source_.open(error)) {
-            ++stats_.reopened;
             // camera_lost stays until the first good frame is delivered: an open camera is not yet
             // a working one.
             log::info(source_.describe() + ": camera back; re-opened");

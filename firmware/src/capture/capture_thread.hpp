@@ -16,7 +16,6 @@ struct CaptureStats {
     std::atomic<uint64_t> lost{0};
     std::atomic<bool> ended{false};
     std::atomic<bool> camera_lost{false};  // a live camera is gone and is being re-opened
-    std::atomic<uint64_t> reopened{0};
 };
 
 class CaptureThread {

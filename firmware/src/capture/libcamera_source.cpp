@@ -1,6 +1,7 @@
 // libcamera capture. Requests complete on libcamera's own thread; we only queue them there and do
 // the conversion on the capture thread, so libcamera's thread is never held up by our work.
 #include "capture/libcamera_source.hpp"
+#include "capture/uri_options.hpp"
 
 #include <sys/mman.h>
 
@@ -15,60 +16,18 @@
 
 namespace ranged {
 
-namespace {
-
-bool parse_int(const std::string& s, int lo, int hi, int& out) {
-    try {
-        size_t used = 0;
-        const long v = std::stol(s, &used);
-        if (used != s.size() || v < lo || v > hi) return false;
-        out = static_cast<int>(v);
-        return true;
-    } catch (...) {
-        return false;
-    }
-}
-
-}  // namespace
-
 bool parse_libcamera_uri(const std::string& spec, LibcameraOptions& out, std::string& error) {
-    const std::string uri = "libcamera:" + spec;
-    const size_t q = spec.find('?');
-    out.camera = spec.substr(0, q);
+    const std::vector<UriOption> options = {
+        int_option("width", 16, 8192, "an integer width in pixels, 16 to 8192", [&](int n) { out.width_px = n; }),
+        int_option("height", 16, 8192, "an integer height in pixels, 16 to 8192", [&](int n) { out.height_px = n; }),
+        int_option("fps", 1, 1000, "an integer frame rate, 1 to 1000", [&](int n) { out.fps = n; }),
+        int_option("buffers", 2, 16, "a buffer count, 2 to 16", [&](int n) { out.buffers = n; }),
+        int_option("timeout_ms", 50, 60000, "a timeout in milliseconds, 50 to 60000", [&](int n) { out.timeout_ms = n; }),
+    };
+    if (!parse_uri_options("libcamera", spec, options, out.camera, error)) return false;
     if (out.camera.empty()) {
-        error = uri + ": no camera; expected libcamera:INDEX (0 = the first camera) or libcamera:ID";
+        error = "libcamera:" + spec + ": no camera; expected libcamera:INDEX (0 = the first camera) or libcamera:ID";
         return false;
-    }
-    if (q == std::string::npos) return true;
-    std::stringstream ss(spec.substr(q + 1));
-    std::string item;
-    while (std::getline(ss, item, '&')) {
-        const size_t eq = item.find('=');
-        const std::string key = item.substr(0, eq), value = eq == std::string::npos ? "" : item.substr(eq + 1);
-        auto bad = [&](const char* expected) {
-            error = uri + ": option " + key + "=" + value + ": expected " + expected;
-            return false;
-        };
-        int n = 0;
-        if (key == "width") {
-            if (!parse_int(value, 16, 8192, n)) return bad("an integer width in pixels, 16 to 8192");
-            out.width_px = n;
-        } else if (key == "height") {
-            if (!parse_int(value, 16, 8192, n)) return bad("an integer height in pixels, 16 to 8192");
-            out.height_px = n;
-        } else if (key == "fps") {
-            if (!parse_int(value, 1, 1000, n)) return bad("an integer frame rate, 1 to 1000");
-            out.fps = n;
-        } else if (key == "buffers") {
-            if (!parse_int(value, 2, 16, n)) return bad("a buffer count, 2 to 16");
-            out.buffers = n;
-        } else if (key == "timeout_ms") {
-            if (!parse_int(value, 50, 60000, n)) return bad("a timeout in milliseconds, 50 to 60000");
-            out.timeout_ms = n;
-        } else {
-            error = uri + ": unknown option \"" + key + "\"; expected width, height, fps, buffers or timeout_ms";
-            return false;
-        }
     }
     return true;
 }
@@ -120,10 +79,11 @@ bool LibcameraSource::open(std::string& error) {
     };
     manager_ = std::make_unique<CameraManager>();
     if (int r = manager_->start(); r != 0) return fail("the camera manager did not start (" + std::to_string(r) + ")");
+    std::string why;
     {
         // The list holds every camera: it must be gone before a failure stops the manager.
         const auto cameras = manager_->cameras();
-        std::string ids, why;
+        std::string ids;
         for (const auto& c : cameras) ids += (ids.empty() ? "" : ", ") + c->id();
         if (opt_.camera.find_first_not_of("0123456789") == std::string::npos) {
             const size_t k = std::stoul(opt_.camera);
@@ -135,11 +95,8 @@ bool LibcameraSource::open(std::string& error) {
             camera_ = manager_->get(opt_.camera);
             if (!camera_) why = "no camera with this id; libcamera sees: " + (ids.empty() ? "none" : ids);
         }
-        if (!camera_) {
-            error = why;
-        }
     }
-    if (!camera_) return fail(error);
+    if (!camera_) return fail(why);
     id_ = camera_->id();
     if (camera_->acquire() != 0) {
         camera_.reset();

@@ -23,7 +23,6 @@ public:
     double fps() const override { return left_->fps(); }
     std::string describe() const override { return "pair(" + left_->describe() + ", " + right_->describe() + ")"; }
     uint64_t driver_drops() const override { return left_->driver_drops() + right_->driver_drops() + unpaired_; }
-    uint64_t unpaired() const { return unpaired_; }
 
 private:
     ReadStatus read_live(Frame& frame);

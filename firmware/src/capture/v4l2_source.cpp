@@ -1,6 +1,7 @@
 // V4L2 streaming capture. The order of ioctls follows the V4L2 API's streaming I/O chapter: QUERYCAP,
 // S_FMT, S_PARM, controls, REQBUFS, QUERYBUF + mmap, QBUF, STREAMON; DQBUF/QBUF per frame.
 #include "capture/v4l2_source.hpp"
+#include "capture/uri_options.hpp"
 
 #include <fcntl.h>
 #include <linux/videodev2.h>
@@ -13,7 +14,6 @@
 #include <cerrno>
 #include <cmath>
 #include <cstring>
-#include <map>
 #include <sstream>
 
 #include <opencv2/imgcodecs.hpp>
@@ -51,70 +51,33 @@ uint32_t fourcc_of(const std::string& name) {
     return 0;
 }
 
-bool parse_int(const std::string& s, int lo, int hi, int& out) {
-    try {
-        size_t used = 0;
-        const long v = std::stol(s, &used);
-        if (used != s.size() || v < lo || v > hi) return false;
-        out = static_cast<int>(v);
-        return true;
-    } catch (...) {
-        return false;
-    }
-}
-
 // A lost device: the driver says the device is gone, or the node was removed under us.
 bool is_lost_errno(int e) { return e == ENODEV || e == ENXIO || e == EIO || e == EBADF; }
 
 }  // namespace
 
 bool parse_v4l2_uri(const std::string& spec, V4l2Options& out, std::string& error) {
-    const std::string uri = "v4l2:" + spec;
-    const size_t q = spec.find('?');
-    out.device = spec.substr(0, q);
+    const std::vector<UriOption> options = {
+        int_option("width", 16, 8192, "an integer width in pixels, 16 to 8192", [&](int n) { out.width_px = n; }),
+        int_option("height", 16, 8192, "an integer height in pixels, 16 to 8192", [&](int n) { out.height_px = n; }),
+        int_option("fps", 1, 1000, "an integer frame rate, 1 to 1000", [&](int n) { out.fps = n; }),
+        {"format", "auto, MJPG, YUYV, GREY or BGR3",
+         [&](const std::string& v) {
+             if (v != "auto" && !fourcc_of(v)) return false;
+             out.format = v;
+             return true;
+         }},
+        int_option("exposure_us", 1, 10000000, "an exposure time in microseconds, 1 to 10000000",
+                   [&](int n) { out.exposure_us = n; }),
+        int_option("gain", 0, 1000000, "a gain in the driver's units, 0 or more", [&](int n) { out.gain = n; }),
+        int_option("buffers", 2, 8, "a buffer count, 2 to 8", [&](int n) { out.buffers = n; }),
+    };
+    if (!parse_uri_options("v4l2", spec, options, out.device, error)) return false;
     if (out.device.empty()) {
-        error = uri + ": no device; expected v4l2:/dev/videoN, v4l2:/dev/v4l/by-id/NAME or v4l2:N";
+        error = "v4l2:" + spec + ": no device; expected v4l2:/dev/videoN, v4l2:/dev/v4l/by-id/NAME or v4l2:N";
         return false;
     }
     if (out.device.find_first_not_of("0123456789") == std::string::npos) out.device = "/dev/video" + out.device;
-    if (q == std::string::npos) return true;
-    std::stringstream ss(spec.substr(q + 1));
-    std::string item;
-    while (std::getline(ss, item, '&')) {
-        const size_t eq = item.find('=');
-        const std::string key = item.substr(0, eq), value = eq == std::string::npos ? "" : item.substr(eq + 1);
-        auto bad = [&](const char* expected) {
-            error = uri + ": option " + key + "=" + value + ": expected " + expected;
-            return false;
-        };
-        int n = 0;
-        if (key == "width") {
-            if (!parse_int(value, 16, 8192, n)) return bad("an integer width in pixels, 16 to 8192");
-            out.width_px = n;
-        } else if (key == "height") {
-            if (!parse_int(value, 16, 8192, n)) return bad("an integer height in pixels, 16 to 8192");
-            out.height_px = n;
-        } else if (key == "fps") {
-            if (!parse_int(value, 1, 1000, n)) return bad("an integer frame rate, 1 to 1000");
-            out.fps = n;
-        } else if (key == "format") {
-            if (value != "auto" && !fourcc_of(value)) return bad("auto, MJPG, YUYV, GREY or BGR3");
-            out.format = value;
-        } else if (key == "exposure_us") {
-            if (!parse_int(value, 1, 10000000, n)) return bad("an exposure time in microseconds, 1 to 10000000");
-            out.exposure_us = n;
-        } else if (key == "gain") {
-            if (!parse_int(value, 0, 1000000, n)) return bad("a gain in the driver's units, 0 or more");
-            out.gain = n;
-        } else if (key == "buffers") {
-            if (!parse_int(value, 2, 8, n)) return bad("a buffer count, 2 to 8");
-            out.buffers = n;
-        } else {
-            error = uri + ": unknown option \"" + key +
-                    "\"; expected width, height, fps, format, exposure_us, gain or buffers";
-            return false;
-        }
-    }
     return true;
 }
 
