@@ -12,16 +12,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+from platforms import MIRROR, chroot, mount_api, umount_api  # the same chroot and mounts as make test-platforms
+
 ROOT = Path(__file__).resolve().parents[1]
 CACHE = Path("/var/cache/ranged-platforms")
 BASE = CACHE / "bookworm-amd64-runtime"
-MIRROR = "http://deb.debian.org/debian"
-
-
-def chroot(root: Path, script: str) -> subprocess.CompletedProcess:
-    env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "HOME": "/root", "DEBIAN_FRONTEND": "noninteractive"}
-    return subprocess.run(["chroot", str(root), "/bin/sh", "-ec", script], env=env, capture_output=True, text=True,
-                          check=False)
 
 
 def main() -> int:
@@ -41,15 +36,11 @@ def main() -> int:
     subprocess.run(["cp", "-a", str(BASE), str(root)], check=True)
     shutil.copy2("/etc/resolv.conf", root / "etc" / "resolv.conf")
     shutil.copy2(debs[-1], root / "tmp" / debs[-1].name)
-    # The kernel file systems a booted system has (systemd-tmpfiles needs /proc).
-    for fs, target in (("proc", "proc"), ("sysfs", "sys"), ("devtmpfs", "dev"), ("devpts", "dev/pts")):
-        (root / target).mkdir(exist_ok=True)
-        subprocess.run(["mount", "-t", fs, fs, str(root / target)], check=True)
+    mount_api(root)
     try:
         return run_checks(root, debs[-1].name)
     finally:
-        for target in ("dev/pts", "dev", "sys", "proc"):
-            subprocess.run(["umount", "-l", str(root / target)], check=False)
+        umount_api(root)
         shutil.rmtree(root, ignore_errors=True)
 
 
@@ -71,12 +62,12 @@ def run_checks(root: Path, deb: str) -> int:
     ]
     failed = 0
     for what, script in checks:
-        r = chroot(root, script)
+        r = chroot(root, script, subprocess.PIPE)
         ok = r.returncode == 0
         failed += not ok
         print(f"{'PASS' if ok else 'FAIL'}: {what}")
         if not ok:
-            print((r.stdout + r.stderr)[-2000:])
+            print(r.stdout[-2000:])
     print(f"test-deb: {len(checks) - failed} passed, {failed} failed")
     return 1 if failed else 0
 

@@ -30,22 +30,28 @@ BUILD_DEPS = ["build-essential", "cmake", "ninja-build", "pkg-config", "libopenc
 MIRROR = "http://deb.debian.org/debian"
 
 
-def chroot(root: Path, script: str, log) -> int:
+# The kernel file systems a booted system has (systemd-tmpfiles needs /proc, apt a pty).
+API_MOUNTS = (("proc", "proc"), ("sysfs", "sys"), ("devtmpfs", "dev"), ("devpts", "dev/pts"))
+
+
+def chroot(root: Path, script: str, stdout) -> subprocess.CompletedProcess:
+    """Runs a shell script in the root; its output (stderr too) goes to `stdout` (a file, or PIPE)."""
     env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "HOME": "/root", "DEBIAN_FRONTEND": "noninteractive",
            "LC_ALL": "C.UTF-8"}
-    return subprocess.run(["chroot", str(root), "/bin/sh", "-ec", script], env=env, stdout=log,
-                          stderr=subprocess.STDOUT, check=False).returncode
+    return subprocess.run(["chroot", str(root), "/bin/sh", "-ec", script], env=env, stdout=stdout,
+                          stderr=subprocess.STDOUT, text=True, check=False)
 
 
 def mount_api(root: Path) -> None:
-    for fs, target in (("proc", "proc"), ("sysfs", "sys"), ("devtmpfs", "dev")):
+    for fs, target in API_MOUNTS:
         t = root / target
+        t.mkdir(exist_ok=True)
         if not os.path.ismount(t):
             subprocess.run(["mount", "-t", fs, fs, str(t)], check=False)
 
 
 def umount_api(root: Path) -> None:
-    for target in ("dev", "sys", "proc"):
+    for _, target in reversed(API_MOUNTS):
         subprocess.run(["umount", "-l", str(root / target)], check=False, stderr=subprocess.DEVNULL)
 
 
@@ -64,7 +70,7 @@ def prepare(root: Path, suite: str, arch: str, log) -> str | None:
     shutil.copy2("/etc/resolv.conf", root / "etc" / "resolv.conf")
     if not stamp.exists() or stamp.read_text() != " ".join(BUILD_DEPS):
         install = "apt-get install -y -qq --no-install-recommends " + " ".join(BUILD_DEPS)
-        rc = chroot(root, "apt-get update -qq && " + install, log)
+        rc = chroot(root, "apt-get update -qq && " + install, log).returncode
         if rc != 0:
             return "installing the build dependencies failed (see the log)"
         stamp.write_text(" ".join(BUILD_DEPS))
@@ -79,7 +85,7 @@ def build_and_test(root: Path, log) -> bool:
     subprocess.run(["tar", "-x", "-C", str(src)], input=archive, check=True)
     script = ("cd /src/ranged && cmake -S firmware -B build -G Ninja -DRANGED_WERROR=ON -DRANGED_BENCH=OFF && "
               "cmake --build build && cd build && ctest --output-on-failure")
-    return chroot(root, script, log) == 0
+    return chroot(root, script, log).returncode == 0
 
 
 def main() -> int:

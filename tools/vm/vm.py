@@ -155,6 +155,13 @@ OOT_MODULES: dict[str, dict] = {
 # the tests write a recording into, so the daemon reads frames with ground truth through the kernel.
 
 
+def kbuild(src: Path, name: str, version: str) -> None:
+    """Builds the out-of-tree module in `src` against the kernel's linux-headers."""
+    print(f"vm: building {name}.ko for {version}", flush=True)
+    sh(["make", "-s", "-C", f"/usr/src/linux-headers-{version}", f"M={src}", "modules"],
+       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
 def build_oot_modules(work: Path, cache: Path, version: str) -> list[Path]:
     kos = [work / "oot" / name / f"{name}.ko" for name in OOT_MODULES]
     if all(k.exists() for k in kos):
@@ -183,9 +190,7 @@ def build_oot_modules(work: Path, cache: Path, version: str) -> list[Path]:
                 raise SystemExit(f"vm: {name}: {f} has changed; the edit for it no longer applies")
             (d / f).write_text(text.replace(old, new))
         (d / "Kbuild").write_text(m["kbuild"])
-        print(f"vm: building {name}.ko for {version}", flush=True)
-        sh(["make", "-s", "-C", f"/usr/src/linux-headers-{version}", f"M={d}", "modules"],
-           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        kbuild(d, name, version)
     return kos
 
 
@@ -205,9 +210,7 @@ def build_v4l2loopback(work: Path, cache: Path, version: str) -> Path:
     d = ko.parent
     shutil.rmtree(d, ignore_errors=True)
     shutil.copytree(src, d)
-    print(f"vm: building v4l2loopback.ko for {version}", flush=True)
-    sh(["make", "-s", "-C", f"/usr/src/linux-headers-{version}", f"M={d}", "modules"],
-       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    kbuild(d, "v4l2loopback", version)
     return ko
 
 
