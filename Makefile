@@ -39,11 +39,14 @@ unit: build
 lint: venv
 	$(VENV)/bin/ruff check --config host/pyproject.toml host tests/integration tests/vm tools
 
+# Two workers (pytest-xdist): the tests are CPU-bound on one core each (rendering, the daemon), and each
+# picks its own ports and folders. INTEGRATION_WORKERS=0 runs them in one process.
+INTEGRATION_WORKERS ?= 2
 integration: all
-	$(VENV)/bin/pytest -q -c host/pyproject.toml --rootdir . tests/integration
+	$(VENV)/bin/pytest -q -n $(INTEGRATION_WORKERS) -c host/pyproject.toml --rootdir . tests/integration
 
 # Tests that need kernel drivers this machine lacks (vivid, the virtual camera) run in a VM that boots
-# Debian's kernel over this machine's root file system (tools/vm/vm.py).
+# Debian's kernel on a debootstrap root with systemd as PID 1 (tools/vm/vm.py).
 VM_DATA := $(BUILD)/vm/data
 test-vm: all $(VM_DATA)/approach/.ok
 	$(PY) tools/vm/vm.py run --junit $(BUILD)/vm/out/junit.xml -- $(VENV)/bin/pytest -q -c host/pyproject.toml \

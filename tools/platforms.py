@@ -6,11 +6,14 @@ Targets are Debian roots made with debootstrap and kept between runs in the cach
 
     bookworm-amd64   this machine itself (make test covers it; listed here for the summary)
     trixie-amd64     a trixie root: OpenCV 4.10, libgpiod 2.2 (the v2 backend), libcamera 0.4
-    bookworm-arm64   SKIP unless RANGED_PLATFORMS_ARM64=1: a root under qemu-user-static (slow)
-    trixie-arm64     as above
+    bookworm-arm64   an amd64 bookworm root with the arm64 -dev packages (multiarch) and Debian's cross
+                     compiler: the build uses firmware/cmake/aarch64-linux-gnu.cmake, and ctest runs the
+                     arm64 unit tests under qemu-user
+    trixie-arm64     as above, against trixie
 
 The source goes into each root as a `git archive` of HEAD; the build runs in a chroot. The last line is
 `PLATFORMS: <n> passed, <m> failed`, after one line per target (PASS, FAIL or SKIP with the reason).
+RANGED_PLATFORMS_ARM64=0 skips the arm64 targets (they download about 1 GB each when cold).
 """
 
 from __future__ import annotations
@@ -28,6 +31,12 @@ BUILD_DEPS = ["build-essential", "cmake", "ninja-build", "pkg-config", "libopenc
               "libgpiod-dev", "libcamera-dev", "libsystemd-dev", "libtomlplusplus-dev", "nlohmann-json3-dev",
               "libgtest-dev", "git", "ca-certificates"]
 MIRROR = "http://deb.debian.org/debian"
+# Cross targets: the build tools of the build machine, the libraries of the target (NAME:ARCH).
+CROSS = {"arm64": "aarch64-linux-gnu"}
+CROSS_TOOLS = ["cmake", "ninja-build", "pkg-config", "git", "ca-certificates", "nlohmann-json3-dev", "file",
+               "qemu-user-static"]
+CROSS_LIBS = ["libopencv-dev", "libmodbus-dev", "libgpiod-dev", "libcamera-dev", "libsystemd-dev",
+              "libtomlplusplus-dev", "libgtest-dev"]
 
 
 # The kernel file systems a booted system has (systemd-tmpfiles needs /proc, apt a pty).
@@ -55,36 +64,48 @@ def umount_api(root: Path) -> None:
         subprocess.run(["umount", "-l", str(root / target)], check=False, stderr=subprocess.DEVNULL)
 
 
+def packages(arch: str) -> list[str]:
+    """What a target's root needs: the native build dependencies, or the cross compiler, the build tools
+    and the target's -dev packages."""
+    if arch == "amd64":
+        return BUILD_DEPS
+    return [f"crossbuild-essential-{arch}", *CROSS_TOOLS, *(f"{p}:{arch}" for p in CROSS_LIBS)]
+
+
 def prepare(root: Path, suite: str, arch: str, log) -> str | None:
-    """Makes (once) and updates the root; returns a reason to skip, or None."""
+    """Makes (once) and updates the root; returns a reason to skip, or None. Every root is amd64: a cross
+    target's root adds the target architecture to dpkg."""
     stamp = root / ".ranged-deps"
     if not stamp.exists():
         if root.exists():
             shutil.rmtree(root)
         root.parent.mkdir(parents=True, exist_ok=True)
-        r = subprocess.run(["debootstrap", "--variant=minbase", f"--arch={arch}", suite, str(root), MIRROR],
+        r = subprocess.run(["debootstrap", "--variant=minbase", "--arch=amd64", suite, str(root), MIRROR],
                            stdout=log, stderr=subprocess.STDOUT, check=False)
         if r.returncode != 0:
-            return f"debootstrap {suite} {arch} failed (see the log)"
+            return f"debootstrap {suite} failed (see the log)"
     mount_api(root)
     shutil.copy2("/etc/resolv.conf", root / "etc" / "resolv.conf")
-    if not stamp.exists() or stamp.read_text() != " ".join(BUILD_DEPS):
-        install = "apt-get install -y -qq --no-install-recommends " + " ".join(BUILD_DEPS)
-        rc = chroot(root, "apt-get update -qq && " + install, log).returncode
+    want = packages(arch)
+    if not stamp.exists() or stamp.read_text() != " ".join(want):
+        add_arch = f"dpkg --add-architecture {arch} && " if arch != "amd64" else ""
+        install = "apt-get install -y -qq --no-install-recommends " + " ".join(want)
+        rc = chroot(root, add_arch + "apt-get update -qq && " + install + " && apt-get clean", log).returncode
         if rc != 0:
             return "installing the build dependencies failed (see the log)"
-        stamp.write_text(" ".join(BUILD_DEPS))
+        stamp.write_text(" ".join(want))
     return None
 
 
-def build_and_test(root: Path, log) -> bool:
+def build_and_test(root: Path, arch: str, log) -> bool:
     src = root / "src" / "ranged"
     shutil.rmtree(src, ignore_errors=True)
     src.mkdir(parents=True)
     archive = subprocess.run(["git", "-C", str(ROOT), "archive", "HEAD"], capture_output=True, check=True).stdout
     subprocess.run(["tar", "-x", "-C", str(src)], input=archive, check=True)
-    script = ("cd /src/ranged && cmake -S firmware -B build -G Ninja -DRANGED_WERROR=ON -DRANGED_BENCH=OFF && "
-              "cmake --build build && cd build && ctest --output-on-failure")
+    cross = f" -DCMAKE_TOOLCHAIN_FILE=firmware/cmake/{CROSS[arch]}.cmake" if arch in CROSS else ""
+    script = (f"cd /src/ranged && cmake -S firmware -B build -G Ninja -DRANGED_WERROR=ON -DRANGED_BENCH=ON{cross} && "
+              "cmake --build build && file build/ranged && cd build && ctest --output-on-failure")
     return chroot(root, script, log).returncode == 0
 
 
@@ -102,8 +123,11 @@ def main() -> int:
         if target == "bookworm-amd64":
             results.append((target, "SKIP", "this machine: make test builds and tests it"))
             continue
-        if arch != "amd64" and os.environ.get("RANGED_PLATFORMS_ARM64") != "1":
-            results.append((target, "SKIP", "arm64 roots run under qemu-user-static; set RANGED_PLATFORMS_ARM64=1"))
+        if arch != "amd64" and os.environ.get("RANGED_PLATFORMS_ARM64") == "0":
+            results.append((target, "SKIP", "RANGED_PLATFORMS_ARM64=0"))
+            continue
+        if arch != "amd64" and arch not in CROSS:
+            results.append((target, "SKIP", f"no cross toolchain file for {arch}"))
             continue
         if os.geteuid() != 0 or not shutil.which("debootstrap"):
             results.append((target, "SKIP", "needs root and debootstrap"))
@@ -116,7 +140,7 @@ def main() -> int:
                 results.append((target, "SKIP", why))
                 continue
             try:
-                ok = build_and_test(root, log)
+                ok = build_and_test(root, arch, log)
             finally:
                 umount_api(root)
         results.append((target, "PASS" if ok else "FAIL", f"{time.monotonic() - t0:.0f} s; log {log_path}"))

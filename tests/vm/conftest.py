@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import subprocess
 import time
+import uuid
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -47,3 +51,40 @@ def wait_for(predicate, timeout_s: float, what: str) -> None:
             return
         time.sleep(0.05)
     raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+@dataclass
+class SimChip:
+    dev: str
+    chip: str
+
+    @property
+    def path(self) -> str:
+        return f"/dev/{self.chip}"
+
+    def value(self, line: int) -> int:
+        return int(Path(f"/sys/devices/platform/{self.dev}/{self.chip}/sim_gpio{line}/value").read_text())
+
+    def pull(self, line: int, up: bool) -> None:
+        Path(f"/sys/devices/platform/{self.dev}/{self.chip}/sim_gpio{line}/pull").write_text(
+            "pull-up" if up else "pull-down")
+
+
+@contextlib.contextmanager
+def gpio_sim_chip() -> Iterator[SimChip]:
+    """A simulated GPIO chip with 8 lines, made through gpio-sim's configfs and removed afterwards."""
+    need_module("gpio_sim")
+    root = Path("/sys/kernel/config/gpio-sim") / f"ranged-{uuid.uuid4().hex[:8]}"
+    root.mkdir()
+    bank = root / "bank0"
+    bank.mkdir()
+    (bank / "num_lines").write_text("8")
+    (bank / "label").write_text("ranged-test")
+    (root / "live").write_text("1")
+    chip = SimChip((root / "dev_name").read_text().strip(), (bank / "chip_name").read_text().strip())
+    try:
+        yield chip
+    finally:
+        (root / "live").write_text("0")
+        bank.rmdir()
+        root.rmdir()

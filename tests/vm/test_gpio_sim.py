@@ -11,51 +11,21 @@ import os
 import signal
 import subprocess
 import time
-import uuid
-from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
-from conftest import ROOT, need_module, read_jsonl, wait_for, write_config
+from conftest import ROOT, SimChip, gpio_sim_chip, need_module, read_jsonl, wait_for, write_config
 
 BACKENDS = {"libgpiod1": ROOT / "build" / "ranged", "libgpiod2": ROOT / "build-gpiod2" / "ranged"}
 DATA = ROOT / "build" / "vm" / "data"  # rendered on the host by make test-vm (rendering is slow under emulation)
 ZONE, FAULT, HEARTBEAT, RESET = 0, 1, 2, 3
 
 
-@dataclass
-class SimChip:
-    dev: str
-    chip: str
-
-    @property
-    def path(self) -> str:
-        return f"/dev/{self.chip}"
-
-    def value(self, line: int) -> int:
-        return int(Path(f"/sys/devices/platform/{self.dev}/{self.chip}/sim_gpio{line}/value").read_text())
-
-    def pull(self, line: int, up: bool) -> None:
-        Path(f"/sys/devices/platform/{self.dev}/{self.chip}/sim_gpio{line}/pull").write_text(
-            "pull-up" if up else "pull-down")
-
-
 @pytest.fixture
 def sim() -> SimChip:
-    need_module("gpio_sim")
-    root = Path("/sys/kernel/config/gpio-sim") / f"ranged-{uuid.uuid4().hex[:8]}"
-    root.mkdir()
-    bank = root / "bank0"
-    bank.mkdir()
-    (bank / "num_lines").write_text("8")
-    (bank / "label").write_text("ranged-test")
-    (root / "live").write_text("1")
-    chip = SimChip((root / "dev_name").read_text().strip(), (bank / "chip_name").read_text().strip())
-    yield chip
-    (root / "live").write_text("0")
-    bank.rmdir()
-    root.rmdir()
+    with gpio_sim_chip() as chip:
+        yield chip
 
 
 @pytest.fixture(params=sorted(BACKENDS))

@@ -2,10 +2,13 @@
 """A throw-away virtual machine for the tests that need kernel drivers this machine lacks.
 
 The VM boots Debian's own kernel (the linux-image package of this release, downloaded with apt) under
-qemu (software emulation; RANGED_VM_ACCEL=kvm for KVM). Its initramfs holds busybox and the modules
-the tests need; its root file system is this machine's / over 9p, read-only, with fresh /dev, /proc, /sys
-and /tmp, so the tests run the very binaries and venv that were built here. One writable 9p share
-carries the command's output back.
+qemu (software emulation; RANGED_VM_ACCEL=kvm for KVM). Its initramfs holds busybox and the modules the
+tests need. Its root file system is a debootstrap root of this release with systemd and the daemon's
+runtime libraries (built once, cached in /var/cache/ranged-platforms), read-only over 9p under a tmpfs
+overlay; the daemon goes in as `make install` lays it out, the package's postinst runs, and systemd boots
+as PID 1, as on the device. The project folder is shared read-only at its own path, so the tests run the
+binaries and venv built here; one writable 9p share carries the command's output back. The command runs
+as a systemd service once the system is up; the VM powers off when it ends.
 
     tools/vm/vm.py run -- .venv/bin/pytest -q tests/vm      # exit status is the command's
 
@@ -30,15 +33,14 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 # Modules the initramfs loads, with their dependencies worked out from the modules' own depends= tags.
-BOOT_MODULES = ["virtio_pci", "9pnet_virtio", "9p", "vivid", "configfs",
+BOOT_MODULES = ["virtio_pci", "9pnet_virtio", "9p", "overlay", "vivid", "configfs",
                 # what the out-of-tree vimc needs
                 "videobuf2_vmalloc", "videobuf2_dma_contig", "v4l2_tpg"]
 # vivid: two devices, each a single video-capture node (/dev/video0, /dev/video1), webcam input first.
 MODULE_PARAMS = {"vivid": "n_devs=2 node_types=0x1,0x1 input_types=0x00,0x00",
                  "v4l2loopback": "devices=1 video_nr=10 card_label=ranged-feed"}
 # libcamera-ipa holds the IPA module libcamera's vimc pipeline handler needs.
-HOST_PACKAGES = ["qemu-system-x86", "busybox-static", "cpio", "v4l-utils", "xz-utils", "make", "libcamera-ipa",
-                 "udev"]
+HOST_PACKAGES = ["qemu-system-x86", "busybox-static", "cpio", "xz-utils", "make", "debootstrap", "binutils"]
 
 
 def sh(cmd: list[str], **kw) -> subprocess.CompletedProcess:
@@ -94,8 +96,10 @@ def module_order(moddir: Path, wanted: list[str]) -> list[Path]:
 
 
 INIT = r"""#!/bin/busybox sh
+# Stage one, in the initramfs: load the modules, put the VM's root together, hand over to systemd.
 /bin/busybox --install -s /bin
 export PATH=/bin
+fail() { echo "vm: $*"; /bin/busybox poweroff -f; }
 mount -t proc proc /proc
 mount -t sysfs sys /sys
 mount -t devtmpfs dev /dev
@@ -104,29 +108,52 @@ for m in $(cat /modules.list); do
   params=$(grep "^$name " /modules.params | cut -d' ' -f2-)
   insmod /lib/modules/$m $params || echo "vm: insmod $m failed"
 done
-mkdir -p /host
-# cache=loose: the share is read-only, so the guest may cache it (libraries load once, not per start).
+# The root: the debootstrap bookworm root (read-only 9p; cache=loose, as nothing changes it while the VM
+# runs) under a tmpfs overlay, so the guest writes where a device would and the cached root stays clean.
 P9=trans=virtio,version=9p2000.L,msize=524288
-mount -t 9p -o $P9,ro,cache=loose hostroot /host || { echo "vm: no host root"; poweroff -f; }
-mount -t proc proc /host/proc
-mount -t sysfs sys /host/sys
-mount -t configfs none /host/sys/kernel/config
-mount -t devtmpfs dev /host/dev
-mkdir -p /host/dev/pts /host/dev/shm
-mount -t devpts devpts /host/dev/pts
-mount -t tmpfs tmp /host/dev/shm
-# /tmp stays the host's (read-only): the project may live there, as a CI clone does. Scratch space
-# is a tmpfs at /run, and the command gets TMPDIR=/run/tmp.
-mount -t tmpfs run /host/run
+mkdir -p /lower /rw /newroot
+mount -t 9p -o $P9,ro,cache=loose vmroot /lower || fail "no VM root share"
+mount -t tmpfs -o mode=0755 rw /rw
+mkdir -p /rw/upper /rw/work
+mount -t overlay overlay -o lowerdir=/lower,upperdir=/rw/upper,workdir=/rw/work /newroot || fail "no overlay root"
+# The project (read-only, at its own path, so the venv and the build tree work as on the host) and the
+# writable share that carries the results back.
+PROJECT=$(cat /project.path)
 OUT=$(cat /out.path)
-mount -t 9p -o $P9 out /host$OUT || { echo "vm: no out share"; poweroff -f; }
-ip link set lo up
-echo "vm: up $(cut -d' ' -f1 /proc/uptime) s after boot"
-chroot /host /usr/bin/env -i HOME=/root PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin \
-  /bin/sh $OUT/cmd.sh > /host$OUT/output.log 2>&1
-echo $? > /host$OUT/rc
-sync
-poweroff -f
+mkdir -p /newroot$PROJECT
+mount -t 9p -o $P9,ro,cache=loose project /newroot$PROJECT || fail "no project share"
+mount -t 9p -o $P9 out /newroot$OUT || fail "no out share"
+# The Python the project's venv was made from, where it is not the root's own /usr/bin/python3.
+PYHOME=$(cat /python.path)
+if [ -n "$PYHOME" ]; then
+  mkdir -p /newroot$PYHOME
+  mount -t 9p -o $P9,ro,cache=loose python /newroot$PYHOME || fail "no python share"
+fi
+# The daemon as `make install` lays it out, then the package's postinst (user, gpio group, state folder),
+# then the rig's own unit.
+mount --move /dev /newroot/dev
+mount --move /sys /newroot/sys
+mount --move /proc /newroot/proc
+cp -a /newroot$PROJECT/build/vm/stage/. /newroot/ || fail "cannot install the staged daemon"
+chroot /newroot /bin/sh $PROJECT/debian/postinst configure || fail "postinst failed"
+cp -a /guest/. /newroot/
+echo "vm: root ready $(cut -d' ' -f1 /newroot/proc/uptime) s after boot; starting systemd"
+exec switch_root /newroot /lib/systemd/systemd
+"""
+
+# Stage two: systemd runs the command as a service once the system is up, then powers the VM off.
+RIG_UNIT = """[Unit]
+Description=ranged test rig: the VM's command
+After=multi-user.target systemd-udev-settle.service
+Wants=systemd-udev-settle.service
+
+[Service]
+Type=oneshot
+Environment=HOME=/root TMPDIR=/run/tmp
+ExecStart=/bin/sh -c 'mkdir -p /run/tmp; /bin/sh {out}/cmd.sh > {out}/output.log 2>&1; echo $? > {out}/rc; sync'
+ExecStopPost=/bin/systemctl poweroff --force --force
+TimeoutStartSec=infinity
+StandardOutput=journal+console
 """
 
 
@@ -214,20 +241,112 @@ def build_v4l2loopback(work: Path, cache: Path, version: str) -> Path:
     return ko
 
 
-# Run inside the VM's root before the command. udev, as on the device: it makes the /dev/v4l/by-path
-# links, and libcamera enumerates cameras through it. SYSTEMD_IGNORE_CHROOT: the root is a chroot into
-# the 9p share, and udevadm would otherwise ignore every request.
-CMD_PRELUDE = """mkdir -p /run/tmp
-export TMPDIR=/run/tmp
-if [ -x /lib/systemd/systemd-udevd ]; then
-  export SYSTEMD_IGNORE_CHROOT=1
-  /lib/systemd/systemd-udevd > /dev/null 2>&1 &
-  udevadm settle --timeout=10 > /dev/null 2>&1 || sleep 2
-  udevadm trigger --action=add
-  udevadm settle --timeout=30
-  unset SYSTEMD_IGNORE_CHROOT
-fi
+# Run before the command: systemd's udevd has made the /dev/v4l links (libcamera enumerates through it).
+CMD_PRELUDE = """export TMPDIR=/run/tmp
+udevadm settle --timeout=30
 """
+
+# The VM's root: a debootstrap root of this release with systemd, udev, the daemon's runtime libraries
+# (the packages that own the libraries its binaries link) and what the tests run (python3 for the
+# project's venv, v4l2-ctl, gpioset, libcamera's IPA modules). Cached outside the clone and reused.
+VM_ROOT_PACKAGES = ["systemd", "udev", "python3", "v4l-utils", "gpiod", "libcamera-ipa", "procps"]
+VM_BINARIES = ["build/ranged", "build-gpiod2/ranged"]
+MIRROR = "http://deb.debian.org/debian"
+
+
+def owner_package(lib: str) -> str:
+    """The Debian package that ships a library path (merged /usr: try both spellings)."""
+    for path in (lib, "/usr" + lib, os.path.realpath(lib)):
+        r = subprocess.run(["dpkg", "-S", path], capture_output=True, text=True, check=False)
+        if r.returncode == 0:
+            return r.stdout.split(":")[0]
+    raise SystemExit(f"vm: no package owns {lib}")
+
+
+def runtime_packages(binaries: list[Path], shared: Path | None) -> set[str]:
+    """The packages of the libraries each binary links directly (apt brings the rest), as dh_shlibdeps does;
+    libraries under `shared` (a folder the VM gets as it is) need none."""
+    pkgs: set[str] = set()
+    for b in binaries:
+        if not b.exists():
+            continue
+        needed = re.findall(r"NEEDED\s+(\S+)", subprocess.run(["objdump", "-p", str(b)], capture_output=True,
+                                                                text=True, check=True).stdout)
+        paths = dict(re.findall(r"^\s*(\S+) => (/\S+)", subprocess.run(["ldd", str(b)], capture_output=True,
+                                                                       text=True, check=True).stdout, re.M))
+        pkgs |= {owner_package(paths[n]) for n in needed
+                 if n in paths and not (shared and Path(paths[n]).is_relative_to(shared))}
+    return pkgs
+
+
+def venv_python_home() -> Path | None:
+    """The prefix of the Python the venv was made from, when it is not the system's (pyenv, /opt, ...)."""
+    cfg = ROOT / ".venv" / "pyvenv.cfg"
+    if not cfg.exists():
+        return None
+    m = re.search(r"^home\s*=\s*(\S+)", cfg.read_text(), re.M)
+    prefix = Path(m.group(1)).parent if m else Path("/usr")
+    return None if prefix == Path("/usr") else prefix
+
+
+def python_binaries(prefix: Path | None) -> list[Path]:
+    """A non-system Python and its extension modules: the libraries they link go into the VM root."""
+    if prefix is None:
+        return []
+    return [*prefix.glob("bin/python3.*[0-9]"), *prefix.glob("lib/libpython3*.so*"),
+            *prefix.glob("lib/python3*/lib-dynload/*.so")]
+
+
+def suite() -> str:
+    m = re.search(r"^VERSION_CODENAME=(\S+)", Path("/etc/os-release").read_text(), re.M)
+    return m.group(1) if m else "bookworm"
+
+
+def vm_root(cache: Path) -> Path:
+    sys.path.insert(0, str(ROOT / "tools"))
+    from platforms import chroot, mount_api, umount_api  # the same chroot and mounts as make test-platforms
+
+    root = cache / f"{suite()}-amd64-vm"
+    pyhome = venv_python_home()
+    binaries = [ROOT / b for b in VM_BINARIES] + python_binaries(pyhome)
+    want = sorted(set(VM_ROOT_PACKAGES) | runtime_packages(binaries, pyhome))
+    stamp = root / ".ranged-vm"
+    if stamp.exists() and set(want) <= set(stamp.read_text().split()):
+        return root
+    t0 = time.monotonic()
+    if not (root / ".debootstrap-ok").exists():
+        shutil.rmtree(root, ignore_errors=True)
+        cache.mkdir(parents=True, exist_ok=True)
+        print(f"vm: debootstrap {suite()} into {root}", flush=True)
+        sh(["debootstrap", "--variant=minbase", "--include=systemd,udev", suite(), str(root), MIRROR],
+           stdout=subprocess.DEVNULL)
+        (root / ".debootstrap-ok").touch()
+    print(f"vm: installing {len(want)} packages into the VM root", flush=True)
+    mount_api(root)
+    try:
+        shutil.copy2("/etc/resolv.conf", root / "etc" / "resolv.conf")
+        r = chroot(root, "apt-get update -qq && apt-get install -y -qq --no-install-recommends "
+                   + " ".join(want) + " && apt-get clean", subprocess.PIPE)
+    finally:
+        umount_api(root)
+    if r.returncode != 0:
+        raise SystemExit(f"vm: installing into the VM root failed:\n{r.stdout[-3000:]}")
+    stamp.write_text(" ".join(want))
+    print(f"vm: VM root ready in {time.monotonic() - t0:.0f} s", flush=True)
+    return root
+
+
+def stage_install(work: Path) -> Path:
+    """`make install DESTDIR=` of the build, laid out for a merged-/usr root (/lib is a link to usr/lib)."""
+    stage = work / "stage"
+    shutil.rmtree(stage, ignore_errors=True)
+    sh(["cmake", "--install", str(ROOT / "build"), "--prefix", "/usr"], env={**os.environ, "DESTDIR": str(stage)},
+       stdout=subprocess.DEVNULL)
+    for top in ("bin", "sbin", "lib"):
+        if (stage / top).is_dir():
+            shutil.copytree(stage / top, stage / "usr" / top, dirs_exist_ok=True, symlinks=True)
+            shutil.rmtree(stage / top)
+    return stage
 
 
 def build_initramfs(work: Path, vmlinuz_moddir: Path, out_dir: Path, extra: list[Path]) -> Path:
@@ -247,6 +366,17 @@ def build_initramfs(work: Path, vmlinuz_moddir: Path, out_dir: Path, extra: list
     (tree / "modules.list").write_text("\n".join(listed) + "\n")
     (tree / "modules.params").write_text("".join(f"{k} {v}\n" for k, v in MODULE_PARAMS.items()))
     (tree / "out.path").write_text(str(out_dir))
+    (tree / "project.path").write_text(str(ROOT))
+    pyhome = venv_python_home()
+    (tree / "python.path").write_text(str(pyhome) if pyhome else "")
+    # What the rig adds to the root: its unit, started with multi-user.target, and no /tmp clean-up at
+    # boot (the project may live under /tmp, as a CI clone does, and its out share is writable).
+    units = tree / "guest" / "etc" / "systemd" / "system"
+    (units / "multi-user.target.wants").mkdir(parents=True)
+    (units / "ranged-rig.service").write_text(RIG_UNIT.format(out=out_dir))
+    (units / "multi-user.target.wants" / "ranged-rig.service").symlink_to("../ranged-rig.service")
+    (tree / "guest" / "etc" / "tmpfiles.d").mkdir(parents=True)
+    (tree / "guest" / "etc" / "tmpfiles.d" / "tmp.conf").symlink_to("/dev/null")
     init = tree / "init"
     init.write_text(INIT)
     init.chmod(0o755)
@@ -270,12 +400,19 @@ def kvm_usable() -> bool:
 def run(command: list[str], timeout_s: float) -> int:
     subprocess.run([str(ROOT / "tools" / "install-deps"), *HOST_PACKAGES], check=True)
     work = ROOT / "build" / "vm"
-    vmlinuz, moddir, version = fetch_kernel(work / "cache")
+    # Downloads, module builds and the root are kept outside the clone, so fresh clones on one machine
+    # share them: the kernel and its modules per kernel version, the root per release.
+    cache = Path(os.environ.get("RANGED_PLATFORMS_CACHE", "/var/cache/ranged-platforms"))
+    vmlinuz, moddir, version = fetch_kernel(cache / "vm")
     out = work / "out"
     shutil.rmtree(out, ignore_errors=True)
     out.mkdir(parents=True)
     (out / "cmd.sh").write_text(CMD_PRELUDE + f"cd {shlex.quote(str(ROOT))} && exec {shlex.join(command)}\n")
-    extra = [*build_oot_modules(work, work / "cache", version), build_v4l2loopback(work, work / "cache", version)]
+    kernel_dir = cache / "vm" / version
+    extra = [*build_oot_modules(kernel_dir, cache / "vm", version),
+             build_v4l2loopback(kernel_dir, cache / "vm", version)]
+    root = vm_root(cache)
+    stage_install(work)
     initrd = build_initramfs(work, moddir, out, extra)
     # KVM only when asked: on this project's machines /dev/kvm exists but a nested guest hangs before its
     # first console line, while software emulation boots in seconds (the tests are light).
@@ -284,8 +421,11 @@ def run(command: list[str], timeout_s: float) -> int:
     qemu = ["qemu-system-x86_64", *accel, "-m", "2048", "-smp", "2", "-nographic", "-no-reboot",
             "-kernel", str(vmlinuz), "-initrd", str(initrd),
             "-append", "console=ttyS0 panic=-1 quiet loglevel=4",
-            "-virtfs", "local,path=/,mount_tag=hostroot,security_model=none,readonly=on,multidevs=remap",
+            "-virtfs", f"local,path={root},mount_tag=vmroot,security_model=none,readonly=on,multidevs=remap",
+            "-virtfs", f"local,path={ROOT},mount_tag=project,security_model=none,readonly=on,multidevs=remap",
             "-virtfs", f"local,path={out},mount_tag=out,security_model=none,multidevs=remap"]
+    if (pyhome := venv_python_home()) is not None:
+        qemu += ["-virtfs", f"local,path={pyhome},mount_tag=python,security_model=none,readonly=on,multidevs=remap"]
     print(f"vm: booting {version} ({'KVM' if use_kvm else 'software emulation'}): "
           f"{shlex.join(command)}", flush=True)
     t0 = time.monotonic()

@@ -253,7 +253,10 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
                                          : std::string("no calibration"))
            << ", " << config.objects.size() << " object classes, " << config.zones.size() << " zones, "
            << config.lines.size() << " lines; worst-case response " << fmt(response_ms, 0) << " ms ("
-           << confirm << " confirmation + " << lag << " filter frames at " << fmt(source->fps(), 1) << " fps)";
+           << confirm << " confirmation + " << lag << " filter frames at " << fmt(source->fps(), 1) << " fps); outputs ";
+        std::string outputs;
+        for (const auto& s : sinks) outputs += (outputs.empty() ? "" : ", ") + s->name();
+        os << (outputs.empty() ? std::string("none") : outputs);
         log::info(os.str());
     }
 
@@ -275,6 +278,21 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
     Report last;
     const auto t_start = Clock::now();
     auto last_frame_at = t_start;
+    // STATUS= for systemctl status, once a second, from frames and from idle reports alike (a lost camera
+    // shows there too); fps over the last second, not since start.
+    uint64_t status_processed = 0;
+    auto post_status = [&](const Report& r) {
+        const auto now = Clock::now();
+        if (now - last_status < std::chrono::seconds(1)) return;
+        const double secs = std::chrono::duration<double>(now - last_status).count();
+        const double fps = static_cast<double>(processed - status_processed) / secs;
+        last_status = now;
+        status_processed = processed;
+        std::string codes;
+        for (const auto& f : fault_codes(r.faults)) codes += (codes.empty() ? "" : ",") + f;
+        notify::status(fmt(fps, 1) + " fps, nearest " + (r.nearest_m ? fmt(*r.nearest_m, 3) + " m" : std::string("none")) +
+                       ", faults " + (codes.empty() ? std::string("none") : codes));
+    };
     int exit_code = 0;
 
     while (!g_stop) {
@@ -315,6 +333,7 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
                 log::rate_limited(log::Level::Warn, "stale", "no frame for " + std::to_string(config.faults.stale_ms) +
                                                                  " ms (fault stale_frames)");
             for (auto& s : sinks) s->publish_idle(idle);
+            post_status(idle);
             continue;
         }
         const auto t0 = Clock::now();
@@ -445,15 +464,7 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
             overrun_run = 0;
         }
         last = r;
-        if (Clock::now() - last_status >= std::chrono::seconds(1)) {
-            last_status = Clock::now();
-            const double secs = std::chrono::duration<double>(last_status - t_start).count();
-            std::string codes;
-            for (const auto& f : fault_codes(r.faults)) codes += (codes.empty() ? "" : ",") + f;
-            notify::status(fmt(secs > 0 ? static_cast<double>(processed) / secs : 0, 1) + " fps, nearest " +
-                           (r.nearest_m ? fmt(*r.nearest_m, 3) + " m" : std::string("none")) + ", faults " +
-                           (codes.empty() ? std::string("none") : codes));
-        }
+        post_status(r);
     }
     notify::stopping();
     if (g_stop) log::info("stop requested: outputs de-energized");
