@@ -103,7 +103,7 @@ def build_and_test(root: Path, arch: str, log) -> bool:
     src.mkdir(parents=True)
     archive = subprocess.run(["git", "-C", str(ROOT), "archive", "HEAD"], capture_output=True, check=True).stdout
     subprocess.run(["tar", "-x", "-C", str(src)], input=archive, check=True)
-    cross = f" -DCMAKE_TOOLCHAIN_FILE=firmware/cmake/{CROSS[arch]}.cmake" if arch in CROSS else ""
+    cross = f" -DCMAKE_TOOLCHAIN_FILE=/src/ranged/firmware/cmake/{CROSS[arch]}.cmake" if arch in CROSS else ""
     script = (f"cd /src/ranged && cmake -S firmware -B build -G Ninja -DRANGED_WERROR=ON -DRANGED_BENCH=ON{cross} && "
               "cmake --build build && file build/ranged && cd build && ctest --output-on-failure")
     return chroot(root, script, log).returncode == 0
