@@ -12,6 +12,7 @@ import argparse
 import hashlib
 import json
 import os
+import re
 import shutil
 import statistics
 import subprocess
@@ -402,11 +403,120 @@ def response_table(build: Path, cache: Path, tmp: Path) -> list[str]:
             f"{(confirm - 1) * period_ms:.1f} (2 frames at 30 fps) | {(confirm - 1) * period_ms + p99:.1f} |"]
 
 
+# What matters on a board: per pipeline, the instructions one frame costs (callgrind, counting only inside
+# the pipeline's process(), so decoding and start-up are left out), the peak RSS, and the binary's size.
+BOARD_PIPELINES = {"mono": "ranged::MonoRanger::process*", "motion": "ranged::MotionCounter::process*",
+                   "stereo": "ranged::StereoRanger::process*"}
+BOARD_FRAMES = 20
+PLATFORM_CACHE = Path(os.environ.get("RANGED_PLATFORMS_CACHE", "/var/cache/ranged-platforms"))
+
+
+def load_sizes(binary: Path) -> tuple[int, int]:
+    """(code bytes, all loaded bytes) from the ELF program headers; readelf reads every architecture."""
+    out = subprocess.run(["readelf", "-lW", str(binary)], capture_output=True, text=True, check=True).stdout
+    code = total = 0
+    for m in re.finditer(r"^\s*LOAD\s+\S+\s+\S+\s+\S+\s+(0x[0-9a-f]+)\s+\S+\s+([RWE ]+?)\s+0x", out, re.M):
+        total += int(m.group(1), 16)
+        code += int(m.group(1), 16) if "E" in m.group(2) else 0
+    return code, total
+
+
+def board_inputs(cache: Path, tmp: Path) -> dict[str, tuple[dict, Path]]:
+    mono = recording(cache, "distances", frames=BOARD_FRAMES)
+    motion = recording(cache, "crossing", frames=BOARD_FRAMES)
+    stereo = recording(cache, "stereo-approach", frames=BOARD_FRAMES)
+    scfg = tmp / "board-stereo.toml"
+    scfg.write_text(STEREO_CONFIG.format(source=stereo["source"], calib=stereo["calibration"], x0=200, y0=120,
+                                         x1=440, y1=360))
+    return {"mono": (mono, config_for(tmp, mono, False)), "motion": (motion, config_for(tmp, motion, True)),
+            "stereo": (stereo, scfg)}
+
+
+def bench_cmd(bench: str, pipeline: str, info: dict, cfg: Path) -> list[str]:
+    cmd = [bench, "--pipeline", pipeline, "--source", info["source"], "-c", str(cfg), "--warmup", "0"]
+    return cmd if pipeline == "stereo" else [*cmd, "--calibration", info["calibration"]]
+
+
+def board_run(cmd: list[str]) -> dict:
+    r = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if r.returncode != 0:
+        raise SystemExit(f"bench: {' '.join(cmd)} failed:\n{r.stderr[-2000:]}")
+    return json.loads(r.stdout)
+
+
+def callgrind_per_frame(valgrind: list[str], cmd: list[str], pipeline: str, out_inside: str, out_host: Path) -> str:
+    """Instructions per frame inside the pipeline's process(). Under qemu-user, valgrind aborts after it has
+    written its counts, so the output file, not the exit status, tells."""
+    out_host.unlink(missing_ok=True)
+    opts = [f"--callgrind-out-file={out_inside}", f"--toggle-collect={BOARD_PIPELINES[pipeline]}"]
+    r = subprocess.run([*valgrind, *opts, *cmd], capture_output=True, text=True, check=False)
+    m = re.search(r"^(?:summary|totals):\s*(\d+)", out_host.read_text(), re.M) if out_host.exists() else None
+    frames = re.search(r'"frames_timed":\s*(\d+)', r.stdout)
+    if not m or not frames:
+        return f"n/a (callgrind: {r.stderr.strip().splitlines()[-1:]})"
+    return f"{int(m.group(1)) / int(frames.group(1)) / 1e6:.1f} M"
+
+
+def board_table(build: Path, cache: Path, tmp: Path) -> list[str]:
+    inputs = board_inputs(cache, tmp)
+    cols: dict[str, dict[str, str]] = {}
+    code, total = load_sizes(build / "ranged")
+    amd = {"size": f"{code / 1e6:.2f} / {total / 1e6:.2f} MB"}
+    for p, (info, cfg) in inputs.items():
+        cmd = bench_cmd(str(build / "ranged_bench"), p, info, cfg)
+        res = board_run(pinned(cmd))
+        amd[f"rss {p}"] = f"{res['peak_rss_mb']:.0f} MB"
+        amd[f"ms {p}"] = f"{res['median_ms']:.2f} ms"
+        if shutil.which("valgrind"):
+            amd[f"ir {p}"] = callgrind_per_frame(["valgrind", "--tool=callgrind"], cmd, p, str(tmp / "cg.out"),
+                                                 tmp / "cg.out")
+    cols["amd64 (this machine)"] = amd
+    # arm64: the cross build of make test-platforms, run in its root under qemu-user (valgrind:arm64 too).
+    for suite in ("bookworm", "trixie"):
+        root = PLATFORM_CACHE / f"{suite}-arm64"
+        build_arm = root / "src" / "ranged" / "build"
+        if not (build_arm / "ranged_bench").exists():
+            continue
+        code, total = load_sizes(build_arm / "ranged")
+        arm = {"size": f"{code / 1e6:.2f} / {total / 1e6:.2f} MB"}
+        inside = root / "tmp" / "ranged-board"
+        shutil.rmtree(inside, ignore_errors=True)
+        inside.mkdir(parents=True)
+        qemu = ["chroot", str(root), "qemu-aarch64-static"]
+        valgrind = [*qemu, "-E", "VALGRIND_LAUNCHER=/usr/bin/valgrind", "-E", "VALGRIND_LIB=/usr/libexec/valgrind",
+                    "/usr/libexec/valgrind/callgrind-arm64-linux"]
+        for p, (info, cfg) in inputs.items():
+            folder = Path(info["calibration"]).parent
+            there = f"/tmp/ranged-board/{folder.name}"
+            if not (inside / folder.name).exists():
+                shutil.copytree(folder, inside / folder.name)
+            moved = {k: (v.replace(str(folder), there) if isinstance(v, str) else v) for k, v in info.items()}
+            (inside / cfg.name).write_text(cfg.read_text().replace(str(folder), there))
+            cmd = bench_cmd("/src/ranged/build/ranged_bench", p, moved, Path("/tmp/ranged-board") / cfg.name)
+            res = board_run([*qemu, *cmd])
+            arm[f"rss {p}"] = f"{res['peak_rss_mb']:.0f} MB (qemu's own, an upper bound)"
+            arm[f"ms {p}"] = f"{res['median_ms']:.2f} ms (emulated, not a board's)"
+            if (root / "usr" / "libexec" / "valgrind" / "callgrind-arm64-linux").exists():
+                arm[f"ir {p}"] = callgrind_per_frame(valgrind, cmd, p, "/tmp/ranged-board/cg.out", inside / "cg.out")
+        shutil.rmtree(inside, ignore_errors=True)
+        cols[f"arm64 {suite} (qemu-user)"] = arm
+    labels = {"size": "ranged: code / loaded bytes"}
+    for p in inputs:
+        labels[f"ir {p}"] = f"{p}: instructions per frame in process() (callgrind, 640x480)"
+        labels[f"rss {p}"] = f"{p}: peak RSS (ranged_bench, 640x480)"
+        labels[f"ms {p}"] = f"{p}: median time per frame, one core"
+    rows = ["| figure | " + " | ".join(cols) + " |", "| --- |" + " --- |" * len(cols)]
+    for key, label in labels.items():
+        rows.append(f"| {label} | " + " | ".join(c.get(key, "-") for c in cols.values()) + " |")
+    return rows
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--build", default="build")
     ap.add_argument("--cache", default=os.environ.get("RANGED_BENCH_CACHE", "/tmp/ranged-bench"))
-    ap.add_argument("--only", choices=["speed", "stereo", "middlebury", "accuracy", "counting", "response", "modbus"],
+    ap.add_argument("--only", choices=["speed", "stereo", "middlebury", "accuracy", "counting", "response", "modbus",
+                                       "board"],
                     help="print one table only")
     args = ap.parse_args()
     build = ROOT / args.build
@@ -441,6 +551,11 @@ def main() -> int:
             print("## Modbus TCP: read of input registers 0-7 over loopback while the daemon runs the demo "
                   "recording at 30 fps (daemon on core 0)\n")
             print("\n".join(modbus_table(build, cache, tmp)))
+            print()
+        if args.only in (None, "board"):
+            print("## On a board: size, memory and instructions per frame of each pipeline (amd64 here; arm64 from "
+                  "make test-platforms' cross build, under qemu-user)\n")
+            print("\n".join(board_table(build, cache, tmp)))
             print()
         if args.only in (None, "accuracy"):
             print("## Mono accuracy on synthesized holds (0.20 m red box, f = 600 px, 640x480, lens distortion, "
