@@ -33,7 +33,7 @@ BUILD_DEPS = ["build-essential", "cmake", "ninja-build", "pkg-config", "libopenc
 MIRROR = "http://deb.debian.org/debian"
 # Cross targets: the build tools of the build machine, the libraries of the target (NAME:ARCH).
 CROSS = {"arm64": "aarch64-linux-gnu"}
-CROSS_TOOLS = ["cmake", "ninja-build", "pkg-config", "git", "ca-certificates", "nlohmann-json3-dev", "file",
+CROSS_TOOLS = ["cmake", "ninja-build", "pkg-config", "git", "ca-certificates", "nlohmann-json3-dev",
                "qemu-user-static"]
 CROSS_LIBS = ["libopencv-dev", "libmodbus-dev", "libgpiod-dev", "libcamera-dev", "libsystemd-dev",
               "libtomlplusplus-dev", "libgtest-dev"]
@@ -106,7 +106,7 @@ def build_and_test(root: Path, arch: str, log) -> bool:
     subprocess.run(["tar", "-x", "-C", str(src)], input=archive, check=True)
     cross = f" -DCMAKE_TOOLCHAIN_FILE=/src/ranged/firmware/cmake/{CROSS[arch]}.cmake" if arch in CROSS else ""
     script = (f"cd /src/ranged && cmake -S firmware -B build -G Ninja -DRANGED_WERROR=ON -DRANGED_BENCH=ON{cross} && "
-              "cmake --build build && file build/ranged && cd build && ctest --output-on-failure")
+              "cmake --build build && readelf -h build/ranged | grep Machine: && cd build && ctest --output-on-failure")
     return chroot(root, script, log).returncode == 0
 
 
