@@ -243,7 +243,7 @@ STEREO_CONFIG = """
 [stereo]
 source = "{source}"
 calibration = "{calib}"
-num_disparities = 96
+num_disparities = {ndisp}
 block_size = 15
 
 [[object]]
@@ -266,23 +266,26 @@ def stereo_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     rows = ["| size | ours: zone + object (stages median/p99 ms) | ours median / p99 ms | full-frame BM median ms "
             "| full-frame SGBM (3x3) median ms | BM / ours | SGBM / ours |",
             "| --- | --- | --- | --- | --- | --- | --- |"]
-    info = recording(cache, "stereo-approach", frames=150)
-    w, h = 640, 480
-    cfg = tmp / "stereo.toml"
-    cfg.write_text(STEREO_CONFIG.format(source=info["source"], calib=info["calibration"], x0=w * 5 // 16,
-                                        y0=h // 4, x1=w * 11 // 16, y1=h * 3 // 4))
-    res = {}
-    for p in ("stereo", "bm", "sgbm"):
-        cmd = pinned([str(build / "ranged_bench"), "--pipeline", p, "--source", info["source"], "-c", str(cfg)])
-        r = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        if r.returncode != 0:
-            raise SystemExit(f"bench: {' '.join(cmd)} failed:\n{r.stderr}")
-        res[p] = json.loads(r.stdout)
-    a = res["stereo"]
-    stages = ", ".join(f"{k} {v['median_ms']:.2f}/{v['p99_ms']:.2f}" for k, v in a["stages"].items())
-    rows.append(f"| {w}x{h}, 96 disparities, block 15 | {stages} | {a['median_ms']:.2f} / {a['p99_ms']:.2f} | "
-                f"{res['bm']['median_ms']:.2f} | {res['sgbm']['median_ms']:.2f} | "
-                f"{res['bm']['median_ms'] / a['median_ms']:.2f}x | {res['sgbm']['median_ms'] / a['median_ms']:.2f}x |")
+    # The same metric range at both sizes: the focal length doubles at 1280x720, so do the disparities.
+    for size, ndisp in (("640x480", 96), ("1280x720", 192)):
+        info = recording(cache, "stereo-approach", size, frames=150)
+        w, h = (int(v) for v in size.split("x"))
+        cfg = tmp / f"stereo-{size}.toml"
+        cfg.write_text(STEREO_CONFIG.format(source=info["source"], calib=info["calibration"], ndisp=ndisp,
+                                            x0=w * 5 // 16, y0=h // 4, x1=w * 11 // 16, y1=h * 3 // 4))
+        res = {}
+        for p in ("stereo", "bm", "sgbm"):
+            cmd = pinned([str(build / "ranged_bench"), "--pipeline", p, "--source", info["source"], "-c", str(cfg)])
+            r = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            if r.returncode != 0:
+                raise SystemExit(f"bench: {' '.join(cmd)} failed:\n{r.stderr}")
+            res[p] = json.loads(r.stdout)
+        a = res["stereo"]
+        stages = ", ".join(f"{k} {v['median_ms']:.2f}/{v['p99_ms']:.2f}" for k, v in a["stages"].items())
+        rows.append(f"| {w}x{h}, {ndisp} disparities, block 15 | {stages} | {a['median_ms']:.2f} / "
+                    f"{a['p99_ms']:.2f} | {res['bm']['median_ms']:.2f} | {res['sgbm']['median_ms']:.2f} | "
+                    f"{res['bm']['median_ms'] / a['median_ms']:.2f}x | "
+                    f"{res['sgbm']['median_ms'] / a['median_ms']:.2f}x |")
     return rows
 
 
@@ -426,8 +429,8 @@ def board_inputs(cache: Path, tmp: Path) -> dict[str, tuple[dict, Path]]:
     motion = recording(cache, "crossing", frames=BOARD_FRAMES)
     stereo = recording(cache, "stereo-approach", frames=BOARD_FRAMES)
     scfg = tmp / "board-stereo.toml"
-    scfg.write_text(STEREO_CONFIG.format(source=stereo["source"], calib=stereo["calibration"], x0=200, y0=120,
-                                         x1=440, y1=360))
+    scfg.write_text(STEREO_CONFIG.format(source=stereo["source"], calib=stereo["calibration"], ndisp=96, x0=200,
+                                         y0=120, x1=440, y1=360))
     return {"mono": (mono, config_for(tmp, mono, False)), "motion": (motion, config_for(tmp, motion, True)),
             "stereo": (stereo, scfg)}
 

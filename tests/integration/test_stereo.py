@@ -51,7 +51,25 @@ def stereo_rec(tmp_path_factory) -> dict:
     return info
 
 
-def test_object_depth_within_the_physical_bound(stereo_rec, tmp_path: Path) -> None:
+@pytest.fixture(scope="module", params=[0.25, 1.0, 4.0], ids=lambda e: f"exposure {e}x")
+def stereo_range_rec(request, tmp_path_factory) -> dict:
+    """The stereo approach from 4 m to 0.5 m (the range the bound is asked for), at one exposure."""
+    from rangecfg import synth
+
+    d = synth.PRESETS["stereo-approach"]()
+    d["objects"][0]["keyframes"] = [[0, 0.05, 0.02, 4.0], [5, 0.02, 0.0, 0.5], [7, 0.02, 0.0, 0.5],
+                                    [12, 0.05, 0.02, 4.0]]
+    sc = synth.scene_from_dict(d, where="stereo-approach from 4 m")
+    sc.frames = 150
+    sc.camera.exposure_gain = request.param
+    out = tmp_path_factory.mktemp("stereo-range")
+    info = synth.render_scene(sc, out)
+    info["dir"] = out
+    return info
+
+
+def test_object_depth_within_the_physical_bound(stereo_range_rec, tmp_path: Path) -> None:
+    stereo_rec = stereo_range_rec
     cfg = stereo_config(tmp_path, stereo_rec["source"], stereo_rec["calibration"])
     out = tmp_path / "o.jsonl"
     r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(out)])
@@ -59,7 +77,7 @@ def test_object_depth_within_the_physical_bound(stereo_rec, tmp_path: Path) -> N
     records, truth = read_jsonl(out), read_truth(stereo_rec)
     assert "stereo" in r.stderr and "minimum range 0.43" in r.stderr
     rows = []
-    for lo, hi in ((0.5, 1.0), (1.0, 2.0), (2.0, 3.1)):
+    for lo, hi in ((0.5, 1.0), (1.0, 2.0), (2.0, 3.0), (3.0, 4.01)):
         err, bound = [], []
         for x, t in zip(records, truth, strict=True):
             z = t["objects"][0]["distance_m"]

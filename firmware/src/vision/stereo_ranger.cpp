@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 
+#include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
 namespace ranged {
@@ -62,6 +63,20 @@ StereoRanger::StereoRanger(const StereoConfig& config, StereoCalibration calibra
     // from disparity, so its sub-pixel size measurement would be wasted work.
 }
 
+cv::Rect StereoRanger::to_rectified(const cv::Rect& raw) const {
+    // Corners and edge midpoints: lens distortion bends the edges, so the corners alone can miss a bulge.
+    std::vector<cv::Point2f> pts, moved;
+    for (int i = 0; i <= 2; ++i)
+        for (int j = 0; j <= 2; ++j)
+            if (i != 1 || j != 1)
+                pts.emplace_back(static_cast<float>(raw.x) + static_cast<float>(raw.width * i) / 2.0f,
+                                 static_cast<float>(raw.y) + static_cast<float>(raw.height * j) / 2.0f);
+    cv::undistortPoints(pts, moved, cal_.M1, cal_.D1, cal_.R1, cal_.P1);
+    const cv::Rect r = cv::boundingRect(moved);
+    return cv::Rect(r.x - 1, r.y - 1, r.width + 2, r.height + 2) &
+           cv::Rect(0, 0, cal_.image_size.width, cal_.image_size.height);
+}
+
 double StereoRanger::min_range_m() const {
     return focal_px_ * baseline_m_ / std::max(1, config_.min_disparity + config_.num_disparities);
 }
@@ -77,12 +92,13 @@ StereoResult StereoRanger::process(const cv::Mat& left_bgr, const cv::Mat& right
     out.zone_depth_m.assign(zones_.size(), std::nullopt);
     const auto t0 = Clock::now();
     const cv::Size size = cal_.image_size;
-    // Objects need the rectified colour image; the matcher needs only grey, and only in the band.
-    cv::Mat left_rect_bgr;
+    // Objects are found on the raw left image and their boxes carried into rectified coordinates: no
+    // whole colour frame is remapped. The matcher needs only grey, and only in the band.
     std::vector<ObjectReport> found;
+    std::vector<cv::Rect> rect_boxes;  // rect_boxes[i]: found[i].bbox (raw, as reported) rectified
     if (!classes_.empty()) {
-        cv::remap(left_bgr, left_rect_bgr, map1x_, map1y_, cv::INTER_LINEAR);
-        found = detector_.process(left_rect_bgr);
+        found = detector_.process(left_bgr);
+        for (const auto& o : found) rect_boxes.push_back(to_rectified(o.bbox));
     }
     // The band: the union of the stereo zones' regions and the objects' boxes.
     cv::Rect band;
@@ -96,7 +112,7 @@ StereoResult StereoRanger::process(const cv::Mat& left_bgr, const cv::Mat& right
         }
         band = band.area() ? (band | r) : r;
     }
-    for (const auto& o : found) band = band.area() ? (band | o.bbox) : o.bbox;
+    for (const auto& b : rect_boxes) band = band.area() ? (band | b) : b;
     band &= cv::Rect(0, 0, size.width, size.height);
     if (band.area() == 0) {
         out.objects = found;
@@ -107,11 +123,22 @@ StereoResult StereoRanger::process(const cv::Mat& left_bgr, const cv::Mat& right
     const int reach = config_.min_disparity + config_.num_disparities;
     cv::Rect crop(band.x - reach - half, band.y - half, band.width + reach + 2 * half, band.height + 2 * half);
     crop &= cv::Rect(0, 0, size.width, size.height);
-    cv::Mat lg, rg, lr, rr;
-    cv::cvtColor(left_bgr, lg, cv::COLOR_BGR2GRAY);
-    cv::cvtColor(right_bgr, rg, cv::COLOR_BGR2GRAY);
-    cv::remap(lg, lr, map1x_(crop), map1y_(crop), cv::INTER_LINEAR);
-    cv::remap(rg, rr, map2x_(crop), map2y_(crop), cv::INTER_LINEAR);
+    cv::Mat lr, rr;
+    if (crop.area() * 3 < size.area()) {
+        // A small band: remap its colour pixels, then grey them (three channels over the band cost less
+        // than grey over the whole frame).
+        cv::Mat lc, rc;
+        cv::remap(left_bgr, lc, map1x_(crop), map1y_(crop), cv::INTER_LINEAR);
+        cv::remap(right_bgr, rc, map2x_(crop), map2y_(crop), cv::INTER_LINEAR);
+        cv::cvtColor(lc, lr, cv::COLOR_BGR2GRAY);
+        cv::cvtColor(rc, rr, cv::COLOR_BGR2GRAY);
+    } else {
+        cv::Mat lg, rg;
+        cv::cvtColor(left_bgr, lg, cv::COLOR_BGR2GRAY);
+        cv::cvtColor(right_bgr, rg, cv::COLOR_BGR2GRAY);
+        cv::remap(lg, lr, map1x_(crop), map1y_(crop), cv::INTER_LINEAR);
+        cv::remap(rg, rr, map2x_(crop), map2y_(crop), cv::INTER_LINEAR);
+    }
     const auto t1 = Clock::now();
     cv::Mat disp16;
     matcher_->compute(lr, rr, disp16);
@@ -131,9 +158,10 @@ StereoResult StereoRanger::process(const cv::Mat& left_bgr, const cv::Mat& right
         }
     };
     // Objects: a robust statistic (median) of the valid disparities inside the object's colour mask.
-    for (auto& o : found) {
+    for (size_t i = 0; i < found.size(); ++i) {
+        auto& o = found[i];
         cv::Mat mask = cv::Mat::zeros(crop.size(), CV_8U);
-        const cv::Rect box = (o.bbox & crop) - crop.tl();
+        const cv::Rect box = (rect_boxes[i] & crop) - crop.tl();
         if (box.area() > 0) {
             cv::Mat hsv, m, patch;
             const cv::Rect at = box + crop.tl();

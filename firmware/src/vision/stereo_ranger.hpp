@@ -41,6 +41,8 @@ private:
     std::vector<ObjectClass> classes_;
     std::vector<ZoneConfig> zones_;
     cv::Mat map1x_, map1y_, map2x_, map2y_;
+    // A box of the raw left image carried into rectified coordinates (the box around its moved outline).
+    cv::Rect to_rectified(const cv::Rect& raw) const;
     cv::Ptr<cv::StereoMatcher> matcher_;
     MonoRanger detector_;
     double focal_px_, baseline_m_;
