@@ -48,7 +48,7 @@ integration: all
 # Tests that need kernel drivers this machine lacks (vivid, the virtual camera) run in a VM that boots
 # Debian's kernel on a debootstrap root with systemd as PID 1 (tools/vm/vm.py).
 VM_DATA := $(BUILD)/vm/data
-test-vm: all $(VM_DATA)/approach/.ok
+test-vm: all $(VM_DATA)/approach/.ok $(VM_DATA)/stereo/.ok
 	$(PY) tools/vm/vm.py run --junit $(BUILD)/vm/out/junit.xml -- $(VENV)/bin/pytest -q -c host/pyproject.toml \
 	    --rootdir . -p no:cacheprovider --durations=12 --junitxml=$(BUILD)/vm/out/junit.xml tests/vm
 test-rig: test-vm
@@ -67,6 +67,10 @@ gpio-v2: all
 # Recordings for the VM's tests, rendered here: rendering under emulation would be slow.
 $(VM_DATA)/approach/.ok: host/rangecfg/synth.py
 	$(VENV)/bin/rangecfg synth approach -o $(VM_DATA)/approach
+	@touch $@
+# Its stereo calibration (640x480 per side) serves the two live vivid cameras.
+$(VM_DATA)/stereo/.ok: host/rangecfg/synth.py
+	$(VENV)/bin/rangecfg synth stereo-approach --frames 2 -o $(VM_DATA)/stereo
 	@touch $@
 
 test: all

@@ -448,8 +448,7 @@ def board_run(cmd: list[str]) -> dict:
 
 
 def callgrind_per_frame(valgrind: list[str], cmd: list[str], pipeline: str, out_inside: str, out_host: Path) -> str:
-    """Instructions per frame inside the pipeline's process(). Under qemu-user, valgrind aborts after it has
-    written its counts, so the output file, not the exit status, tells."""
+    """Instructions per frame inside the pipeline's process() (callgrind toggled on it), on this machine."""
     out_host.unlink(missing_ok=True)
     opts = [f"--callgrind-out-file={out_inside}", f"--toggle-collect={BOARD_PIPELINES[pipeline]}"]
     r = subprocess.run([*valgrind, *opts, *cmd], capture_output=True, text=True, check=False)
@@ -460,8 +459,56 @@ def callgrind_per_frame(valgrind: list[str], cmd: list[str], pipeline: str, out_
     return f"{int(m.group(1)) / int(frames.group(1)) / 1e6:.1f} M"
 
 
+def qemu_insn_plugin(cache: Path) -> Path | None:
+    """QEMU's own instruction-counting plugin (tests/plugin/insn.c), built from the source of the qemu-user
+    this machine has: Debian packages qemu with plugin support but no plugins."""
+    subprocess.run([str(ROOT / "tools" / "install-deps"), "qemu-user", "libglib2.0-dev", "xz-utils"], check=True)
+    version = subprocess.run(["dpkg-query", "-W", "-f=${Version}", "qemu-user"], capture_output=True, text=True,
+                             check=True).stdout
+    upstream = re.sub(r"^\d+:", "", version).rsplit("-", 1)[0]  # 1:7.2+dfsg-7+deb12u18+b3 -> 7.2+dfsg
+    plugin = cache / f"qemu-insn-{upstream}" / "libinsn.so"
+    if plugin.exists():
+        return plugin
+    plugin.parent.mkdir(parents=True, exist_ok=True)
+    tarball = plugin.parent / f"qemu_{upstream}.orig.tar.xz"
+    url = f"http://deb.debian.org/debian/pool/main/q/qemu/qemu_{upstream}.orig.tar.xz"
+    print(f"bench: downloading {url} (for its instruction-counting plugin)", file=sys.stderr, flush=True)
+    import urllib.request
+
+    urllib.request.urlretrieve(url, tarball)
+    src = plugin.parent / "src"
+    src.mkdir(exist_ok=True)
+    subprocess.run(["tar", "-xJf", str(tarball), "-C", str(src), "--strip-components=1", "--wildcards",
+                    "*/include/qemu/qemu-plugin.h", "*/tests/plugin/insn.c"], check=True)
+    glib = subprocess.run(["pkg-config", "--cflags", "glib-2.0"], capture_output=True, text=True, check=True)
+    subprocess.run(["gcc", "-shared", "-fPIC", "-O2", "-o", str(plugin), str(src / "tests" / "plugin" / "insn.c"),
+                    f"-I{src / 'include' / 'qemu'}", *glib.stdout.split()], check=True)
+    tarball.unlink()
+    return plugin
+
+
+def qemu_insns(qemu: list[str], plugin: Path, cmd: list[str], tmp: Path) -> int:
+    log = tmp / "insn.log"
+    log.unlink(missing_ok=True)
+    r = subprocess.run([*qemu, "-plugin", f"{plugin},inline=on", "-d", "plugin", "-D", str(log), *cmd],
+                       capture_output=True, text=True, check=False)
+    m = re.search(r"insns:\s*(\d+)", log.read_text()) if log.exists() else None
+    if r.returncode != 0 or not m:
+        raise SystemExit(f"bench: {' '.join(cmd)} under qemu failed:\n{r.stderr[-2000:]}")
+    return int(m.group(1))
+
+
+def insns_per_frame(qemu: list[str], plugin: Path, cmd: list[str], tmp: Path) -> str:
+    """(count with every frame processed 3 times - count with once) / (2 x frames): start-up and decoding
+    cancel out, what is left is the pipeline's own work."""
+    once = qemu_insns(qemu, plugin, [*cmd, "--repeat", "1"], tmp)
+    thrice = qemu_insns(qemu, plugin, [*cmd, "--repeat", "3"], tmp)
+    return f"{(thrice - once) / (2 * BOARD_FRAMES) / 1e6:.2f} M"
+
+
 def board_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     inputs = board_inputs(cache, tmp)
+    plugin = qemu_insn_plugin(cache)
     cols: dict[str, dict[str, str]] = {}
     code, total = load_sizes(build / "ranged")
     amd = {"size": f"{code / 1e6:.2f} / {total / 1e6:.2f} MB"}
@@ -470,11 +517,13 @@ def board_table(build: Path, cache: Path, tmp: Path) -> list[str]:
         res = board_run(pinned(cmd))
         amd[f"rss {p}"] = f"{res['peak_rss_mb']:.0f} MB"
         amd[f"ms {p}"] = f"{res['median_ms']:.2f} ms"
+        if plugin:
+            amd[f"qi {p}"] = insns_per_frame(["qemu-x86_64"], plugin, cmd, tmp)
         if shutil.which("valgrind"):
             amd[f"ir {p}"] = callgrind_per_frame(["valgrind", "--tool=callgrind"], cmd, p, str(tmp / "cg.out"),
                                                  tmp / "cg.out")
     cols["amd64 (this machine)"] = amd
-    # arm64: the cross build of make test-platforms, run in its root under qemu-user (valgrind:arm64 too).
+    # arm64: the cross build of make test-platforms, run under qemu-user with its root as the sysroot.
     for suite in ("bookworm", "trixie"):
         root = PLATFORM_CACHE / f"{suite}-arm64"
         build_arm = root / "src" / "ranged" / "build"
@@ -482,30 +531,20 @@ def board_table(build: Path, cache: Path, tmp: Path) -> list[str]:
             continue
         code, total = load_sizes(build_arm / "ranged")
         arm = {"size": f"{code / 1e6:.2f} / {total / 1e6:.2f} MB"}
-        inside = root / "tmp" / "ranged-board"
-        shutil.rmtree(inside, ignore_errors=True)
-        inside.mkdir(parents=True)
-        qemu = ["chroot", str(root), "qemu-aarch64-static"]
-        valgrind = [*qemu, "-E", "VALGRIND_LAUNCHER=/usr/bin/valgrind", "-E", "VALGRIND_LIB=/usr/libexec/valgrind",
-                    "/usr/libexec/valgrind/callgrind-arm64-linux"]
+        # BLAS and LAPACK are reached through /etc/alternatives links, which -L does not follow into the root.
+        libs = ":".join(f"/usr/lib/aarch64-linux-gnu/{d}" for d in ("lapack", "blas"))
+        qemu = ["qemu-aarch64", "-L", str(root), "-E", f"LD_LIBRARY_PATH={libs}"]
         for p, (info, cfg) in inputs.items():
-            folder = Path(info["calibration"]).parent
-            there = f"/tmp/ranged-board/{folder.name}"
-            if not (inside / folder.name).exists():
-                shutil.copytree(folder, inside / folder.name)
-            moved = {k: (v.replace(str(folder), there) if isinstance(v, str) else v) for k, v in info.items()}
-            (inside / cfg.name).write_text(cfg.read_text().replace(str(folder), there))
-            cmd = bench_cmd("/src/ranged/build/ranged_bench", p, moved, Path("/tmp/ranged-board") / cfg.name)
+            cmd = bench_cmd(str(build_arm / "ranged_bench"), p, info, cfg)
             res = board_run([*qemu, *cmd])
-            arm[f"rss {p}"] = f"{res['peak_rss_mb']:.0f} MB (qemu's own, an upper bound)"
             arm[f"ms {p}"] = f"{res['median_ms']:.2f} ms (emulated, not a board's)"
-            if (root / "usr" / "libexec" / "valgrind" / "callgrind-arm64-linux").exists():
-                arm[f"ir {p}"] = callgrind_per_frame(valgrind, cmd, p, "/tmp/ranged-board/cg.out", inside / "cg.out")
-        shutil.rmtree(inside, ignore_errors=True)
+            if plugin:
+                arm[f"qi {p}"] = insns_per_frame(qemu, plugin, cmd, tmp)
         cols[f"arm64 {suite} (qemu-user)"] = arm
     labels = {"size": "ranged: code / loaded bytes"}
     for p in inputs:
-        labels[f"ir {p}"] = f"{p}: instructions per frame in process() (callgrind, 640x480)"
+        labels[f"qi {p}"] = f"{p}: instructions per frame (qemu's insn plugin, 640x480)"
+        labels[f"ir {p}"] = f"{p}: instructions per frame in process() (callgrind, native CPU features)"
         labels[f"rss {p}"] = f"{p}: peak RSS (ranged_bench, 640x480)"
         labels[f"ms {p}"] = f"{p}: median time per frame, one core"
     rows = ["| figure | " + " | ".join(cols) + " |", "| --- |" + " --- |" * len(cols)]

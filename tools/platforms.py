@@ -69,8 +69,7 @@ def packages(arch: str) -> list[str]:
     and the target's -dev packages."""
     if arch == "amd64":
         return BUILD_DEPS
-    # valgrind of the target: make bench counts the arm64 pipelines' instructions with its callgrind.
-    return [f"crossbuild-essential-{arch}", *CROSS_TOOLS, *(f"{p}:{arch}" for p in [*CROSS_LIBS, "valgrind"])]
+    return [f"crossbuild-essential-{arch}", *CROSS_TOOLS, *(f"{p}:{arch}" for p in CROSS_LIBS)]
 
 
 def prepare(root: Path, suite: str, arch: str, log) -> str | None:

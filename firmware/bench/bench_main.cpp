@@ -38,7 +38,7 @@ double pct(std::vector<double> v, double p) {
 int usage() {
     std::fprintf(stderr,
                  "usage: ranged_bench --pipeline mono|paper|motion|mog2|stereo|bm|sgbm --source URI [-c CONFIG] [--calibration FILE]\n"
-                 "                    [--warmup N]\n"
+                 "                    [--warmup N] [--repeat N]\n"
                  "       ranged_bench --disparity LEFT RIGHT OUT.png [--matcher bm|sgbm] [--num-disparities N] [--block-size N]\n");
     return 2;
 }
@@ -76,6 +76,10 @@ int main(int argc, char** argv) {
     if (argc > 1 && std::string(argv[1]) == "--disparity") return disparity_main(argc, argv);
     std::string pipeline, uri, config_path, calib_path;
     int warmup = 5;
+    // --repeat N runs the pipeline N times on each frame (the records and times are the last run's): two
+    // runs that differ only in N differ only by pipeline work, which is how instruction counts per frame
+    // are taken without decoding and start-up in them.
+    int repeat = 1;
     for (int i = 1; i < argc; ++i) {
         const std::string a = argv[i];
         auto next = [&]() -> std::string { return i + 1 < argc ? argv[++i] : ""; };
@@ -84,6 +88,7 @@ int main(int argc, char** argv) {
         else if (a == "-c") config_path = next();
         else if (a == "--calibration") calib_path = next();
         else if (a == "--warmup") warmup = std::stoi(next());
+        else if (a == "--repeat") repeat = std::max(1, std::stoi(next()));
         else return usage();
     }
     if (pipeline.empty() || uri.empty()) return usage();
@@ -150,55 +155,58 @@ int main(int argc, char** argv) {
         if (st == ReadStatus::EndOfStream) break;
         if (st != ReadStatus::Ok) continue;
         size = f.image.size();
-        const auto t0 = Clock::now();
+        auto t0 = Clock::now();
         nlohmann::json rec;
         rec["frame"] = f.index;
         std::map<std::string, double> ms;
-        if (pipeline == "mono") {
-            MonoTimings mt;
-            auto objs = ranger.process(f.image, &mt);
-            ms["detect"] = mt.detect_ms;
-            ms["measure"] = mt.measure_ms;
-            rec["distance_m"] = objs.empty() || !objs[0].distance_m ? nlohmann::json(nullptr) : nlohmann::json(*objs[0].distance_m);
-            rec["objects"] = objs.size();
-        } else if (pipeline == "paper") {
-            auto r = paper_mono_pipeline(f.image, focal, size_m);
-            ms["paper"] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-            rec["distance_m"] = r.distance_m ? nlohmann::json(*r.distance_m) : nlohmann::json(nullptr);
-        } else if (pipeline == "motion") {
-            auto counts = motion.process(f.image);
-            ms["motion"] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-            nlohmann::json c = nlohmann::json::array();
-            for (const auto& l : counts) c.push_back({{"name", l.name}, {"in", l.in}, {"out", l.out}});
-            rec["lines"] = c;
-        } else if (pipeline == "stereo" || pipeline == "bm" || pipeline == "sgbm") {
-            if (!stereo || f.right.empty()) return usage();
-            if (pipeline == "stereo") {
-                auto sr = stereo->process(f.image, f.right);
-                ms["rectify"] = sr.rectify_ms;
-                ms["match"] = sr.match_ms;
-                ms["measure"] = sr.measure_ms;
-                rec["distance_m"] = sr.objects.empty() || !sr.objects[0].distance_m ? nlohmann::json(nullptr)
-                                                                                    : nlohmann::json(*sr.objects[0].distance_m);
-                nlohmann::json zs = nlohmann::json::array();
-                for (const auto& z : sr.zone_depth_m) zs.push_back(z ? nlohmann::json(*z) : nlohmann::json(nullptr));
-                rec["zones_m"] = zs;
+        for (int rep = 0; rep < repeat; ++rep) {
+            t0 = Clock::now();
+            if (pipeline == "mono") {
+                MonoTimings mt;
+                auto objs = ranger.process(f.image, &mt);
+                ms["detect"] = mt.detect_ms;
+                ms["measure"] = mt.measure_ms;
+                rec["distance_m"] = objs.empty() || !objs[0].distance_m ? nlohmann::json(nullptr) : nlohmann::json(*objs[0].distance_m);
+                rec["objects"] = objs.size();
+            } else if (pipeline == "paper") {
+                auto r = paper_mono_pipeline(f.image, focal, size_m);
+                ms["paper"] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+                rec["distance_m"] = r.distance_m ? nlohmann::json(*r.distance_m) : nlohmann::json(nullptr);
+            } else if (pipeline == "motion") {
+                auto counts = motion.process(f.image);
+                ms["motion"] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+                nlohmann::json c = nlohmann::json::array();
+                for (const auto& l : counts) c.push_back({{"name", l.name}, {"in", l.in}, {"out", l.out}});
+                rec["lines"] = c;
+            } else if (pipeline == "stereo" || pipeline == "bm" || pipeline == "sgbm") {
+                if (!stereo || f.right.empty()) return usage();
+                if (pipeline == "stereo") {
+                    auto sr = stereo->process(f.image, f.right);
+                    ms["rectify"] = sr.rectify_ms;
+                    ms["match"] = sr.match_ms;
+                    ms["measure"] = sr.measure_ms;
+                    rec["distance_m"] = sr.objects.empty() || !sr.objects[0].distance_m ? nlohmann::json(nullptr)
+                                                                                        : nlohmann::json(*sr.objects[0].distance_m);
+                    nlohmann::json zs = nlohmann::json::array();
+                    for (const auto& z : sr.zone_depth_m) zs.push_back(z ? nlohmann::json(*z) : nlohmann::json(nullptr));
+                    rec["zones_m"] = zs;
+                } else {
+                    // Full frame, rectification included, as a straightforward implementation would do it.
+                    cv::Mat lg, rg, lr, rr, d;
+                    cv::cvtColor(f.image, lg, cv::COLOR_BGR2GRAY);
+                    cv::cvtColor(f.right, rg, cv::COLOR_BGR2GRAY);
+                    cv::remap(lg, lr, m1x, m1y, cv::INTER_LINEAR);
+                    cv::remap(rg, rr, m2x, m2y, cv::INTER_LINEAR);
+                    (pipeline == "bm" ? bm_full : sgbm_full)->compute(lr, rr, d);
+                    ms[pipeline] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+                }
+            } else if (pipeline == "mog2") {
+                cv::Mat fg;
+                mog2->apply(f.image, fg);
+                ms["mog2"] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
             } else {
-                // Full frame, rectification included, as a straightforward implementation would do it.
-                cv::Mat lg, rg, lr, rr, d;
-                cv::cvtColor(f.image, lg, cv::COLOR_BGR2GRAY);
-                cv::cvtColor(f.right, rg, cv::COLOR_BGR2GRAY);
-                cv::remap(lg, lr, m1x, m1y, cv::INTER_LINEAR);
-                cv::remap(rg, rr, m2x, m2y, cv::INTER_LINEAR);
-                (pipeline == "bm" ? bm_full : sgbm_full)->compute(lr, rr, d);
-                ms[pipeline] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+                return usage();
             }
-        } else if (pipeline == "mog2") {
-            cv::Mat fg;
-            mog2->apply(f.image, fg);
-            ms["mog2"] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-        } else {
-            return usage();
         }
         const double t = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
         if (n >= warmup) {
