@@ -104,8 +104,10 @@ def build_and_test(root: Path, arch: str, log) -> bool:
     archive = subprocess.run(["git", "-C", str(ROOT), "archive", "HEAD"], capture_output=True, check=True).stdout
     subprocess.run(["tar", "-x", "-C", str(src)], input=archive, check=True)
     cross = f" -DCMAKE_TOOLCHAIN_FILE=/src/ranged/firmware/cmake/{CROSS[arch]}.cmake" if arch in CROSS else ""
+    readelf = f"{CROSS[arch]}-readelf" if arch in CROSS else "readelf"
     script = (f"cd /src/ranged && cmake -S firmware -B build -G Ninja -DRANGED_WERROR=ON -DRANGED_BENCH=ON{cross} && "
-              "cmake --build build && readelf -h build/ranged | grep Machine: && cd build && ctest --output-on-failure")
+              f"cmake --build build && {readelf} -h build/ranged | grep Machine: && "
+              "cd build && ctest --output-on-failure")
     return chroot(root, script, log).returncode == 0
 
 
