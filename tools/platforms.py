@@ -13,7 +13,8 @@ Targets are Debian roots made with debootstrap and kept between runs in the cach
 
 The source goes into each root as a `git archive` of HEAD; the build runs in a chroot. The last line is
 `PLATFORMS: <n> passed, <m> failed`, after one line per target (PASS, FAIL or SKIP with the reason).
-RANGED_PLATFORMS_ARM64=0 skips the arm64 targets (they download about 1 GB each when cold).
+RANGED_PLATFORMS_ARM64=0 skips the arm64 targets (they download about 1 GB each when cold); a native
+target (trixie-amd64) also runs `make integration` in its root unless RANGED_PLATFORMS_INTEGRATION=0.
 """
 
 from __future__ import annotations
@@ -108,7 +109,22 @@ def build_and_test(root: Path, arch: str, log) -> bool:
     script = (f"cd /src/ranged && cmake -S firmware -B build -G Ninja -DRANGED_WERROR=ON -DRANGED_BENCH=ON{cross} && "
               f"cmake --build build && {readelf} -h build/ranged | grep Machine: && "
               "cd build && ctest --output-on-failure")
-    return chroot(root, script, log).returncode == 0
+    if chroot(root, script, log).returncode != 0:
+        return False
+    if arch in CROSS or os.environ.get("RANGED_PLATFORMS_INTEGRATION") == "0":
+        return True
+    # A native target also runs the host tool's and the daemon's integration tests, as make test does here:
+    # the Makefile installs what the release lacks (apt) and makes the venv with the release's Python.
+    # The real recordings and images (../shared/data) are bound in read-only where this clone has them.
+    shared = ROOT.parent / "shared"
+    target = root / "src" / "shared"
+    if shared.is_dir():
+        target.mkdir(exist_ok=True)
+        subprocess.run(["mount", "--bind", "-o", "ro", str(shared.resolve()), str(target)], check=False)
+    try:
+        return chroot(root, "cd /src/ranged && make integration", log).returncode == 0
+    finally:
+        subprocess.run(["umount", "-l", str(target)], check=False, stderr=subprocess.DEVNULL)
 
 
 def main() -> int:
