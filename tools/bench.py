@@ -490,8 +490,11 @@ def qemu_insn_plugin(cache: Path) -> Path | None:
 def qemu_insns(qemu: list[str], plugin: Path, cmd: list[str], tmp: Path) -> int:
     log = tmp / "insn.log"
     log.unlink(missing_ok=True)
+    # One decoding thread: the plugin's inline counter is one shared variable, and threads running at once
+    # would lose increments. The pipelines themselves run on one thread (cv::setNumThreads(1)).
+    env = {**os.environ, "OPENCV_FFMPEG_CAPTURE_OPTIONS": "threads;1"}
     r = subprocess.run([*qemu, "-plugin", f"{plugin},inline=on", "-d", "plugin", "-D", str(log), *cmd],
-                       capture_output=True, text=True, check=False)
+                       capture_output=True, text=True, check=False, env=env)
     m = re.search(r"insns:\s*(\d+)", log.read_text()) if log.exists() else None
     if r.returncode != 0 or not m:
         raise SystemExit(f"bench: {' '.join(cmd)} under qemu failed:\n{r.stderr[-2000:]}")
