@@ -65,6 +65,17 @@ def umount_api(root: Path) -> None:
         subprocess.run(["umount", "-l", str(root / target)], check=False, stderr=subprocess.DEVNULL)
 
 
+def host_network(root: Path) -> None:
+    """This machine's way out, into the root: its resolver, its CA bundle (a TLS-inspecting proxy's CA is in
+    it where there is one) and its pip settings."""
+    shutil.copy2("/etc/resolv.conf", root / "etc" / "resolv.conf")
+    bundle = Path("/etc/ssl/certs/ca-certificates.crt")
+    if bundle.exists() and (root / "etc" / "ssl" / "certs").is_dir():
+        shutil.copy2(bundle, root / "etc" / "ssl" / "certs" / "ca-certificates.crt")
+    if Path("/etc/pip.conf").exists():
+        shutil.copy2("/etc/pip.conf", root / "etc" / "pip.conf")
+
+
 def packages(arch: str) -> list[str]:
     """What a target's root needs: the native build dependencies, or the cross compiler, the build tools
     and the target's -dev packages."""
@@ -86,7 +97,7 @@ def prepare(root: Path, suite: str, arch: str, log) -> str | None:
         if r.returncode != 0:
             return f"debootstrap {suite} failed (see the log)"
     mount_api(root)
-    shutil.copy2("/etc/resolv.conf", root / "etc" / "resolv.conf")
+    host_network(root)
     want = packages(arch)
     if not stamp.exists() or stamp.read_text() != " ".join(want):
         add_arch = f"dpkg --add-architecture {arch} && " if arch != "amd64" else ""
