@@ -48,7 +48,7 @@ integration: all
 # Tests that need kernel drivers this machine lacks (vivid, the virtual camera) run in a VM that boots
 # Debian's kernel on a debootstrap root with systemd as PID 1 (tools/vm/vm.py).
 VM_DATA := $(BUILD)/vm/data
-test-vm: all $(VM_DATA)/approach/.ok $(VM_DATA)/stereo/.ok
+test-vm: all $(VM_DATA)/approach/.ok $(VM_DATA)/approach15/.ok $(VM_DATA)/stereo/.ok
 	$(PY) tools/vm/vm.py run --junit $(BUILD)/vm/out/junit.xml -- $(VENV)/bin/pytest -q -c host/pyproject.toml \
 	    --rootdir . -p no:cacheprovider --durations=12 --junitxml=$(BUILD)/vm/out/junit.xml tests/vm
 test-rig: test-vm
@@ -67,6 +67,11 @@ gpio-v2: all
 # Recordings for the VM's tests, rendered here: rendering under emulation would be slow.
 $(VM_DATA)/approach/.ok: host/rangecfg/synth.py
 	$(VENV)/bin/rangecfg synth approach -o $(VM_DATA)/approach
+	@touch $@
+# The same approach at 15 fps: the GPIO tests need its states, not its rate, and the emulator processes
+# half the frames in half the time.
+$(VM_DATA)/approach15/.ok: host/rangecfg/synth.py host/rangecfg/cli.py
+	$(VENV)/bin/rangecfg synth approach --fps 15 -o $(VM_DATA)/approach15
 	@touch $@
 # Its stereo calibration (640x480 per side) serves the two live vivid cameras.
 $(VM_DATA)/stereo/.ok: host/rangecfg/synth.py

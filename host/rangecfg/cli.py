@@ -38,6 +38,12 @@ def cmd_synth(args: argparse.Namespace) -> int:
     from rangecfg import synth
 
     scene = synth.load_scene(args.scene)
+    if args.fps is not None:
+        # The same motion (keyframes are in seconds) sampled at another rate: the length stays.
+        if not 1 <= args.fps <= 240:
+            raise UsageError(f"--fps: expected 1 to 240, found {args.fps}")
+        scene.frames = max(1, round(scene.frames * args.fps / scene.fps))
+        scene.fps = args.fps
     if args.frames is not None:
         if args.frames < 1:
             raise UsageError("--frames: expected at least 1")
@@ -163,6 +169,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("scene", help="a preset (" + ", ".join(PRESETS) + ") or a JSON/TOML scene file")
     s.add_argument("-o", "--output", required=True, help="output folder")
     s.add_argument("--frames", type=int, help="number of frames (default: the scene's)")
+    s.add_argument("--fps", type=float, help="frame rate; the scene keeps its length in seconds (default: the scene's)")
     s.add_argument("--exposure", type=float, help="exposure gain, 0.25 (dark) to 4 (bright)")
     s.add_argument("--size", help="image size WIDTHxHEIGHT (focal length scales with it)")
     s.add_argument("--seed", type=int, help="random seed for texture and noise")

@@ -88,3 +88,13 @@ def test_bad_scene_is_a_clear_error(tmp_path: Path) -> None:
     assert r.returncode == 2 and "neither a preset" in r.stderr
     r = rangecfg("synth", "approach", "-o", str(tmp_path / "out"), "--size", "big")
     assert r.returncode == 2 and "--size" in r.stderr
+
+
+def test_fps_resamples_the_same_motion(tmp_path: Path) -> None:
+    r = rangecfg("synth", "approach", "--fps", "15", "-o", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    truth = [json.loads(x) for x in (tmp_path / "truth.jsonl").read_text().splitlines()]
+    assert len(truth) == 180  # 12 s at 15 fps, not 360 frames
+    assert abs(truth[-1]["time_s"] - 179 / 15) < 1e-6
+    r = rangecfg("synth", "approach", "--fps", "0", "-o", str(tmp_path))
+    assert r.returncode == 2 and "--fps: expected 1 to 240, found 0" in r.stderr

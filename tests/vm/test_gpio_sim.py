@@ -63,7 +63,7 @@ def transitions(levels: list[int]) -> list[int]:
 
 
 def test_zone_and_fault_lines_follow_the_records(tmp_path: Path, sim: SimChip, ranged: Path) -> None:
-    rec = recording("approach")
+    rec = recording("approach15")
     out = tmp_path / "r.jsonl"
     cfg = config(tmp_path, f"file:{rec / 'video.mkv'}", str(rec / "calib.yaml"), sim.path)
     assert sim.value(ZONE) == 0 and sim.value(FAULT) == 0
@@ -89,7 +89,7 @@ def test_zone_and_fault_lines_follow_the_records(tmp_path: Path, sim: SimChip, r
 
 
 def test_a_line_held_by_another_process_is_a_clear_error(tmp_path: Path, sim: SimChip, ranged: Path) -> None:
-    rec = recording("approach")
+    rec = recording("approach15")
     cfg = config(tmp_path, f"file:{rec / 'video.mkv'}", str(rec / "calib.yaml"), sim.path)
     holder = subprocess.Popen(["gpioset", "--mode=signal", sim.chip, f"{ZONE}=1"])
     try:
@@ -125,7 +125,7 @@ def test_camera_unplugged_drops_the_fault_relay(tmp_path: Path, sim: SimChip, ra
 
 
 def test_reset_input_releases_a_latched_zone(tmp_path: Path, sim: SimChip, ranged: Path) -> None:
-    rec = recording("approach")
+    rec = recording("approach15")
     out = tmp_path / "r.jsonl"
     cfg = config(tmp_path, f"file:{rec / 'video.mkv'}", str(rec / "calib.yaml"), sim.path,
                  f"reset_line = {RESET}\ndebounce_ms = 20\n")
