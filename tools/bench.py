@@ -26,6 +26,9 @@ sys.path.insert(0, str(ROOT / "host"))
 
 from rangecfg import synth  # noqa: E402
 
+sys.path.insert(0, str(ROOT / "tools"))
+from platforms import CACHE as PLATFORMS_CACHE  # noqa: E402  (make test-platforms' arm64 builds)
+
 MONO_CONFIG = """
 [camera]
 source = "file:{video}"
@@ -411,7 +414,6 @@ def response_table(build: Path, cache: Path, tmp: Path) -> list[str]:
 BOARD_PIPELINES = {"mono": "ranged::MonoRanger::process*", "motion": "ranged::MotionCounter::process*",
                    "stereo": "ranged::StereoRanger::process*"}
 BOARD_FRAMES = 20
-PLATFORM_CACHE = Path(os.environ.get("RANGED_PLATFORMS_CACHE", "/var/cache/ranged-platforms"))
 
 
 def load_sizes(binary: Path) -> tuple[int, int]:
@@ -447,19 +449,20 @@ def board_run(cmd: list[str]) -> dict:
     return json.loads(r.stdout)
 
 
-def callgrind_per_frame(valgrind: list[str], cmd: list[str], pipeline: str, out_inside: str, out_host: Path) -> str:
+def callgrind_per_frame(cmd: list[str], pipeline: str, tmp: Path) -> str:
     """Instructions per frame inside the pipeline's process() (callgrind toggled on it), on this machine."""
-    out_host.unlink(missing_ok=True)
-    opts = [f"--callgrind-out-file={out_inside}", f"--toggle-collect={BOARD_PIPELINES[pipeline]}"]
-    r = subprocess.run([*valgrind, *opts, *cmd], capture_output=True, text=True, check=False)
-    m = re.search(r"^(?:summary|totals):\s*(\d+)", out_host.read_text(), re.M) if out_host.exists() else None
+    out = tmp / "cg.out"
+    out.unlink(missing_ok=True)
+    opts = [f"--callgrind-out-file={out}", f"--toggle-collect={BOARD_PIPELINES[pipeline]}"]
+    r = subprocess.run(["valgrind", "--tool=callgrind", *opts, *cmd], capture_output=True, text=True, check=False)
+    m = re.search(r"^(?:summary|totals):\s*(\d+)", out.read_text(), re.M) if out.exists() else None
     frames = re.search(r'"frames_timed":\s*(\d+)', r.stdout)
     if not m or not frames:
         return f"n/a (callgrind: {r.stderr.strip().splitlines()[-1:]})"
     return f"{int(m.group(1)) / int(frames.group(1)) / 1e6:.1f} M"
 
 
-def qemu_insn_plugin(cache: Path) -> Path | None:
+def qemu_insn_plugin(cache: Path) -> Path:
     """QEMU's own instruction-counting plugin (tests/plugin/insn.c), built from the source of the qemu-user
     this machine has: Debian packages qemu with plugin support but no plugins."""
     subprocess.run([str(ROOT / "tools" / "install-deps"), "qemu-user", "libglib2.0-dev", "xz-utils"], check=True)
@@ -520,15 +523,13 @@ def board_table(build: Path, cache: Path, tmp: Path) -> list[str]:
         res = board_run(pinned(cmd))
         amd[f"rss {p}"] = f"{res['peak_rss_mb']:.0f} MB"
         amd[f"ms {p}"] = f"{res['median_ms']:.2f} ms"
-        if plugin:
-            amd[f"qi {p}"] = insns_per_frame(["qemu-x86_64"], plugin, cmd, tmp)
+        amd[f"qi {p}"] = insns_per_frame(["qemu-x86_64"], plugin, cmd, tmp)
         if shutil.which("valgrind"):
-            amd[f"ir {p}"] = callgrind_per_frame(["valgrind", "--tool=callgrind"], cmd, p, str(tmp / "cg.out"),
-                                                 tmp / "cg.out")
+            amd[f"ir {p}"] = callgrind_per_frame(cmd, p, tmp)
     cols["amd64 (this machine)"] = amd
     # arm64: the cross build of make test-platforms, run under qemu-user with its root as the sysroot.
     for suite in ("bookworm", "trixie"):
-        root = PLATFORM_CACHE / f"{suite}-arm64"
+        root = PLATFORMS_CACHE / f"{suite}-arm64"
         build_arm = root / "src" / "ranged" / "build"
         if not (build_arm / "ranged_bench").exists():
             continue
@@ -541,8 +542,7 @@ def board_table(build: Path, cache: Path, tmp: Path) -> list[str]:
             cmd = bench_cmd(str(build_arm / "ranged_bench"), p, info, cfg)
             res = board_run([*qemu, *cmd])
             arm[f"ms {p}"] = f"{res['median_ms']:.2f} ms (emulated, not a board's)"
-            if plugin:
-                arm[f"qi {p}"] = insns_per_frame(qemu, plugin, cmd, tmp)
+            arm[f"qi {p}"] = insns_per_frame(qemu, plugin, cmd, tmp)
         cols[f"arm64 {suite} (qemu-user)"] = arm
     labels = {"size": "ranged: code / loaded bytes"}
     for p in inputs:

@@ -12,10 +12,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-from platforms import MIRROR, chroot, mount_api, umount_api  # the same chroot and mounts as make test-platforms
+# The same cache, chroot, mounts and network setup as make test-platforms.
+from platforms import CACHE, MIRROR, chroot, host_network, mount_api, umount_api
 
 ROOT = Path(__file__).resolve().parents[1]
-CACHE = Path("/var/cache/ranged-platforms")
 BASE = CACHE / "bookworm-amd64-runtime"
 
 
@@ -34,7 +34,7 @@ def main() -> int:
     root = CACHE / "bookworm-amd64-deb-test"
     shutil.rmtree(root, ignore_errors=True)
     subprocess.run(["cp", "-a", str(BASE), str(root)], check=True)
-    shutil.copy2("/etc/resolv.conf", root / "etc" / "resolv.conf")
+    host_network(root)
     shutil.copy2(debs[-1], root / "tmp" / debs[-1].name)
     mount_api(root)
     try:

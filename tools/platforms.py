@@ -32,6 +32,8 @@ BUILD_DEPS = ["build-essential", "cmake", "ninja-build", "pkg-config", "libopenc
               "libgpiod-dev", "libcamera-dev", "libsystemd-dev", "libtomlplusplus-dev", "nlohmann-json3-dev",
               "libgtest-dev", "git", "ca-certificates"]
 MIRROR = "http://deb.debian.org/debian"
+# Where the roots (and the VM's kernel, modules and root) are kept, outside any clone.
+CACHE = Path(os.environ.get("RANGED_PLATFORMS_CACHE", "/var/cache/ranged-platforms"))
 # Cross targets: the build tools of the build machine, the libraries of the target (NAME:ARCH).
 CROSS = {"arm64": "aarch64-linux-gnu"}
 CROSS_TOOLS = ["cmake", "ninja-build", "pkg-config", "git", "ca-certificates", "nlohmann-json3-dev",
@@ -140,7 +142,7 @@ def build_and_test(root: Path, arch: str, log) -> bool:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--cache", default=os.environ.get("RANGED_PLATFORMS_CACHE", "/var/cache/ranged-platforms"))
+    ap.add_argument("--cache", default=str(CACHE))
     ap.add_argument("targets", nargs="*", default=["bookworm-amd64", "trixie-amd64", "bookworm-arm64", "trixie-arm64"])
     args = ap.parse_args()
     cache = Path(args.cache)

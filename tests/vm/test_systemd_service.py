@@ -118,7 +118,7 @@ def test_fault_relay_is_energized_while_all_is_well(service: SimChip) -> None:
 
 def test_a_lost_camera_is_a_fault_not_a_restart(service: SimChip) -> None:
     pid, restarts = running_pid(), prop("NRestarts")
-    watchdog_s = int(prop("WatchdogUSec").removesuffix("s") or 0) if prop("WatchdogUSec").endswith("s") else 5
+    watchdog_s = int(prop("WatchdogUSec").removesuffix("s"))  # the unit's WatchdogSec=5s shows as "5s"
     # vivid stays unplugged while a handle is open: hold one, as a cable pulled for longer than the watchdog.
     holder = os.open("/dev/video0", os.O_RDWR)
     try:

@@ -32,6 +32,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "tools"))
+# make test-platforms' cache, chroot and mounts: the VM's root is made the way its roots are.
+from platforms import CACHE, MIRROR, chroot, host_network, mount_api, umount_api  # noqa: E402
+
 # Modules the initramfs loads, with their dependencies worked out from the modules' own depends= tags.
 BOOT_MODULES = ["virtio_pci", "9pnet_virtio", "9p", "overlay", "vivid", "configfs",
                 # what the out-of-tree vimc needs
@@ -251,7 +255,6 @@ udevadm settle --timeout=30
 # project's venv, v4l2-ctl, gpioset, libcamera's IPA modules). Cached outside the clone and reused.
 VM_ROOT_PACKAGES = ["systemd", "udev", "python3", "v4l-utils", "gpiod", "libcamera-ipa", "procps"]
 VM_BINARIES = ["build/ranged", "build-gpiod2/ranged"]
-MIRROR = "http://deb.debian.org/debian"
 
 
 def owner_package(lib: str) -> str:
@@ -302,12 +305,8 @@ def suite() -> str:
     return m.group(1) if m else "bookworm"
 
 
-def vm_root(cache: Path) -> Path:
-    sys.path.insert(0, str(ROOT / "tools"))
-    from platforms import chroot, mount_api, umount_api  # the same chroot and mounts as make test-platforms
-
+def vm_root(cache: Path, pyhome: Path | None) -> Path:
     root = cache / f"{suite()}-amd64-vm"
-    pyhome = venv_python_home()
     binaries = [ROOT / b for b in VM_BINARIES] + python_binaries(pyhome)
     want = sorted(set(VM_ROOT_PACKAGES) | runtime_packages(binaries, pyhome))
     stamp = root / ".ranged-vm"
@@ -324,7 +323,7 @@ def vm_root(cache: Path) -> Path:
     print(f"vm: installing {len(want)} packages into the VM root", flush=True)
     mount_api(root)
     try:
-        shutil.copy2("/etc/resolv.conf", root / "etc" / "resolv.conf")
+        host_network(root)
         r = chroot(root, "apt-get update -qq && apt-get install -y -qq --no-install-recommends "
                    + " ".join(want) + " && apt-get clean", subprocess.PIPE)
     finally:
@@ -349,7 +348,7 @@ def stage_install(work: Path) -> Path:
     return stage
 
 
-def build_initramfs(work: Path, vmlinuz_moddir: Path, out_dir: Path, extra: list[Path]) -> Path:
+def build_initramfs(work: Path, vmlinuz_moddir: Path, out_dir: Path, extra: list[Path], pyhome: Path | None) -> Path:
     tree = work / "initramfs"
     shutil.rmtree(tree, ignore_errors=True)
     for d in ("bin", "proc", "sys", "dev", "lib/modules", "tmp"):
@@ -367,7 +366,6 @@ def build_initramfs(work: Path, vmlinuz_moddir: Path, out_dir: Path, extra: list
     (tree / "modules.params").write_text("".join(f"{k} {v}\n" for k, v in MODULE_PARAMS.items()))
     (tree / "out.path").write_text(str(out_dir))
     (tree / "project.path").write_text(str(ROOT))
-    pyhome = venv_python_home()
     (tree / "python.path").write_text(str(pyhome) if pyhome else "")
     # What the rig adds to the root: its unit, started with multi-user.target, and no /tmp clean-up at
     # boot (the project may live under /tmp, as a CI clone does, and its out share is writable).
@@ -402,18 +400,18 @@ def run(command: list[str], timeout_s: float) -> int:
     work = ROOT / "build" / "vm"
     # Downloads, module builds and the root are kept outside the clone, so fresh clones on one machine
     # share them: the kernel and its modules per kernel version, the root per release.
-    cache = Path(os.environ.get("RANGED_PLATFORMS_CACHE", "/var/cache/ranged-platforms"))
-    vmlinuz, moddir, version = fetch_kernel(cache / "vm")
+    vm_cache = CACHE / "vm"
+    vmlinuz, moddir, version = fetch_kernel(vm_cache)
     out = work / "out"
     shutil.rmtree(out, ignore_errors=True)
     out.mkdir(parents=True)
     (out / "cmd.sh").write_text(CMD_PRELUDE + f"cd {shlex.quote(str(ROOT))} && exec {shlex.join(command)}\n")
-    kernel_dir = cache / "vm" / version
-    extra = [*build_oot_modules(kernel_dir, cache / "vm", version),
-             build_v4l2loopback(kernel_dir, cache / "vm", version)]
-    root = vm_root(cache)
+    kernel_dir = vm_cache / version
+    extra = [*build_oot_modules(kernel_dir, vm_cache, version), build_v4l2loopback(kernel_dir, vm_cache, version)]
+    pyhome = venv_python_home()
+    root = vm_root(CACHE, pyhome)
     stage_install(work)
-    initrd = build_initramfs(work, moddir, out, extra)
+    initrd = build_initramfs(work, moddir, out, extra, pyhome)
     # KVM only when asked: on this project's machines /dev/kvm exists but a nested guest hangs before its
     # first console line, while software emulation boots in seconds (the tests are light).
     use_kvm = os.environ.get("RANGED_VM_ACCEL") == "kvm" and kvm_usable()
@@ -424,7 +422,7 @@ def run(command: list[str], timeout_s: float) -> int:
             "-virtfs", f"local,path={root},mount_tag=vmroot,security_model=none,readonly=on,multidevs=remap",
             "-virtfs", f"local,path={ROOT},mount_tag=project,security_model=none,readonly=on,multidevs=remap",
             "-virtfs", f"local,path={out},mount_tag=out,security_model=none,multidevs=remap"]
-    if (pyhome := venv_python_home()) is not None:
+    if pyhome is not None:
         qemu += ["-virtfs", f"local,path={pyhome},mount_tag=python,security_model=none,readonly=on,multidevs=remap"]
     print(f"vm: booting {version} ({'KVM' if use_kvm else 'software emulation'}): "
           f"{shlex.join(command)}", flush=True)
