@@ -490,25 +490,33 @@ def qemu_insn_plugin(cache: Path) -> Path:
     return plugin
 
 
-def qemu_insns(qemu: list[str], plugin: Path, cmd: list[str], tmp: Path) -> int:
-    log = tmp / "insn.log"
-    log.unlink(missing_ok=True)
-    # One decoding thread: the plugin's inline counter is one shared variable, and threads running at once
-    # would lose increments. The pipelines themselves run on one thread (cv::setNumThreads(1)).
-    env = {**os.environ, "OPENCV_FFMPEG_CAPTURE_OPTIONS": "threads;1"}
-    r = subprocess.run([*qemu, "-plugin", f"{plugin},inline=on", "-d", "plugin", "-D", str(log), *cmd],
-                       capture_output=True, text=True, check=False, env=env)
-    m = re.search(r"insns:\s*(\d+)", log.read_text()) if log.exists() else None
-    if r.returncode != 0 or not m:
-        raise SystemExit(f"bench: {' '.join(cmd)} under qemu failed:\n{r.stderr[-2000:]}")
-    return int(m.group(1))
+def qemu_insns(qemu: list[str], plugin: Path, cmd: list[str]) -> int:
+    """Instructions the main thread (vCPU 0 under qemu-user, where the pipeline runs) executed.
+
+    The plugin's per-vCPU mode, not its inline mode: the inline counter is one variable that every thread adds
+    to without a lock, so the decoding thread's increments race with the main thread's and the total varies
+    run to run (mono 2.4 M to 9.9 M per frame). Per vCPU, the main thread's count repeats to within a few
+    hundred instructions. The plugin logs each repeated execution of one pc (x86 rep movs, millions of lines),
+    so its log is read as a stream rather than kept."""
+    proc = subprocess.Popen([*qemu, "-plugin", f"{plugin},inline=off", "-d", "plugin", *cmd],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, errors="replace")
+    assert proc.stderr is not None
+    main_thread, tail = None, []
+    for line in proc.stderr:
+        if line.startswith("cpu 0 insns:"):
+            main_thread = int(line.split(":")[1])
+        elif not line.startswith("detected repeat execution"):
+            tail = [*tail[-20:], line]
+    if proc.wait() != 0 or main_thread is None:
+        raise SystemExit(f"bench: {' '.join(cmd)} under qemu failed:\n{''.join(tail)}")
+    return main_thread
 
 
-def insns_per_frame(qemu: list[str], plugin: Path, cmd: list[str], tmp: Path) -> str:
+def insns_per_frame(qemu: list[str], plugin: Path, cmd: list[str]) -> str:
     """(count with every frame processed 3 times - count with once) / (2 x frames): start-up and decoding
     cancel out, what is left is the pipeline's own work."""
-    once = qemu_insns(qemu, plugin, [*cmd, "--repeat", "1"], tmp)
-    thrice = qemu_insns(qemu, plugin, [*cmd, "--repeat", "3"], tmp)
+    once = qemu_insns(qemu, plugin, [*cmd, "--repeat", "1"])
+    thrice = qemu_insns(qemu, plugin, [*cmd, "--repeat", "3"])
     return f"{(thrice - once) / (2 * BOARD_FRAMES) / 1e6:.2f} M"
 
 
@@ -523,7 +531,7 @@ def board_table(build: Path, cache: Path, tmp: Path) -> list[str]:
         res = board_run(pinned(cmd))
         amd[f"rss {p}"] = f"{res['peak_rss_mb']:.0f} MB"
         amd[f"ms {p}"] = f"{res['median_ms']:.2f} ms"
-        amd[f"qi {p}"] = insns_per_frame(["qemu-x86_64"], plugin, cmd, tmp)
+        amd[f"qi {p}"] = insns_per_frame(["qemu-x86_64"], plugin, cmd)
         if shutil.which("valgrind"):
             amd[f"ir {p}"] = callgrind_per_frame(cmd, p, tmp)
     cols["amd64 (this machine)"] = amd
@@ -542,11 +550,11 @@ def board_table(build: Path, cache: Path, tmp: Path) -> list[str]:
             cmd = bench_cmd(str(build_arm / "ranged_bench"), p, info, cfg)
             res = board_run([*qemu, *cmd])
             arm[f"ms {p}"] = f"{res['median_ms']:.2f} ms (emulated, not a board's)"
-            arm[f"qi {p}"] = insns_per_frame(qemu, plugin, cmd, tmp)
+            arm[f"qi {p}"] = insns_per_frame(qemu, plugin, cmd)
         cols[f"arm64 {suite} (qemu-user)"] = arm
     labels = {"size": "ranged: code / loaded bytes"}
     for p in inputs:
-        labels[f"qi {p}"] = f"{p}: instructions per frame (qemu's insn plugin, 640x480)"
+        labels[f"qi {p}"] = f"{p}: instructions per frame, main thread (qemu's insn plugin, 640x480)"
         labels[f"ir {p}"] = f"{p}: instructions per frame in process() (callgrind, native CPU features)"
         labels[f"rss {p}"] = f"{p}: peak RSS (ranged_bench, 640x480)"
         labels[f"ms {p}"] = f"{p}: median time per frame, one core"
