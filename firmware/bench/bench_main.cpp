@@ -1,6 +1,7 @@
 // ranged_bench: runs one pipeline over a recording and prints per-stage timings and per-frame results as JSON.
 // tools/bench.py runs it for each pipeline (pinned to one core) and prints the tables beside their baselines.
 #include <algorithm>
+#include <charconv>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -28,6 +29,19 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
+// A whole-number option, or a message naming it: std::stoi would throw on "x" and accept "3x".
+bool int_option(const std::string& flag, const std::string& text, int min_value, int& out) {
+    int v = 0;
+    const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
+    if (ec != std::errc() || end != text.data() + text.size() || v < min_value) {
+        std::fprintf(stderr, "ranged_bench: %s expects a whole number >= %d, got '%s'\n", flag.c_str(), min_value,
+                     text.c_str());
+        return false;
+    }
+    out = v;
+    return true;
+}
+
 double pct(std::vector<double> v, double p) {
     if (v.empty()) return 0;
     std::sort(v.begin(), v.end());
@@ -52,8 +66,8 @@ int disparity_main(int argc, char** argv) {
         const std::string a = argv[i];
         auto next = [&]() -> std::string { return i + 1 < argc ? argv[++i] : ""; };
         if (a == "--matcher") c.matcher = next();
-        else if (a == "--num-disparities") c.num_disparities = std::stoi(next());
-        else if (a == "--block-size") c.block_size = std::stoi(next());
+        else if (a == "--num-disparities") { if (!int_option(a, next(), 16, c.num_disparities)) return 2; }
+        else if (a == "--block-size") { if (!int_option(a, next(), 1, c.block_size)) return 2; }
         else files.push_back(a);
     }
     if (files.size() != 3) return usage();
@@ -87,8 +101,8 @@ int main(int argc, char** argv) {
         else if (a == "--source") uri = next();
         else if (a == "-c") config_path = next();
         else if (a == "--calibration") calib_path = next();
-        else if (a == "--warmup") warmup = std::stoi(next());
-        else if (a == "--repeat") repeat = std::max(1, std::stoi(next()));
+        else if (a == "--warmup") { if (!int_option(a, next(), 0, warmup)) return 2; }
+        else if (a == "--repeat") { if (!int_option(a, next(), 1, repeat)) return 2; }
         else return usage();
     }
     if (pipeline.empty() || uri.empty()) return usage();

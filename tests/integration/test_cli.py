@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import json
+import subprocess
 from pathlib import Path
 
-from conftest import mono_config, run_ranged, write_config
+import pytest
+
+from conftest import RANGED, mono_config, run_ranged, write_config
 
 
 def test_version_and_help() -> None:
@@ -117,10 +120,21 @@ def test_fault_table_documented() -> None:
 
 def test_generated_docs_are_current() -> None:
     """docs/config.md and docs/faults.md are generated from the schema and the fault table."""
-    import subprocess
     import sys
 
     root = Path(__file__).resolve().parents[2]
     r = subprocess.run([sys.executable, str(root / "tools" / "gen_docs.py"), "--check"], capture_output=True,
                        text=True, check=False)
     assert r.returncode == 0, r.stderr
+
+
+def test_bench_tool_refuses_non_numbers() -> None:
+    """ranged_bench (make bench's driver) names the option and the value it could not read, and exits 2."""
+    bench = RANGED.parent / "ranged_bench"
+    if not bench.exists():
+        pytest.skip(f"{bench} not built (cmake -DRANGED_BENCH=OFF)")
+    for flag, value in (("--repeat", "x"), ("--repeat", "0"), ("--warmup", "3x")):
+        r = subprocess.run([str(bench), "--pipeline", "mono", "--source", "file:/x", flag, value],
+                           capture_output=True, text=True, check=False, timeout=30)
+        assert r.returncode == 2, (flag, value, r.stderr)
+        assert f"{flag} expects a whole number" in r.stderr and f"'{value}'" in r.stderr
