@@ -324,7 +324,7 @@ def middlebury_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     if not data.is_dir():
         return [f"SKIP: {data} is missing"]
     rows = ["| scene | matcher | bad > 1 px (% of known) | bad > 2 px | density (% of known with a disparity) | "
-            "mean abs error px |", "| --- | --- | --- | --- | --- | --- |"]
+            "median / mean abs error px |", "| --- | --- | --- | --- | --- | --- |"]
     for scene, (lf, rf, gf, scale, border) in MIDDLEBURY.items():
         left, right = cv2.imread(str(data / lf)), cv2.imread(str(data / rf))
         gt = cv2.imread(str(data / gf), cv2.IMREAD_GRAYSCALE).astype(np.float32) / scale
@@ -350,8 +350,9 @@ def middlebury_table(build: Path, cache: Path, tmp: Path) -> list[str]:
             bad1 = 100 * np.count_nonzero(known & ~((disp > 0) & (err <= 1))) / np.count_nonzero(known)
             bad2 = 100 * np.count_nonzero(known & ~((disp > 0) & (err <= 2))) / np.count_nonzero(known)
             dens = 100 * np.count_nonzero(valid) / np.count_nonzero(known)
+            med = float(np.median(err[valid])) if valid.any() else float("nan")
             mae = float(err[valid].mean()) if valid.any() else float("nan")
-            rows.append(f"| {scene} | {name} | {bad1:.1f} | {bad2:.1f} | {dens:.1f} | {mae:.2f} |")
+            rows.append(f"| {scene} | {name} | {bad1:.1f} | {bad2:.1f} | {dens:.1f} | {med:.2f} / {mae:.2f} |")
     return rows
 
 

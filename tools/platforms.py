@@ -122,19 +122,20 @@ def build_and_test(root: Path, arch: str, log) -> bool:
     script = (f"cd /src/ranged && cmake -S firmware -B build -G Ninja -DRANGED_WERROR=ON -DRANGED_BENCH=ON{cross} && "
               f"cmake --build build && {readelf} -h build/ranged | grep Machine: && "
               "cd build && ctest --output-on-failure")
-    if chroot(root, script, log).returncode != 0:
-        return False
-    if arch in CROSS or os.environ.get("RANGED_PLATFORMS_INTEGRATION") == "0":
-        return True
-    # A native target also runs the host tool's and the daemon's integration tests, as make test does here:
-    # the Makefile installs what the release lacks (apt) and makes the venv with the release's Python.
-    # The real recordings and images (../shared/data) are bound in read-only where this clone has them.
+    # The real recordings and images (../shared/data) are bound in read-only where this clone has them: the
+    # unit tests read Middlebury's pairs, the integration tests the recordings.
     shared = ROOT.parent / "shared"
     target = root / "src" / "shared"
     if shared.is_dir():
         target.mkdir(exist_ok=True)
         subprocess.run(["mount", "--bind", "-o", "ro", str(shared.resolve()), str(target)], check=False)
     try:
+        if chroot(root, script, log).returncode != 0:
+            return False
+        if arch in CROSS or os.environ.get("RANGED_PLATFORMS_INTEGRATION") == "0":
+            return True
+        # A native target also runs the host tool's and the daemon's integration tests, as make test does
+        # here: the Makefile installs what the release lacks (apt) and makes the venv with the release's Python.
         return chroot(root, "cd /src/ranged && make integration", log).returncode == 0
     finally:
         subprocess.run(["umount", "-l", str(target)], check=False, stderr=subprocess.DEVNULL)
