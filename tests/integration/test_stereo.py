@@ -175,3 +175,27 @@ min_area_px = 2000
     # The board is held about 0.3-0.6 m from cameras 83 mm apart.
     near = [x["zones"][0]["distance_m"] for x in records if x["zones"][0]["distance_m"]]
     assert near and 0.15 < statistics.median(near) < 1.5
+
+
+def test_a_pair_of_another_size_mid_stream_is_a_corrupt_frame(stereo_rec, tmp_path: Path) -> None:
+    """The size is checked against the calibration on the first frame; a later frame of another size (a camera
+    reconfigured under the daemon) is reported as a corrupt frame and skipped, and ranging goes on."""
+    cap = cv2.VideoCapture(stereo_rec["source"].removeprefix("sbs:file:"))
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    for i in range(12):
+        ok, img = cap.read()
+        assert ok
+        if i == 6:
+            img = cv2.resize(img, (img.shape[1] // 2, img.shape[0] // 2))
+        cv2.imwrite(str(frames / f"pair_{i:03d}.png"), img)
+    cfg = stereo_config(tmp_path, f"sbs:file:{frames}/pair_*.png", stereo_rec["calibration"])
+    out = tmp_path / "out.jsonl"
+    r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(out)])
+    assert r.returncode == 0, r.stderr
+    records = read_jsonl(out)
+    assert len(records) == 12
+    assert "corrupt_frame" in records[6]["faults"]
+    assert records[6]["objects"] == []
+    ranged_after = [x for x in records[7:] if x["objects"] and x["objects"][0]["distance_m"] is not None]
+    assert ranged_after and all("corrupt_frame" not in x["faults"] for x in records[8:])

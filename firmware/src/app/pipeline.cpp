@@ -394,7 +394,10 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
         MonoTimings mt;
         std::vector<std::optional<double>> stereo_zone_m(config.zones.size());
         if (stereo_mode) {
-            if (frame.right.empty() || frame.right.size() != frame.image.size()) {
+            // The size was checked against the calibration on the first frame; one that changes later is
+            // not a pair the maps fit.
+            if (frame.right.empty() || frame.right.size() != frame.image.size() ||
+                (stereo && frame.image.size() != stereo->calibration().image_size)) {
                 faults |= fault_bit(Fault::CorruptFrame);
             } else if (stereo) {
                 StereoResult sr = stereo->process(frame.image, frame.right);

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <climits>
 #include <cmath>
 
 #include <opencv2/calib3d.hpp>
@@ -58,6 +59,9 @@ StereoRanger::StereoRanger(const StereoConfig& config, StereoCalibration calibra
     cv::initUndistortRectifyMap(cal_.M1, cal_.D1, cal_.R1, cal_.P1, cal_.image_size, CV_16SC2, map1x_, map1y_);
     cv::initUndistortRectifyMap(cal_.M2, cal_.D2, cal_.R2, cal_.P2, cal_.image_size, CV_16SC2, map2x_, map2y_);
     matcher_ = make_matcher(config_);
+    // Whole frames, of which each frame greys only the part the band samples (see process()).
+    left_grey_ = cv::Mat::zeros(cal_.image_size, CV_8U);
+    right_grey_ = cv::Mat::zeros(cal_.image_size, CV_8U);
     // Objects are found on the raw left image (remapping a whole colour frame costs more than finding them),
     // then carried into rectified coordinates box by box. The detector gets no calibration: depth comes
     // from disparity, so its sub-pixel size measurement would be wasted work.
@@ -74,6 +78,24 @@ cv::Rect StereoRanger::to_rectified(const cv::Rect& raw) const {
     cv::undistortPoints(pts, moved, cal_.M1, cal_.D1, cal_.R1, cal_.P1);
     const cv::Rect r = cv::boundingRect(moved);
     return cv::Rect(r.x - 1, r.y - 1, r.width + 2, r.height + 2) &
+           cv::Rect(0, 0, cal_.image_size.width, cal_.image_size.height);
+}
+
+cv::Rect StereoRanger::sampled_rect(const cv::Mat& map_xy, const cv::Rect& crop) const {
+    // A CV_16SC2 map holds each output pixel's integer source pixel; bilinear interpolation also reads the
+    // pixel right of and below it.
+    int x0 = INT_MAX, y0 = INT_MAX, x1 = INT_MIN, y1 = INT_MIN;
+    for (int y = crop.y; y < crop.y + crop.height; ++y) {
+        const cv::Vec2s* m = map_xy.ptr<cv::Vec2s>(y) + crop.x;
+        for (int x = 0; x < crop.width; ++x) {
+            x0 = std::min<int>(x0, m[x][0]);
+            x1 = std::max<int>(x1, m[x][0]);
+            y0 = std::min<int>(y0, m[x][1]);
+            y1 = std::max<int>(y1, m[x][1]);
+        }
+    }
+    if (x0 > x1) return {};
+    return cv::Rect(cv::Point(x0, y0), cv::Point(x1 + 2, y1 + 2)) &
            cv::Rect(0, 0, cal_.image_size.width, cal_.image_size.height);
 }
 
@@ -123,22 +145,18 @@ StereoResult StereoRanger::process(const cv::Mat& left_bgr, const cv::Mat& right
     const int reach = config_.min_disparity + config_.num_disparities;
     cv::Rect crop(band.x - reach - half, band.y - half, band.width + reach + 2 * half, band.height + 2 * half);
     crop &= cv::Rect(0, 0, size.width, size.height);
-    cv::Mat lr, rr;
-    if (crop.area() * 3 < size.area()) {
-        // A small band: remap its colour pixels, then grey them (three channels over the band cost less
-        // than grey over the whole frame).
-        cv::Mat lc, rc;
-        cv::remap(left_bgr, lc, map1x_(crop), map1y_(crop), cv::INTER_LINEAR);
-        cv::remap(right_bgr, rc, map2x_(crop), map2y_(crop), cv::INTER_LINEAR);
-        cv::cvtColor(lc, lr, cv::COLOR_BGR2GRAY);
-        cv::cvtColor(rc, rr, cv::COLOR_BGR2GRAY);
-    } else {
-        cv::Mat lg, rg;
-        cv::cvtColor(left_bgr, lg, cv::COLOR_BGR2GRAY);
-        cv::cvtColor(right_bgr, rg, cv::COLOR_BGR2GRAY);
-        cv::remap(lg, lr, map1x_(crop), map1y_(crop), cv::INTER_LINEAR);
-        cv::remap(rg, rr, map2x_(crop), map2y_(crop), cv::INTER_LINEAR);
+    // Grey only the raw pixels that the crop's maps sample, then remap one channel: cheaper than remapping
+    // three channels, and than greying the whole frame when the band is small.
+    if (crop != sampled_for_) {
+        sampled_for_ = crop;
+        left_sampled_ = sampled_rect(map1x_, crop);
+        right_sampled_ = sampled_rect(map2x_, crop);
     }
+    cv::Mat lg = left_grey_(left_sampled_), rg = right_grey_(right_sampled_), lr, rr;
+    if (!lg.empty()) cv::cvtColor(left_bgr(left_sampled_), lg, cv::COLOR_BGR2GRAY);
+    if (!rg.empty()) cv::cvtColor(right_bgr(right_sampled_), rg, cv::COLOR_BGR2GRAY);
+    cv::remap(left_grey_, lr, map1x_(crop), map1y_(crop), cv::INTER_LINEAR);
+    cv::remap(right_grey_, rr, map2x_(crop), map2y_(crop), cv::INTER_LINEAR);
     const auto t1 = Clock::now();
     cv::Mat disp16;
     matcher_->compute(lr, rr, disp16);

@@ -43,6 +43,10 @@ private:
     cv::Mat map1x_, map1y_, map2x_, map2y_;
     // A box of the raw left image carried into rectified coordinates (the box around its moved outline).
     cv::Rect to_rectified(const cv::Rect& raw) const;
+    // The raw pixels a rectification map reads to fill the crop (clipped to the image; empty if none).
+    cv::Rect sampled_rect(const cv::Mat& map_xy, const cv::Rect& crop) const;
+    cv::Mat left_grey_, right_grey_;
+    cv::Rect sampled_for_, left_sampled_, right_sampled_;  // the last crop and what it samples
     cv::Ptr<cv::StereoMatcher> matcher_;
     MonoRanger detector_;
     double focal_px_, baseline_m_;
