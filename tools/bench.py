@@ -265,30 +265,59 @@ min_area_px = 400
 """
 
 
+# callgrind's functions for the instruction counts of the stereo table (ranged_bench's baseline is a function
+# of its own for this).
+STEREO_TOGGLES = {"stereo": "ranged::StereoRanger::process*", "bm": "*full_frame_disparity*"}
+STEREO_ROUNDS = 3
+
+
 def stereo_table(build: Path, cache: Path, tmp: Path) -> list[str]:
+    # Times on a shared VM move with its neighbours (full-frame BM 19 to 28 ms at 640x480 within minutes), so
+    # the ratio is also given in instructions, which do not: callgrind inside the two functions, on a shorter
+    # recording of the same approach (20 frames, 4 m to 0.5 m).
+    cg = shutil.which("valgrind") is not None
     rows = ["| size | ours: zone + object (stages median/p99 ms) | ours median / p99 ms | full-frame BM median ms "
-            "| full-frame SGBM (3x3) median ms | BM / ours | SGBM / ours |",
-            "| --- | --- | --- | --- | --- | --- | --- |"]
+            "| full-frame SGBM (3x3) median ms | BM / ours | SGBM / ours | instructions per frame, ours / BM "
+            "(callgrind) | BM / ours, instructions |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     # The same metric range at both sizes: the focal length doubles at 1280x720, so do the disparities.
     for size, ndisp in (("640x480", 96), ("1280x720", 192)):
-        info = recording(cache, "stereo-approach", size, frames=150)
         w, h = (int(v) for v in size.split("x"))
+        region = {"ndisp": ndisp, "x0": w * 5 // 16, "y0": h // 4, "x1": w * 11 // 16, "y1": h * 3 // 4}
+        info = recording(cache, "stereo-approach", size, frames=150)
         cfg = tmp / f"stereo-{size}.toml"
-        cfg.write_text(STEREO_CONFIG.format(source=info["source"], calib=info["calibration"], ndisp=ndisp,
-                                            x0=w * 5 // 16, y0=h // 4, x1=w * 11 // 16, y1=h * 3 // 4))
-        res = {}
-        for p in ("stereo", "bm", "sgbm"):
+        cfg.write_text(STEREO_CONFIG.format(source=info["source"], calib=info["calibration"], **region))
+        # Ours and BM in turn, STEREO_ROUNDS times, each keeping its run with the lowest median: a slow spell
+        # of the machine then cannot land on one side of the ratio only. SGBM, far slower, runs once.
+        res: dict[str, dict] = {}
+        for p in [*("stereo", "bm") * STEREO_ROUNDS, "sgbm"]:
             cmd = pinned([str(build / "ranged_bench"), "--pipeline", p, "--source", info["source"], "-c", str(cfg)])
             r = subprocess.run(cmd, capture_output=True, text=True, check=False)
             if r.returncode != 0:
                 raise SystemExit(f"bench: {' '.join(cmd)} failed:\n{r.stderr}")
-            res[p] = json.loads(r.stdout)
+            run = json.loads(r.stdout)
+            if p not in res or run["median_ms"] < res[p]["median_ms"]:
+                res[p] = run
+        counts: dict[str, float | str] = {p: "n/a (no valgrind)" for p in STEREO_TOGGLES}
+        if cg:
+            short = recording(cache, "stereo-approach", size, frames=20)
+            scfg = tmp / f"stereo-{size}-short.toml"
+            scfg.write_text(STEREO_CONFIG.format(source=short["source"], calib=short["calibration"], **region))
+            for p, toggle in STEREO_TOGGLES.items():
+                cmd = [str(build / "ranged_bench"), "--pipeline", p, "--source", short["source"], "-c", str(scfg),
+                       "--warmup", "0"]
+                counts[p] = callgrind_per_frame(cmd, toggle, tmp)
+        ours, bm = counts["stereo"], counts["bm"]
+        if isinstance(ours, float) and isinstance(bm, float):
+            insns = f"{ours / 1e6:.1f} M / {bm / 1e6:.1f} M | {bm / ours:.2f}x"
+        else:
+            insns = f"{ours} / {bm} | -"
         a = res["stereo"]
         stages = ", ".join(f"{k} {v['median_ms']:.2f}/{v['p99_ms']:.2f}" for k, v in a["stages"].items())
         rows.append(f"| {w}x{h}, {ndisp} disparities, block 15 | {stages} | {a['median_ms']:.2f} / "
                     f"{a['p99_ms']:.2f} | {res['bm']['median_ms']:.2f} | {res['sgbm']['median_ms']:.2f} | "
                     f"{res['bm']['median_ms'] / a['median_ms']:.2f}x | "
-                    f"{res['sgbm']['median_ms'] / a['median_ms']:.2f}x |")
+                    f"{res['sgbm']['median_ms'] / a['median_ms']:.2f}x | {insns} |")
     return rows
 
 
@@ -450,17 +479,18 @@ def board_run(cmd: list[str]) -> dict:
     return json.loads(r.stdout)
 
 
-def callgrind_per_frame(cmd: list[str], pipeline: str, tmp: Path) -> str:
-    """Instructions per frame inside the pipeline's process() (callgrind toggled on it), on this machine."""
+def callgrind_per_frame(cmd: list[str], toggle: str, tmp: Path) -> float | str:
+    """Instructions per frame inside the function matching toggle (callgrind --toggle-collect), on this machine;
+    a string saying why where callgrind gives none."""
     out = tmp / "cg.out"
     out.unlink(missing_ok=True)
-    opts = [f"--callgrind-out-file={out}", f"--toggle-collect={BOARD_PIPELINES[pipeline]}"]
+    opts = [f"--callgrind-out-file={out}", f"--toggle-collect={toggle}"]
     r = subprocess.run(["valgrind", "--tool=callgrind", *opts, *cmd], capture_output=True, text=True, check=False)
     m = re.search(r"^(?:summary|totals):\s*(\d+)", out.read_text(), re.M) if out.exists() else None
     frames = re.search(r'"frames_timed":\s*(\d+)', r.stdout)
     if not m or not frames:
         return f"n/a (callgrind: {r.stderr.strip().splitlines()[-1:]})"
-    return f"{int(m.group(1)) / int(frames.group(1)) / 1e6:.1f} M"
+    return int(m.group(1)) / int(frames.group(1))
 
 
 def qemu_insn_plugin(cache: Path) -> Path:
@@ -534,7 +564,8 @@ def board_table(build: Path, cache: Path, tmp: Path) -> list[str]:
         amd[f"ms {p}"] = f"{res['median_ms']:.2f} ms"
         amd[f"qi {p}"] = insns_per_frame(["qemu-x86_64"], plugin, cmd)
         if shutil.which("valgrind"):
-            amd[f"ir {p}"] = callgrind_per_frame(cmd, p, tmp)
+            ir = callgrind_per_frame(cmd, BOARD_PIPELINES[p], tmp)
+            amd[f"ir {p}"] = f"{ir / 1e6:.1f} M" if isinstance(ir, float) else ir
     cols["amd64 (this machine)"] = amd
     # arm64: the cross build of make test-platforms, run under qemu-user with its root as the sysroot.
     for suite in ("bookworm", "trixie"):
@@ -584,7 +615,8 @@ def main() -> int:
             print()
         if args.only in (None, "stereo"):
             print("## Stereo: one core, rectification included; a stop zone over the middle quarter of the image and "
-                  "one object class (synthesized pair, B = 6 cm, f = 700 px)\n")
+                  "one object class (synthesized pair, B = 6 cm, f = 700 px); times: the best of "
+                  f"{STEREO_ROUNDS} runs taken in turn with BM's\n")
             print("\n".join(stereo_table(build, cache, tmp)))
             print()
         if args.only in (None, "middlebury"):

@@ -84,6 +84,20 @@ int disparity_main(int argc, char** argv) {
     return cv::imwrite(files[2], out) ? 0 : 1;
 }
 
+// The baseline: full frame, rectification included, as a straightforward implementation would do it. A
+// function of its own so that tools/bench.py can count its instructions with callgrind (--toggle-collect).
+__attribute__((noinline)) cv::Mat full_frame_disparity(const cv::Mat& left_bgr, const cv::Mat& right_bgr,
+                                                       const cv::Mat& m1x, const cv::Mat& m1y, const cv::Mat& m2x,
+                                                       const cv::Mat& m2y, cv::StereoMatcher& matcher) {
+    cv::Mat lg, rg, lr, rr, d;
+    cv::cvtColor(left_bgr, lg, cv::COLOR_BGR2GRAY);
+    cv::cvtColor(right_bgr, rg, cv::COLOR_BGR2GRAY);
+    cv::remap(lg, lr, m1x, m1y, cv::INTER_LINEAR);
+    cv::remap(rg, rr, m2x, m2y, cv::INTER_LINEAR);
+    matcher.compute(lr, rr, d);
+    return d;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -205,13 +219,7 @@ int main(int argc, char** argv) {
                     for (const auto& z : sr.zone_depth_m) zs.push_back(z ? nlohmann::json(*z) : nlohmann::json(nullptr));
                     rec["zones_m"] = zs;
                 } else {
-                    // Full frame, rectification included, as a straightforward implementation would do it.
-                    cv::Mat lg, rg, lr, rr, d;
-                    cv::cvtColor(f.image, lg, cv::COLOR_BGR2GRAY);
-                    cv::cvtColor(f.right, rg, cv::COLOR_BGR2GRAY);
-                    cv::remap(lg, lr, m1x, m1y, cv::INTER_LINEAR);
-                    cv::remap(rg, rr, m2x, m2y, cv::INTER_LINEAR);
-                    (pipeline == "bm" ? bm_full : sgbm_full)->compute(lr, rr, d);
+                    full_frame_disparity(f.image, f.right, m1x, m1y, m2x, m2y, *(pipeline == "bm" ? bm_full : sgbm_full));
                     ms[pipeline] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
                 }
             } else if (pipeline == "mog2") {
