@@ -304,9 +304,7 @@ def stereo_table(build: Path, cache: Path, tmp: Path) -> list[str]:
             scfg = tmp / f"stereo-{size}-short.toml"
             scfg.write_text(STEREO_CONFIG.format(source=short["source"], calib=short["calibration"], **region))
             for p, toggle in STEREO_TOGGLES.items():
-                cmd = [str(build / "ranged_bench"), "--pipeline", p, "--source", short["source"], "-c", str(scfg),
-                       "--warmup", "0"]
-                counts[p] = callgrind_per_frame(cmd, toggle, tmp)
+                counts[p] = callgrind_per_frame(bench_cmd(str(build / "ranged_bench"), p, short, scfg), toggle, tmp)
         ours, bm = counts["stereo"], counts["bm"]
         if isinstance(ours, float) and isinstance(bm, float):
             insns = f"{ours / 1e6:.1f} M / {bm / 1e6:.1f} M | {bm / ours:.2f}x"
@@ -469,7 +467,8 @@ def board_inputs(cache: Path, tmp: Path) -> dict[str, tuple[dict, Path]]:
 
 def bench_cmd(bench: str, pipeline: str, info: dict, cfg: Path) -> list[str]:
     cmd = [bench, "--pipeline", pipeline, "--source", info["source"], "-c", str(cfg), "--warmup", "0"]
-    return cmd if pipeline == "stereo" else [*cmd, "--calibration", info["calibration"]]
+    # The stereo pipelines take their calibration from the config's [stereo] table.
+    return cmd if pipeline in ("stereo", "bm", "sgbm") else [*cmd, "--calibration", info["calibration"]]
 
 
 def board_run(cmd: list[str]) -> dict:
