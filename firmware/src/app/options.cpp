@@ -9,7 +9,7 @@ namespace ranged {
 
 const char* usage_text() {
     return "usage: ranged [-c FILE] [--source URI | --left URI --right URI] [--jsonl PATH|-] [--fast] [--frames N]\n"
-           "              [--console]\n"
+           "              [--console] [--summary-json PATH]\n"
            "       ranged --check-config [-c FILE]   exit 0 if valid, else 2 with FILE:LINE: key: message lines\n"
            "       ranged --print-register-map       the Modbus map as JSON\n"
            "       ranged --print-fault-table        the fault codes and bits as JSON\n"
@@ -24,6 +24,7 @@ const char* usage_text() {
            "  --fast              play files as fast as possible (same records as at the recorded rate)\n"
            "  --frames N          stop after N frames\n"
            "  --console           print a human-readable line per frame on standard error\n"
+           "  --summary-json PATH write at exit what the summary line says, as JSON (frames, times, counts, outputs)\n"
            "\n"
            "example: ranged -c examples/demo-mono.toml --source file:/tmp/approach/video.mkv --jsonl -\n";
 }
@@ -67,6 +68,9 @@ bool parse_options(int argc, char** argv, Options& o, std::string& error) {
                 return false;
             }
             o.frames = n;
+        } else if (a == "--summary-json") {
+            if (!value(v)) return false;
+            o.summary_json = v;
         } else if (a == "--fast") {
             o.fast = true;
         } else if (a == "--console") {

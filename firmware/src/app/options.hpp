@@ -11,6 +11,7 @@ struct Options {
     bool config_given = false;
     std::string source, left, right;
     std::optional<std::string> jsonl;
+    std::optional<std::string> summary_json;  // the run's summary as JSON, written at exit
     bool fast = false;
     std::optional<long> frames;
     bool console = false;

@@ -1,7 +1,8 @@
-// The daemon's run: open the source and outputs, run the frame loop, report a summary.
+// The daemon's run: a Session set up, the frame loop, a summary at the end.
 #pragma once
 
 #include "app/options.hpp"
+#include "app/session.hpp"
 #include "common/report.hpp"
 #include "config/config.hpp"
 
@@ -9,11 +10,6 @@ namespace ranged {
 
 // Checks the files a config names (calibration, state folder) without opening any device.
 std::vector<ConfigProblem> check_referenced_files(const Config& config);
-
-// What survives a reload (SIGHUP) without a [state] folder: the counts.
-struct Carry {
-    std::vector<LineReport> counts;
-};
 
 constexpr int kExitReload = -1;  // run_daemon's return: SIGHUP brought a valid new config; run again with it
 

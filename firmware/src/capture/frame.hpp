@@ -5,6 +5,8 @@
 
 #include <opencv2/core.hpp>
 
+#include "common/clock.hpp"  // monotonic_ns, which stamps arrival_ns
+
 namespace ranged {
 
 struct Frame {
@@ -15,7 +17,5 @@ struct Frame {
     int64_t arrival_ns = 0; // CLOCK_MONOTONIC when the frame reached the mailbox (latency starts here)
     uint32_t corrupt_before = 0;  // frames that could not be decoded just before this one
 };
-
-int64_t monotonic_ns();
 
 }  // namespace ranged

@@ -1,6 +1,4 @@
 // Chooses a source from its URI scheme: adding a camera type is one file and one line here.
-#include <chrono>
-
 #include "capture/file_source.hpp"
 #include "capture/sbs_source.hpp"
 #include "capture/source.hpp"
@@ -10,11 +8,6 @@
 #endif
 
 namespace ranged {
-
-int64_t monotonic_ns() {
-    return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch())
-        .count();
-}
 
 std::unique_ptr<FrameSource> make_source(const std::string& uri, const SourceOptions& options, std::string& error) {
     auto starts = [&](const char* p) { return uri.rfind(p, 0) == 0; };

@@ -54,6 +54,7 @@ struct Report {
     FaultBits faults = 0;
     bool calibration_loaded = false;
     uint64_t frames_processed = 0;
+    uint64_t dropped_frames = 0;  // frames the newest-frame policy skipped since start (the mailbox's count)
     std::vector<StageTiming> stages;
 };
 

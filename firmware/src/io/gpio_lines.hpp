@@ -1,6 +1,7 @@
 // GPIO lines as the zone outputs use them; one backend per file (libgpiod v1, libgpiod v2, simulated).
 #pragma once
 
+#include <cstdint>
 #include <memory>
 #include <optional>
 #include <string>
@@ -20,6 +21,9 @@ public:
     virtual bool set(unsigned line, bool energized) = 0;
     virtual std::optional<bool> get(unsigned line) = 0;
     virtual void release() = 0;
+    // The frame the next changes follow from (the simulated chip logs it with each change, to measure
+    // frame-arrival-to-output latency); hardware backends ignore it.
+    virtual void note_frame(int64_t /*frame*/, int64_t /*arrival_ns*/) {}
     virtual std::string describe() const = 0;
 };
 
@@ -30,8 +34,5 @@ std::unique_ptr<GpioLines> make_gpio_lines(const std::string& chip, std::string&
 // inputs read from FILE.inputs ("line value" per line) so tests can press a button.
 std::unique_ptr<GpioLines> make_simulated_gpio(const std::string& path);
 std::unique_ptr<GpioLines> make_libgpiod_lines(const std::string& chip, std::string& error);
-
-// The frame and its arrival time, so the simulated chip can log frame-arrival-to-output latency.
-void gpio_sim_note_frame(int64_t frame, int64_t arrival_ns);
 
 }  // namespace ranged

@@ -1,19 +1,15 @@
 // The simulated GPIO chip (tests and benchmarks): no hardware; every change is a JSON line with its time.
 #include <fstream>
 #include <map>
-#include <mutex>
 
 #include <nlohmann/json.hpp>
 
-#include "capture/frame.hpp"
+#include "common/clock.hpp"
 #include "io/gpio_lines.hpp"
 
 namespace ranged {
 
 namespace {
-std::mutex g_note_mutex;
-int64_t g_frame = -1, g_arrival_ns = 0;
-
 class SimulatedGpio : public GpioLines {
 public:
     explicit SimulatedGpio(std::string path) : path_(std::move(path)) {}
@@ -56,15 +52,14 @@ public:
         if (out_.is_open()) out_.close();
     }
     std::string describe() const override { return "simulated GPIO chip (log " + path_ + ")"; }
+    void note_frame(int64_t frame, int64_t arrival_ns) override {
+        frame_ = frame;
+        arrival_ns_ = arrival_ns;
+    }
 
 private:
     void log(unsigned line, bool energized, const char* why) {
-        int64_t frame, arrival;
-        {
-            std::lock_guard<std::mutex> lock(g_note_mutex);
-            frame = g_frame;
-            arrival = g_arrival_ns;
-        }
+        const int64_t frame = frame_, arrival = arrival_ns_;
         const int64_t now = monotonic_ns();
         nlohmann::ordered_json j{{"t_ns", now}, {"line", line}, {"energized", energized},
                                  // the electrical level, after active_low
@@ -79,14 +74,9 @@ private:
     std::map<unsigned, bool> state_;
     std::vector<unsigned> inputs_;
     bool active_low_ = false;
+    int64_t frame_ = -1, arrival_ns_ = 0;  // the frame the outputs last followed
 };
 }  // namespace
-
-void gpio_sim_note_frame(int64_t frame, int64_t arrival_ns) {
-    std::lock_guard<std::mutex> lock(g_note_mutex);
-    g_frame = frame;
-    g_arrival_ns = arrival_ns;
-}
 
 std::unique_ptr<GpioLines> make_simulated_gpio(const std::string& path) { return std::make_unique<SimulatedGpio>(path); }
 

@@ -3,15 +3,16 @@
 
 #include <stdexcept>
 
-#include "capture/frame.hpp"
+#include "common/clock.hpp"
 #include "common/log.hpp"
+#include "common/startup_error.hpp"
 
 namespace ranged {
 
 GpioSink::GpioSink(const Config& config, ControlState& control) : config_(*config.gpio), control_(control) {
     std::string error;
     lines_ = make_gpio_lines(config_.chip, error);
-    if (!lines_) throw std::runtime_error(error);
+    if (!lines_) throw StartupError(error);
     std::vector<unsigned> outs, ins;
     for (const auto& z : config.zones) {
         zone_lines_.push_back(z.gpio_line);
@@ -22,7 +23,7 @@ GpioSink::GpioSink(const Config& config, ControlState& control) : config_(*confi
     if (config_.reset_line) inputs_.push_back({*config_.reset_line});
     if (config_.count_reset_line) inputs_.push_back({*config_.count_reset_line});
     for (const auto& i : inputs_) ins.push_back(static_cast<unsigned>(i.line));
-    if (!lines_->request(outs, ins, config_.active_low, error)) throw std::runtime_error(error);
+    if (!lines_->request(outs, ins, config_.active_low, error)) throw StartupError(error);
 }
 
 GpioSink::~GpioSink() { finish(); }
@@ -70,7 +71,7 @@ void GpioSink::poll_inputs() {
 }
 
 void GpioSink::publish(const Report& r) {
-    gpio_sim_note_frame(r.frame, r.arrival_ns);
+    lines_->note_frame(r.frame, r.arrival_ns);
     apply(r, true);
     poll_inputs();
 }

@@ -12,7 +12,7 @@ namespace ranged {
 
 class GpioSink : public Sink {
 public:
-    // Requests every line at start (de-energized); throws std::runtime_error with the reason when it cannot.
+    // Requests every line at start (de-energized); throws StartupError with the reason when it cannot.
     GpioSink(const Config& config, ControlState& control);
     ~GpioSink() override;
     std::string name() const override { return "gpio"; }

@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include "io/record_format.hpp"
+#include "common/startup_error.hpp"
 
 namespace ranged {
 
@@ -16,7 +17,7 @@ JsonlSink::JsonlSink(const std::string& path, bool lossless) {
     bool owns = false;
     if (path != "-") {
         fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-        if (fd < 0) throw std::runtime_error(path + ": cannot open for writing: " + std::strerror(errno));
+        if (fd < 0) throw StartupError(path + ": cannot open for writing: " + std::strerror(errno));
         owns = true;
     }
     writer_ = std::make_unique<LineWriter>(fd, 256, lossless, owns);

@@ -10,7 +10,7 @@ namespace ranged {
 
 class JsonlSink : public Sink {
 public:
-    // Opens PATH (or "-" for stdout); throws std::runtime_error with the reason at start-up only.
+    // Opens PATH (or "-" for stdout); throws StartupError with the reason at start-up only.
     JsonlSink(const std::string& path, bool lossless);
     std::string name() const override { return "jsonl"; }
     void publish(const Report& report) override;

@@ -19,8 +19,9 @@
 #include <modbus/modbus-rtu.h>
 #include <modbus/modbus-tcp.h>
 
-#include "capture/frame.hpp"
+#include "common/clock.hpp"
 #include "common/log.hpp"
+#include "common/startup_error.hpp"
 
 namespace ranged {
 
@@ -52,9 +53,9 @@ ModbusSink::ModbusSink(const ModbusConfig& config, ControlState& control, std::v
     if (!config_.tcp.empty()) {
         std::string host;
         int port = 0;
-        if (!split_endpoint(config_.tcp, host, port)) throw std::runtime_error("outputs.modbus.tcp: bad endpoint " + config_.tcp);
+        if (!split_endpoint(config_.tcp, host, port)) throw StartupError("outputs.modbus.tcp: bad endpoint " + config_.tcp);
         tcp_ctx_ = modbus_new_tcp(host.c_str(), port);
-        if (!tcp_ctx_) throw std::runtime_error("Modbus TCP " + config_.tcp + ": " + modbus_strerror(errno));
+        if (!tcp_ctx_) throw StartupError("Modbus TCP " + config_.tcp + ": " + modbus_strerror(errno));
         // libmodbus sleeps the response timeout before some exception replies; a server must not.
         modbus_set_response_timeout(tcp_ctx_, 0, 1);
         listen_fd_ = modbus_tcp_listen(tcp_ctx_, 16);
@@ -62,7 +63,7 @@ ModbusSink::ModbusSink(const ModbusConfig& config, ControlState& control, std::v
             const std::string why = modbus_strerror(errno);
             modbus_free(tcp_ctx_);
             tcp_ctx_ = nullptr;
-            throw std::runtime_error("Modbus TCP " + config_.tcp + ": cannot listen: " + why);
+            throw StartupError("Modbus TCP " + config_.tcp + ": cannot listen: " + why);
         }
         tcp_thread_ = std::thread([this] { serve_tcp(); });
     }
@@ -74,7 +75,7 @@ ModbusSink::ModbusSink(const ModbusConfig& config, ControlState& control, std::v
             if (rtu_ctx_) modbus_free(rtu_ctx_);
             rtu_ctx_ = nullptr;
             finish();
-            throw std::runtime_error("Modbus RTU " + config_.rtu + ": cannot open: " + why);
+            throw StartupError("Modbus RTU " + config_.rtu + ": cannot open: " + why);
         }
         if (config_.rs485) {
             // Only drivers with TIOCSRS485 support it (USB RS-485 adapters, UARTs with a DE line).
@@ -131,7 +132,7 @@ void ModbusSink::publish(const Report& r) {
     }
     image_ctx_.fps = fps_;
     image_ctx_.uptime_s = static_cast<uint32_t>((t - start_ns_) / 1000000000);
-    image_ctx_.dropped_frames = static_cast<uint32_t>(dropped_frames_);
+    image_ctx_.dropped_frames = static_cast<uint32_t>(r.dropped_frames);
     handler_.publish(std::make_shared<const RegisterImage>(build_register_image(r, image_ctx_)));
     ++published_;
 }

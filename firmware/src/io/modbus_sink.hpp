@@ -16,7 +16,7 @@ namespace ranged {
 
 class ModbusSink : public Sink {
 public:
-    // Binds and opens at start-up; throws std::runtime_error naming the address or device when it cannot.
+    // Binds and opens at start-up; throws StartupError naming the address or device when it cannot.
     ModbusSink(const ModbusConfig& config, ControlState& control, std::vector<std::string> class_names,
                size_t zone_count, size_t line_count);
     ~ModbusSink() override;
@@ -26,7 +26,6 @@ public:
     void finish() override;
     SinkStats stats() const override;
 
-    void set_dropped_frames(uint64_t n) { dropped_frames_ = n; }
     const ModbusStats& modbus_stats() const { return handler_.stats(); }
     std::string describe() const;
 
@@ -44,7 +43,6 @@ private:
     bool rs485_ = false;
     std::thread tcp_thread_, rtu_thread_;
     uint64_t published_ = 0;
-    uint64_t dropped_frames_ = 0;
     int64_t start_ns_ = 0;
     int64_t last_ns_ = 0;
     uint64_t last_frames_ = 0;

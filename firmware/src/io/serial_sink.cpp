@@ -5,13 +5,14 @@
 
 #include "io/record_format.hpp"
 #include "io/serial_port.hpp"
+#include "common/startup_error.hpp"
 
 namespace ranged {
 
 SerialSink::SerialSink(const SerialConfig& config, bool lossless) : config_(config) {
     std::string error;
     const int fd = open_serial_port(config, error);
-    if (fd < 0) throw std::runtime_error(error);
+    if (fd < 0) throw StartupError(error);
     writer_ = std::make_unique<LineWriter>(fd, static_cast<size_t>(config.queue_lines), lossless, true);
 }
 

@@ -1,0 +1,171 @@
+#include "app/frame_processor.hpp"
+
+#include <algorithm>
+#include <cstdio>
+
+#include "common/clock.hpp"
+#include "common/log.hpp"
+
+namespace ranged {
+
+namespace {
+std::string fixed(double x, int digits) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%.*f", digits, x);
+    return b;
+}
+}  // namespace
+
+FrameProcessor::FrameProcessor(const Config& config, std::unique_ptr<Ranging> ranging, ControlState& control,
+                               const StateStore& store, std::optional<double> budget_ms)
+    : config_(config),
+      ranging_(std::move(ranging)),
+      control_(control),
+      store_(store),
+      budget_ms_(budget_ms),
+      health_(config.faults),
+      applied_version_(control.version()) {
+    if (config_.motion.enabled) motion_.emplace(config_.lines, config_.motion);
+    for (const auto& z : config_.zones) zones_.emplace_back(z);
+}
+
+void FrameProcessor::apply_zone_settings(const std::vector<ZoneSetting>& saved) {
+    for (const auto& s : saved)
+        for (auto& z : zones_)
+            if (z.config().name == s.name) z.set_thresholds(s.distance_m, s.hysteresis_m);
+}
+
+void FrameProcessor::restore_counts(const std::vector<LineReport>& counts) {
+    if (motion_ && !counts.empty()) motion_->set_counts(counts);
+}
+
+std::vector<LineReport> FrameProcessor::counts() const {
+    if (motion_) return motion_->counts();
+    return {};
+}
+
+bool FrameProcessor::save_counts(std::string& error) const {
+    if (!store_.enabled() || !motion_) return true;
+    return store_.save_counts(motion_->counts(), error);
+}
+
+int FrameProcessor::worst_case_confirm_frames() const {
+    int confirm = 0;
+    for (const auto& z : config_.zones) confirm = std::max(confirm, z.on_delay_frames);
+    return confirm;
+}
+
+void FrameProcessor::apply_commands() {
+    if (control_.version() != applied_version_) {
+        applied_version_ = control_.version();
+        const auto now = control_.zones();
+        for (size_t k = 0; k < zones_.size() && k < now.size(); ++k) {
+            zones_[k].set_thresholds(now[k].distance_m, now[k].hysteresis_m);
+            log::info("zone " + now[k].name + ": distance_m " + fixed(now[k].distance_m, 3) + ", hysteresis_m " +
+                      fixed(now[k].hysteresis_m, 3) + " (written over Modbus)");
+        }
+        std::string err;
+        if (store_.enabled() && !store_.save_settings(now, err)) log::error("settings not saved: " + err);
+    }
+    for (int line : control_.take_count_resets()) {
+        if (motion_) motion_->reset(line);
+        counts_dirty_ = true;
+        log::info(line < 0 ? std::string("all counts reset") : "counts of line " + std::to_string(line) + " reset");
+    }
+    if (control_.take_latch_reset())
+        for (auto& z : zones_) z.reset_latch();
+}
+
+Report FrameProcessor::process(const Frame& frame, const FrameContext& context) {
+    const auto t0 = Clock::now();
+    apply_commands();
+    Report r;
+    r.frame = frame.index;
+    r.time_s = frame.time_s;
+    if (!first_frame_done_) {
+        first_frame_done_ = true;
+        ranging_->first_frame(frame);
+    }
+
+    FaultBits faults = health_.check(frame.image);
+    const auto t1 = Clock::now();
+    if (ranging_->needed() && !ranging_->calibrated()) faults |= fault_bit(Fault::NoCalibration);
+    if (frame.corrupt_before > 0) faults |= fault_bit(Fault::CorruptFrame);
+    // Set from the frames before this one: their processing ran over the budget.
+    if (overrun_run_ >= config_.faults.overrun_frames) faults |= fault_bit(Fault::ProcessingOverrun);
+    RangingResult ranging = ranging_->process(frame);
+    if (auto why = ranging_->misfit(frame))
+        log::rate_limited(log::Level::Warn, "misfit", "frame " + std::to_string(frame.index) + ": " + *why +
+                                                          " (fault corrupt_frame, not measured)");
+    faults |= ranging.faults;
+    r.objects = std::move(ranging.objects);
+    ranging.zone_depth_m.resize(zones_.size());
+    const auto t2 = Clock::now();
+    if (motion_) {
+        r.lines = motion_->process(frame.image);
+        for (size_t k = 0; k < r.lines.size(); ++k)
+            if (k >= last_counts_.size() || r.lines[k].in != last_counts_[k].in || r.lines[k].out != last_counts_[k].out)
+                counts_dirty_ = true;
+        last_counts_ = r.lines;
+    } else {
+        for (const auto& l : config_.lines) r.lines.push_back({l.name, 0, 0});
+    }
+    // Counts are saved at most every save_interval_s of frame time, and on exit.
+    if (store_.enabled() && counts_dirty_ && r.time_s - last_save_s_ >= config_.state.save_interval_s) {
+        std::string err;
+        if (!store_.save_counts(r.lines, err)) log::rate_limited(log::Level::Error, "save", "counts not saved: " + err);
+        counts_dirty_ = false;
+        last_save_s_ = r.time_s;
+    }
+    const auto t3 = Clock::now();
+
+    for (const auto& o : r.objects)
+        if (o.distance_m && (!r.nearest_m || *o.distance_m < *r.nearest_m)) r.nearest_m = o.distance_m;
+    for (const auto& d : ranging.zone_depth_m)
+        if (d && (!r.nearest_m || *d < *r.nearest_m)) r.nearest_m = d;
+    if (context.sink_failed) faults |= fault_bit(Fault::SinkFailed);
+    r.faults = faults;
+    if (faults == 0) ever_good_ = true;
+    // Until the first good frame every output stays de-energized (start-up is not "all well").
+    const bool ok = faults == 0 && ever_good_;
+    for (size_t k = 0; k < zones_.size(); ++k) {
+        auto& z = zones_[k];
+        const ZoneInput in = z.config().source == ZoneSource::Stereo ? ZoneInput{ranging.zone_depth_m[k], false}
+                                                                     : zone_input(z.config(), r.objects);
+        r.zones.push_back(z.update(in.distance_m, in.intrusion, r.time_s, ok));
+    }
+    const auto t4 = Clock::now();
+    r.calibration_loaded = ranging_->calibrated();
+    r.frames_processed = ++processed_;
+    r.dropped_frames = context.dropped_frames;
+    if (!r.objects.empty()) ++measured_frames_;
+    r.stages = {{"health", ms_between(t0, t1)}, {"detect", ranging.detect_ms}, {"measure", ranging.measure_ms},
+                {"motion", ms_between(t2, t3)}, {"zones", ms_between(t3, t4)}};
+    r.latency_ms = static_cast<double>(monotonic_ns() - frame.arrival_ns) / 1e6;
+    r.arrival_ns = frame.arrival_ns;
+    last_ = r;
+    return r;
+}
+
+Report FrameProcessor::idle(bool stale, bool lost, const FrameContext& context) {
+    // No frame for stale_ms, or the camera is gone: every output goes to its safe state until frames return.
+    Report idle = last_;
+    idle.has_frame = false;
+    if (stale) idle.faults |= fault_bit(Fault::StaleFrames);
+    if (lost) idle.faults |= fault_bit(Fault::CameraLost);
+    idle.dropped_frames = context.dropped_frames;
+    for (auto& z : idle.zones) z.output_on = false;
+    return idle;
+}
+
+void FrameProcessor::account(double total_ms) {
+    if (budget_ms_ && total_ms > *budget_ms_) {
+        ++overrun_run_;
+        log::rate_limited(log::Level::Warn, "overrun", "processing took " + fixed(total_ms, 2) +
+                                                           " ms, over the budget of " + fixed(*budget_ms_, 2) + " ms");
+    } else {
+        overrun_run_ = 0;
+    }
+}
+
+}  // namespace ranged

@@ -1,0 +1,77 @@
+// The frame processor: one frame in, one Report out. It holds the fault policy (nothing is "all well" before
+// the first good frame; stale, lost, overrun, no calibration, a failed output), the zone decisions, the
+// counting and the counts' persistence; commands from outside (ControlState) take effect at a frame boundary.
+// It knows nothing of sources, threads or sinks, so a test can drive it with synthetic frames.
+#pragma once
+
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include "app/state_store.hpp"
+#include "capture/frame.hpp"
+#include "common/control.hpp"
+#include "common/report.hpp"
+#include "config/config.hpp"
+#include "vision/image_health.hpp"
+#include "vision/motion_counter.hpp"
+#include "vision/ranging.hpp"
+#include "zones/zone_logic.hpp"
+
+namespace ranged {
+
+// What the loop knows of the world around this frame.
+struct FrameContext {
+    bool sink_failed = false;     // an output reports failure: fault sink_failed
+    uint64_t dropped_frames = 0;  // skipped by the newest-frame policy since start
+};
+
+class FrameProcessor {
+public:
+    // `store` may be disabled (no [state] folder); `budget_ms` is the processing deadline per frame (none
+    // for a recording unless configured).
+    FrameProcessor(const Config& config, std::unique_ptr<Ranging> ranging, ControlState& control,
+                   const StateStore& store, std::optional<double> budget_ms);
+
+    Report process(const Frame& frame, const FrameContext& context);
+    // No frame for a while (stale) or the camera is gone (lost): the last report with every output off.
+    Report idle(bool stale, bool lost, const FrameContext& context);
+    // The whole time one frame took, processing and outputs: overrun_frames in a row over the budget raise
+    // processing_overrun on the next frame.
+    void account(double total_ms);
+
+    // Zone thresholds read from the state folder at start (already checked); applied before the first frame.
+    void apply_zone_settings(const std::vector<ZoneSetting>& saved);
+    void restore_counts(const std::vector<LineReport>& counts);
+    std::vector<LineReport> counts() const;
+    // Saves the counts (at exit); false and the reason when the state folder refuses.
+    bool save_counts(std::string& error) const;
+
+    const Ranging& ranging() const { return *ranging_; }
+    int worst_case_confirm_frames() const;
+    bool counting() const { return motion_.has_value(); }
+    uint64_t frames_with_objects() const { return measured_frames_; }
+
+private:
+    void apply_commands();
+
+    Config config_;
+    std::unique_ptr<Ranging> ranging_;
+    ControlState& control_;
+    const StateStore& store_;
+    std::optional<double> budget_ms_;
+    ImageHealth health_;
+    std::optional<MotionCounter> motion_;
+    std::vector<ZoneLogic> zones_;
+    uint64_t applied_version_;
+    bool first_frame_done_ = false;
+    bool ever_good_ = false;
+    int overrun_run_ = 0;
+    uint64_t processed_ = 0, measured_frames_ = 0;
+    bool counts_dirty_ = false;
+    double last_save_s_ = -1e9;
+    std::vector<LineReport> last_counts_;
+    Report last_;
+};
+
+}  // namespace ranged

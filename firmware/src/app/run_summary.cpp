@@ -1,0 +1,65 @@
+#include "app/run_summary.hpp"
+
+#include <cstdio>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+
+#include "common/stats.hpp"
+
+namespace ranged {
+
+namespace {
+std::string fixed(double x, int digits) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%.*f", digits, x);
+    return b;
+}
+}  // namespace
+
+void RunSummary::add(const Report& r, double total_ms) {
+    ++processed_;
+    total_ms_.push_back(total_ms);
+    for (const auto& s : r.stages) stage_ms_[s.name].push_back(s.ms);
+    lines_ = r.lines;
+}
+
+std::string RunSummary::line(const Outcome& o) const {
+    std::ostringstream os;
+    os << "summary: " << processed_ << " frames processed in " << fixed(o.wall_s, 2) << " s ("
+       << fixed(o.wall_s > 0 ? static_cast<double>(processed_) / o.wall_s : 0, 1) << " fps), " << o.corrupt
+       << " corrupt frames skipped, " << o.dropped << " dropped by the newest-frame policy (" << o.driver_drops
+       << " more in the driver), " << o.frames_with_objects << " frames with objects; processing median "
+       << fixed(percentile(total_ms_, 0.5), 2) << " ms, p99 " << fixed(percentile(total_ms_, 0.99), 2) << " ms";
+    for (const auto& l : lines_) os << "; line " << l.name << " in " << l.in << " out " << l.out;
+    for (const auto& [name, st] : o.outputs) {
+        os << "; " << name << " " << st.written << " written";
+        if (st.dropped) os << ", " << st.dropped << " dropped";
+        if (st.failed) os << ", FAILED";
+    }
+    return os.str();
+}
+
+std::string RunSummary::json(const Outcome& o) const {
+    nlohmann::ordered_json j;
+    j["frames_processed"] = processed_;
+    j["wall_s"] = o.wall_s;
+    j["frames_corrupt"] = o.corrupt;
+    j["frames_dropped"] = o.dropped;
+    j["frames_dropped_in_driver"] = o.driver_drops;
+    j["frames_with_objects"] = o.frames_with_objects;
+    j["processing_ms"] = {{"median", percentile(total_ms_, 0.5)}, {"p99", percentile(total_ms_, 0.99)}};
+    nlohmann::ordered_json stages = nlohmann::ordered_json::object();
+    for (const auto& [name, v] : stage_ms_) stages[name] = {{"median_ms", percentile(v, 0.5)}, {"p99_ms", percentile(v, 0.99)}};
+    j["stages"] = stages;
+    nlohmann::ordered_json lines = nlohmann::ordered_json::array();
+    for (const auto& l : lines_) lines.push_back({{"name", l.name}, {"in", l.in}, {"out", l.out}});
+    j["lines"] = lines;
+    nlohmann::ordered_json outs = nlohmann::ordered_json::array();
+    for (const auto& [name, st] : o.outputs)
+        outs.push_back({{"name", name}, {"written", st.written}, {"dropped", st.dropped}, {"failed", st.failed}});
+    j["outputs"] = outs;
+    return j.dump(2) + "\n";
+}
+
+}  // namespace ranged

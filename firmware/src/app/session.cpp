@@ -1,0 +1,181 @@
+#include "app/session.hpp"
+
+#include <cstdio>
+#include <sstream>
+
+#include "capture/pair_source.hpp"
+#include "common/log.hpp"
+#include "common/startup_error.hpp"
+#include "io/console_sink.hpp"
+#include "io/fault_log_sink.hpp"
+#include "io/gpio_sink.hpp"
+#include "io/jsonl_sink.hpp"
+#include "io/modbus_sink.hpp"
+#include "io/serial_sink.hpp"
+#include "io/systemd_status_sink.hpp"
+#include "vision/ranging.hpp"
+
+namespace ranged {
+
+namespace {
+std::string fixed(double x, int digits) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%.*f", digits, x);
+    return b;
+}
+}  // namespace
+
+Session::Session(const Config& config, const Options& options, const Carry& carry) : store_(config.state.path) {
+    open_source(config, options);
+    std::vector<ZoneSetting> zone_settings;
+    for (const auto& z : config.zones) zone_settings.push_back({z.name, z.distance_m, z.hysteresis_m});
+    const std::vector<ZoneSetting> saved = restore_settings(config, zone_settings);
+    control_ = std::make_unique<ControlState>(zone_settings);
+    // The processing budget: a recording has no deadline unless one is configured.
+    std::optional<double> budget_ms;
+    if (config.faults.overrun_ms) budget_ms = *config.faults.overrun_ms;
+    else if (source_->live()) budget_ms = 1000.0 / source_->fps();
+    processor_ = std::make_unique<FrameProcessor>(config, make_ranging(config), *control_, store_, budget_ms);
+    processor_->apply_zone_settings(saved);
+    restore_counts(config, carry);
+    build_sinks(config, options);
+    lossless_ = !source_->live();
+    paced_ = lossless_ && !options.fast;
+    max_frames_ = options.frames.value_or(0);
+    banner(config);
+}
+
+Session::~Session() {
+    Carry ignored;
+    finish(ignored);
+}
+
+void Session::open_source(const Config& config, const Options& opt) {
+    const bool stereo = config.stereo.has_value();
+    SourceOptions so;
+    so.default_fps = stereo ? config.stereo->fps : config.camera->fps;
+    std::string error;
+    if (stereo && opt.source.empty() && (!opt.left.empty() || config.stereo->source.empty())) {
+        const std::string l = opt.left.empty() ? config.stereo->left : opt.left;
+        const std::string r = opt.right.empty() ? config.stereo->right : opt.right;
+        auto a = make_source(l, so, error);
+        auto b = a ? make_source(r, so, error) : nullptr;
+        if (a && b) source_ = std::make_unique<PairSource>(std::move(a), std::move(b));
+    } else {
+        const std::string uri = !opt.source.empty() ? opt.source : stereo ? config.stereo->source : config.camera->source;
+        source_ = make_source(uri, so, error);
+        if (source_ && stereo && uri.rfind("sbs:", 0) != 0)
+            throw StartupError("stereo needs a side-by-side source (sbs:URI) or --left and --right, not " + uri);
+    }
+    if (!source_ || !source_->open(error)) throw StartupError(error);
+}
+
+std::vector<ZoneSetting> Session::restore_settings(const Config& config, std::vector<ZoneSetting>& zones) {
+    // Settings written over Modbus persist in the state folder and apply over the config at start.
+    std::vector<ZoneSetting> applied;
+    if (!store_.enabled()) return applied;
+    std::string err;
+    if (!store_.prepare(err)) throw StartupError(err);
+    for (const auto& s : store_.load_settings(err)) {
+        for (auto& z : zones) {
+            if (z.name != s.name) continue;
+            z = s;
+            applied.push_back(s);
+            log::info("zone " + s.name + ": distance_m " + fixed(s.distance_m, 3) + ", hysteresis_m " +
+                      fixed(s.hysteresis_m, 3) + " (written over Modbus, from " + config.state.path + ")");
+        }
+    }
+    if (!err.empty()) log::warn(err);
+    return applied;
+}
+
+void Session::restore_counts(const Config& config, const Carry& carry) {
+    if (store_.enabled()) {
+        std::string err;
+        const auto counts = store_.load_counts(err);
+        if (!err.empty()) log::warn(err);
+        if (processor_->counting() && !counts.empty()) {
+            processor_->restore_counts(counts);
+            log::info("counts restored from " + config.state.path + "/counts.json");
+        }
+    } else {
+        processor_->restore_counts(carry.counts);
+    }
+}
+
+void Session::build_sinks(const Config& config, const Options& opt) {
+    const bool lossless = !source_->live();
+    // GPIO first: the outputs follow the decision before any slower sink runs.
+    if (config.gpio) {
+        auto g = std::make_unique<GpioSink>(config, *control_);
+        log::info("GPIO outputs on " + g->describe() + " (all de-energized until the first good frame)");
+        sinks_.push_back(std::move(g));
+    }
+    const std::optional<std::string> jsonl = opt.jsonl ? opt.jsonl : config.jsonl_path;
+    if (jsonl) sinks_.push_back(std::make_unique<JsonlSink>(*jsonl, lossless));
+    if (config.serial) sinks_.push_back(std::make_unique<SerialSink>(*config.serial, lossless));
+    if (opt.console) sinks_.push_back(std::make_unique<ConsoleSink>());
+    if (config.modbus) {
+        std::vector<std::string> class_names;
+        for (const auto& o : config.objects) class_names.push_back(o.name);
+        auto m = std::make_unique<ModbusSink>(*config.modbus, *control_, class_names, config.zones.size(),
+                                              config.lines.size());
+        log::info(m->describe() + " listening");
+        sinks_.push_back(std::move(m));
+    }
+    for (const auto& s : sinks_) outputs_.push_back(s.get());
+    // Internal sinks: the journal's fault lines and systemd's status line.
+    sinks_.push_back(std::make_unique<FaultLogSink>(config.faults.stale_ms));
+    sinks_.push_back(std::make_unique<SystemdStatusSink>());
+}
+
+void Session::banner(const Config& config) const {
+    const double frame_period_ms = 1000.0 / source_->fps();
+    const int lag = processor_->ranging().filter_lag_frames();
+    const int confirm = processor_->worst_case_confirm_frames();
+    // Worst case (docs/architecture.md, response time): capture latency + confirmation frames x period +
+    // processing + output.
+    const double response_ms = frame_period_ms /*capture*/ + (confirm + lag) * frame_period_ms + frame_period_ms;
+    std::ostringstream os;
+    os << "ranged " << RANGED_VERSION << ": " << processor_->ranging().kind() << ", source " << source_->describe()
+       << ", " << processor_->ranging().describe() << ", " << config.objects.size() << " object classes, "
+       << config.zones.size() << " zones, " << config.lines.size() << " lines; worst-case response "
+       << fixed(response_ms, 0) << " ms (" << confirm << " confirmation + " << lag << " filter frames at "
+       << fixed(source_->fps(), 1) << " fps); outputs ";
+    std::string names;
+    for (const auto* s : outputs_) names += (names.empty() ? "" : ", ") + s->name();
+    os << (names.empty() ? std::string("none") : names);
+    log::info(os.str());
+}
+
+void Session::start() {
+    mailbox_ = std::make_unique<Mailbox<Frame>>(lossless_ ? MailboxPolicy::Lossless : MailboxPolicy::Newest);
+    capture_ = std::make_unique<CaptureThread>(*source_, *mailbox_, paced_, max_frames_);
+}
+
+FrameContext Session::context() const {
+    FrameContext c;
+    for (const auto* s : outputs_) c.sink_failed = c.sink_failed || s->stats().failed;
+    c.dropped_frames = mailbox_ ? mailbox_->dropped() : 0;
+    return c;
+}
+
+void Session::publish(const Report& report) {
+    for (auto& s : sinks_) s->publish(report);
+}
+
+void Session::publish_idle(const Report& report) {
+    for (auto& s : sinks_) s->publish_idle(report);
+}
+
+void Session::finish(Carry& carry) {
+    if (finished_) return;
+    finished_ = true;
+    if (capture_) capture_->stop();
+    std::string err;
+    if (!processor_->save_counts(err)) log::error("counts not saved at exit: " + err);
+    if (processor_->counting()) carry.counts = processor_->counts();
+    for (auto& s : sinks_) s->finish();
+}
+
+}  // namespace ranged
