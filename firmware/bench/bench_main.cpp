@@ -13,6 +13,8 @@
 #include <opencv2/core.hpp>
 #include <opencv2/video/background_segm.hpp>
 
+#include "app/frame_processor.hpp"
+#include "app/state_store.hpp"
 #include "capture/source.hpp"
 #include "config/config.hpp"
 #include "vision/calibration.hpp"
@@ -166,9 +168,27 @@ int main(int argc, char** argv) {
     sgbm_cfg.block_size = 3;  // OpenCV's stereo_match sample: SGBM with a 3x3 block
     auto bm_full = StereoRanger::make_matcher(full_cfg);
     auto sgbm_full = StereoRanger::make_matcher(sgbm_cfg);
-    MonoRanger ranger(cfg.objects);
-    ranger.set_calibration(cal);
-    MotionCounter motion(cfg.lines, cfg.motion);
+    // mono, motion and stereo run the daemon's own frame processor (health, ranging, counting, zones), on the
+    // config cut down to the pipeline's part; the baselines (paper, mog2, bm, sgbm) are plain OpenCV.
+    Config view = cfg;
+    if (pipeline == "mono" && !calib_path.empty() && view.camera) view.camera->calibration = calib_path;
+    if (pipeline == "mono" || pipeline == "stereo") view.motion.enabled = false;
+    if (pipeline == "motion") {
+        view.objects.clear();
+        view.zones.clear();
+        view.motion.enabled = true;
+        if (!view.camera && !view.stereo) view.camera = CameraConfig{};
+    }
+    std::vector<ZoneSetting> zone_settings;
+    for (const auto& z : view.zones) zone_settings.push_back({z.name, z.distance_m, z.hysteresis_m});
+    ControlState control(zone_settings);
+    const StateStore no_state("");
+    std::unique_ptr<FrameProcessor> processor;
+    if (pipeline == "mono" || pipeline == "motion" || pipeline == "stereo") {
+        if (pipeline == "stereo" && !cfg.stereo) return usage();
+        if (pipeline != "stereo" && !view.camera) view.camera = CameraConfig{};
+        processor = std::make_unique<FrameProcessor>(view, make_ranging(view), control, no_state, std::nullopt);
+    }
     auto mog2 = cv::createBackgroundSubtractorMOG2(500, 16.0, true);
     const double focal = cal ? cal->fx() : 600.0;
     const double size_m = cfg.objects.empty() ? 0.2 : cfg.objects[0].size_m;
@@ -189,39 +209,30 @@ int main(int argc, char** argv) {
         std::map<std::string, double> ms;
         for (int rep = 0; rep < repeat; ++rep) {
             t0 = Clock::now();
-            if (pipeline == "mono") {
-                MonoTimings mt;
-                auto objs = ranger.process(f.image, &mt);
-                ms["detect"] = mt.detect_ms;
-                ms["measure"] = mt.measure_ms;
-                rec["distance_m"] = objs.empty() || !objs[0].distance_m ? nlohmann::json(nullptr) : nlohmann::json(*objs[0].distance_m);
-                rec["objects"] = objs.size();
+            if (processor) {
+                const Report r = processor->process(f, FrameContext{});
+                for (const auto& s : r.stages) ms[s.name] = s.ms;
+                rec["distance_m"] = r.objects.empty() || !r.objects[0].distance_m ? nlohmann::json(nullptr)
+                                                                                  : nlohmann::json(*r.objects[0].distance_m);
+                rec["objects"] = r.objects.size();
+                if (pipeline == "motion") {
+                    nlohmann::json c = nlohmann::json::array();
+                    for (const auto& l : r.lines) c.push_back({{"name", l.name}, {"in", l.in}, {"out", l.out}});
+                    rec["lines"] = c;
+                }
+                if (pipeline == "stereo") {
+                    nlohmann::json zs = nlohmann::json::array();
+                    for (const auto& z : r.zones) zs.push_back(z.distance_m ? nlohmann::json(*z.distance_m) : nlohmann::json(nullptr));
+                    rec["zones_m"] = zs;
+                }
             } else if (pipeline == "paper") {
                 auto r = paper_mono_pipeline(f.image, focal, size_m);
                 ms["paper"] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
                 rec["distance_m"] = r.distance_m ? nlohmann::json(*r.distance_m) : nlohmann::json(nullptr);
-            } else if (pipeline == "motion") {
-                auto counts = motion.process(f.image);
-                ms["motion"] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-                nlohmann::json c = nlohmann::json::array();
-                for (const auto& l : counts) c.push_back({{"name", l.name}, {"in", l.in}, {"out", l.out}});
-                rec["lines"] = c;
-            } else if (pipeline == "stereo" || pipeline == "bm" || pipeline == "sgbm") {
+            } else if (pipeline == "bm" || pipeline == "sgbm") {
                 if (!stereo || f.right.empty()) return usage();
-                if (pipeline == "stereo") {
-                    auto sr = stereo->process(f.image, f.right);
-                    ms["rectify"] = sr.rectify_ms;
-                    ms["match"] = sr.match_ms;
-                    ms["measure"] = sr.measure_ms;
-                    rec["distance_m"] = sr.objects.empty() || !sr.objects[0].distance_m ? nlohmann::json(nullptr)
-                                                                                        : nlohmann::json(*sr.objects[0].distance_m);
-                    nlohmann::json zs = nlohmann::json::array();
-                    for (const auto& z : sr.zone_depth_m) zs.push_back(z ? nlohmann::json(*z) : nlohmann::json(nullptr));
-                    rec["zones_m"] = zs;
-                } else {
-                    full_frame_disparity(f.image, f.right, m1x, m1y, m2x, m2y, *(pipeline == "bm" ? bm_full : sgbm_full));
-                    ms[pipeline] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-                }
+                full_frame_disparity(f.image, f.right, m1x, m1y, m2x, m2y, *(pipeline == "bm" ? bm_full : sgbm_full));
+                ms[pipeline] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
             } else if (pipeline == "mog2") {
                 cv::Mat fg;
                 mog2->apply(f.image, fg);

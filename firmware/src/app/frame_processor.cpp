@@ -139,8 +139,10 @@ Report FrameProcessor::process(const Frame& frame, const FrameContext& context) 
     r.frames_processed = ++processed_;
     r.dropped_frames = context.dropped_frames;
     if (!r.objects.empty()) ++measured_frames_;
-    r.stages = {{"health", ms_between(t0, t1)}, {"detect", ranging.detect_ms}, {"measure", ranging.measure_ms},
-                {"motion", ms_between(t2, t3)}, {"zones", ms_between(t3, t4)}};
+    r.stages = {{"health", ms_between(t0, t1)}};
+    r.stages.insert(r.stages.end(), ranging.stages.begin(), ranging.stages.end());
+    if (motion_) r.stages.push_back({"motion", ms_between(t2, t3)});
+    r.stages.push_back({"zones", ms_between(t3, t4)});
     r.latency_ms = static_cast<double>(monotonic_ns() - frame.arrival_ns) / 1e6;
     r.arrival_ns = frame.arrival_ns;
     last_ = r;

@@ -81,8 +81,7 @@ public:
         if (!needed_) return out;
         MonoTimings mt;
         out.objects = ranger_.process(frame.image, &mt);
-        out.detect_ms = mt.detect_ms;
-        out.measure_ms = mt.measure_ms;
+        out.stages = {{"detect", mt.detect_ms}, {"measure", mt.measure_ms}};
         return out;
     }
 

@@ -19,7 +19,7 @@ struct RangingResult {
     std::vector<ObjectReport> objects;                // nearest first
     std::vector<std::optional<double>> zone_depth_m;  // per config zone; set for zones the ranging measures itself
     FaultBits faults = 0;                             // corrupt_frame (a frame that does not fit), low_valid_disparity
-    double detect_ms = 0, measure_ms = 0;             // the stages the record and the summary report
+    std::vector<StageTiming> stages;                  // its own stages, in order (mono: detect, measure)
 };
 
 class Ranging {

@@ -81,9 +81,7 @@ public:
         out.objects = std::move(sr.objects);
         out.zone_depth_m = std::move(sr.zone_depth_m);
         if (sr.low_valid_disparity) out.faults |= fault_bit(Fault::LowValidDisparity);
-        // The record's two stages: rectification, then matching and measuring.
-        out.detect_ms = sr.rectify_ms;
-        out.measure_ms = sr.match_ms + sr.measure_ms;
+        out.stages = {{"rectify", sr.rectify_ms}, {"match", sr.match_ms}, {"measure", sr.measure_ms}};
         return out;
     }
 
