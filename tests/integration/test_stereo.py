@@ -199,3 +199,57 @@ def test_a_pair_of_another_size_mid_stream_is_a_corrupt_frame(stereo_rec, tmp_pa
     assert records[6]["objects"] == []
     ranged_after = [x for x in records[7:] if x["objects"] and x["objects"][0]["distance_m"] is not None]
     assert ranged_after and all("corrupt_frame" not in x["faults"] for x in records[8:])
+
+
+def test_a_calibrated_stereo_sensor_says_so_over_modbus(stereo_rec, tmp_path: Path) -> None:
+    """Input register 1 bit 5 and discrete input 114 (calibration loaded), read with mbpoll and pymodbus while
+    the daemon ranges a calibrated stereo pair (they read 0 when the flag came from the mono calibration)."""
+    import re
+    import shutil
+    import socket
+    import time
+
+    from pymodbus.client import ModbusTcpClient
+
+    from conftest import RANGED
+
+    if not shutil.which("mbpoll"):
+        pytest.skip("mbpoll is not installed (make deps installs it)")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    cfg = stereo_config(tmp_path, stereo_rec["source"], stereo_rec["calibration"],
+                        extra=f'[outputs.modbus]\ntcp = "127.0.0.1:{port}"\n')
+    out = tmp_path / "records.jsonl"
+    proc = subprocess.Popen([str(RANGED), "-c", str(cfg), "--jsonl", str(out)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        # The registers hold the latest frame's image: wait for the first record, not for a time.
+        deadline = time.monotonic() + 60
+        while not (out.exists() and out.read_text().strip()):
+            assert proc.poll() is None, proc.stderr.read()
+            assert time.monotonic() < deadline, "no record within 60 s"
+            time.sleep(0.05)
+        poll = subprocess.run(["mbpoll", "-m", "tcp", "-p", str(port), "-a", "1", "-t", "3", "-r", "1", "-c", "8",
+                               "-1", "127.0.0.1"], capture_output=True, text=True, timeout=20)
+        discrete = subprocess.run(["mbpoll", "-m", "tcp", "-p", str(port), "-a", "1", "-t", "1", "-r", "115",
+                                   "-c", "1", "-1", "127.0.0.1"], capture_output=True, text=True, timeout=20)
+        client = ModbusTcpClient("127.0.0.1", port=port, timeout=5)
+        assert client.connect()
+        try:
+            regs = client.read_input_registers(0, count=8, device_id=1)
+            di = client.read_discrete_inputs(114, count=1, device_id=1)
+        finally:
+            client.close()
+    finally:
+        proc.terminate()
+        stderr = proc.communicate(timeout=30)[1]
+    assert poll.returncode == 0, poll.stdout + poll.stderr
+    values = [int(v) & 0xFFFF for v in re.findall(r"^\[\d+\]:\s+(-?\d+)", poll.stdout, re.M)]
+    assert len(values) == 8, poll.stdout
+    assert values[1] & (1 << 5), f"status {values[1]:#06x}: calibration bit not set\n{stderr}"
+    assert discrete.returncode == 0, discrete.stdout + discrete.stderr
+    assert re.search(r"^\[115\]:\s+1", discrete.stdout, re.M), discrete.stdout
+    assert not regs.isError() and regs.registers[1] & (1 << 5)
+    assert not di.isError() and di.bits[0]
+    assert "no_calibration" not in stderr
