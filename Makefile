@@ -1,6 +1,6 @@
 # A thin front: CMake builds the daemon, pip installs the host tool into .venv. Every target is idempotent.
 .DEFAULT_GOAL := all
-.PHONY: all deps build venv test unit integration lint test-vm test-rig gpio-v2 test-platforms deb test-deb demo bench fuzz install clean
+.PHONY: all deps build venv test unit integration golden lint test-vm test-rig gpio-v2 test-platforms deb test-deb demo bench fuzz install clean
 
 BUILD     ?= build
 VENV      ?= .venv
@@ -44,6 +44,12 @@ lint: venv
 INTEGRATION_WORKERS ?= 2
 integration: all
 	$(VENV)/bin/pytest -q -n $(INTEGRATION_WORKERS) -c host/pyproject.toml --rootdir . tests/integration
+
+# The golden records (tests/data/golden) are rewritten only by this explicit command, after a change meant to
+# alter the records; review the diff before committing it.
+golden: all
+	RANGED_UPDATE_GOLDEN=1 $(VENV)/bin/pytest -q -c host/pyproject.toml --rootdir . tests/integration/test_golden.py
+	@git --no-pager diff --stat -- tests/data/golden || true
 
 # Tests that need kernel drivers this machine lacks (vivid, the virtual camera) run in a VM that boots
 # Debian's kernel on a debootstrap root with systemd as PID 1 (tools/vm/vm.py).
