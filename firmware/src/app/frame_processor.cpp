@@ -5,16 +5,9 @@
 
 #include "common/clock.hpp"
 #include "common/log.hpp"
+#include "common/text.hpp"
 
 namespace ranged {
-
-namespace {
-std::string fixed(double x, int digits) {
-    char b[32];
-    std::snprintf(b, sizeof b, "%.*f", digits, x);
-    return b;
-}
-}  // namespace
 
 FrameProcessor::FrameProcessor(const Config& config, std::unique_ptr<Ranging> ranging, ControlState& control,
                                const StateStore& store, std::optional<double> budget_ms)

@@ -16,6 +16,7 @@
 #include "common/startup_error.hpp"
 #include "vision/calibration.hpp"
 #include "vision/stereo_calibration.hpp"
+#include "common/text.hpp"
 
 namespace ranged {
 
@@ -23,12 +24,6 @@ namespace {
 
 std::atomic<bool> g_stop{false};
 std::atomic<bool> g_reload{false};
-
-std::string fmt(double x, int digits = 2) {
-    char b[32];
-    std::snprintf(b, sizeof b, "%.*f", digits, x);
-    return b;
-}
 
 // SIGHUP: the new config must pass every check before the old one is given up.
 bool reload_config(const std::string& file, Config& reloaded) {
@@ -71,7 +66,7 @@ std::vector<ConfigProblem> check_referenced_files(const Config& c) {
                 if (z.source != ZoneSource::Stereo || z.distance_m >= min_m) continue;
                 const std::string key = "zone." + z.name + ".distance_m";
                 out.push_back({c.file, c.line_of(key), key,
-                               fmt(z.distance_m, 3) + " m is nearer than the matcher's minimum range " + fmt(min_m, 3) +
+                               fixed(z.distance_m, 3) + " m is nearer than the matcher's minimum range " + fixed(min_m, 3) +
                                    " m (f*B / (min_disparity + num_disparities)); raise num_disparities or the distance"});
             }
         }

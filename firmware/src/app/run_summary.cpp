@@ -6,16 +6,9 @@
 #include <nlohmann/json.hpp>
 
 #include "common/stats.hpp"
+#include "common/text.hpp"
 
 namespace ranged {
-
-namespace {
-std::string fixed(double x, int digits) {
-    char b[32];
-    std::snprintf(b, sizeof b, "%.*f", digits, x);
-    return b;
-}
-}  // namespace
 
 void RunSummary::add(const Report& r, double total_ms) {
     ++processed_;

@@ -14,16 +14,9 @@
 #include "io/serial_sink.hpp"
 #include "io/systemd_status_sink.hpp"
 #include "vision/ranging.hpp"
+#include "common/text.hpp"
 
 namespace ranged {
-
-namespace {
-std::string fixed(double x, int digits) {
-    char b[32];
-    std::snprintf(b, sizeof b, "%.*f", digits, x);
-    return b;
-}
-}  // namespace
 
 Session::Session(const Config& config, const Options& options, const Carry& carry) : store_(config.state.path) {
     open_source(config, options);

@@ -3,16 +3,9 @@
 #include <cstdio>
 
 #include "app/notify.hpp"
+#include "common/text.hpp"
 
 namespace ranged {
-
-namespace {
-std::string fixed(double x, int digits) {
-    char b[32];
-    std::snprintf(b, sizeof b, "%.*f", digits, x);
-    return b;
-}
-}  // namespace
 
 void SystemdStatusSink::post(const Report& r) {
     const auto now = Clock::now();

@@ -6,18 +6,11 @@
 #include "vision/calibration.hpp"
 #include "vision/mono_ranger.hpp"
 #include "vision/ranging_variants.hpp"
+#include "common/text.hpp"
 
 namespace ranged {
 
 namespace {
-
-std::string size_text(cv::Size s) { return std::to_string(s.width) + "x" + std::to_string(s.height); }
-
-std::string fixed(double x, int digits) {
-    char b[32];
-    std::snprintf(b, sizeof b, "%.*f", digits, x);
-    return b;
-}
 
 class MonoRanging : public Ranging {
 public:

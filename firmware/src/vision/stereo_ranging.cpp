@@ -8,18 +8,11 @@
 #include "vision/ranging_variants.hpp"
 #include "vision/stereo_calibration.hpp"
 #include "vision/stereo_ranger.hpp"
+#include "common/text.hpp"
 
 namespace ranged {
 
 namespace {
-
-std::string size_text(cv::Size s) { return std::to_string(s.width) + "x" + std::to_string(s.height); }
-
-std::string fixed(double x, int digits) {
-    char b[32];
-    std::snprintf(b, sizeof b, "%.*f", digits, x);
-    return b;
-}
 
 class StereoRanging : public Ranging {
 public:
