@@ -1,4 +1,4 @@
-"""The daemon's command line: DESIGN section 3, exit codes, clear messages for bad arguments."""
+"""The daemon's command line (ranged --help, the README): exit codes, clear messages for bad arguments."""
 
 from __future__ import annotations
 

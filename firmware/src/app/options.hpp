@@ -1,4 +1,4 @@
-// The command line of DESIGN section 3.
+// The command line (ranged --help; the README lists it): every option and what it expects.
 #pragma once
 
 #include <optional>

@@ -1,5 +1,5 @@
 // Two sources as one stereo pair (--left/--right). Recordings are paired frame by frame; live cameras
-// by their driver timestamps (CLOCK_MONOTONIC, DESIGN §1): a pair whose stamps differ by more than half
+// by their driver timestamps (CLOCK_MONOTONIC, docs/architecture.md): a pair whose stamps differ by more than half
 // a frame period is not a pair, the older frame is dropped (and counted) and its side read again.
 #pragma once
 

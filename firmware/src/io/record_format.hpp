@@ -1,4 +1,4 @@
-// Text forms of a Report: the JSON record (DESIGN section 4) and the $RNG serial sentence (section 5).
+// Text forms of a Report: the JSON record and the $RNG serial sentence (docs/protocol.md).
 #pragma once
 
 #include <string>

@@ -1,4 +1,4 @@
-// Register map: the core of DESIGN section 6, and the extensions from address 80 in every table.
+// Register map (docs/modbus.md, generated from this file): the core registers, and the extensions from address 80 in every table.
 #include "io/register_map.hpp"
 
 #include <algorithm>
