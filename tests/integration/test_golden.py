@@ -35,7 +35,7 @@ def counting_toml(tmp: Path, rec: dict) -> Path:
 
 CASES = {
     # A red box approaching through a 0.8 m stop zone: distances, boxes, extents, zone alarms.
-    "approach-mono": ("approach", 90, lambda tmp, rec: mono_config(tmp, rec["source"], rec["calibration"])),
+    "approach-mono": ("approach", 240, lambda tmp, rec: mono_config(tmp, rec["source"], rec["calibration"])),
     # People-sized blobs crossing a line both ways: counts per frame.
     "crossing-count": ("crossing", None, counting_toml),
 }

@@ -346,3 +346,39 @@ TEST(FrameProcessor, CountResetsAndCountsGoThroughTheStateFolder) {
     EXPECT_EQ(saved[0].in, 0u);
     std::filesystem::remove_all(dir);
 }
+
+TEST(FrameProcessor, RefusedSavedStateIsFaultStateInvalidUntilAcknowledged) {
+    const std::string toml = kMono + "\n[motion]\nenabled = true\n\n[[line]]\nname = \"door\"\nfrom_px = [160, 0]\n"
+                                     "to_px = [160, 239]\n";
+    const std::string dir = ::testing::TempDir() + "/fp-refused";
+    std::filesystem::remove_all(dir);
+    std::filesystem::create_directories(dir);
+    Rig rig(toml, std::nullopt, dir);
+    rig.processor->refuse_saved_counts(true);
+    rig.processor->refuse_saved_settings();
+    Report r = rig.run(scene(0, {320, 240}));
+    EXPECT_TRUE(r.faults & bit(Fault::StateInvalid));
+    EXPECT_FALSE(r.zones[0].output_on);
+    // A count reset acknowledges the counts; the settings stay refused until a zone is written.
+    rig.control.request_count_reset(-1);
+    r = rig.run(scene(1, {320, 240}));
+    EXPECT_TRUE(r.faults & bit(Fault::StateInvalid));
+    rig.control.set_zone(0, 0.8, 0.05);
+    r = rig.run(scene(2, {320, 240}));
+    EXPECT_FALSE(r.faults & bit(Fault::StateInvalid));
+    EXPECT_TRUE(std::filesystem::exists(dir + "/settings.json"));
+    std::filesystem::remove_all(dir);
+}
+
+TEST(FrameProcessor, AStateFolderThatRefusesASaveIsFaultStateUnwritable) {
+    const std::string toml = kMono + "\n[motion]\nenabled = true\n\n[[line]]\nname = \"door\"\nfrom_px = [160, 0]\n"
+                                     "to_px = [160, 239]\n";
+    // A folder that does not exist (and is not made here): every save fails, as on a full or read-only disk.
+    Rig rig(toml, std::nullopt, "/nonexistent/ranged-state");
+    // The first frame's counts are new, so they are saved on it, and the save is refused.
+    Report r = rig.run(scene(0, {320, 240}));
+    EXPECT_TRUE(r.faults & bit(Fault::StateUnwritable));
+    EXPECT_FALSE(r.zones[0].output_on);
+    r = rig.run(scene(1, {320, 240}));
+    EXPECT_TRUE(r.faults & bit(Fault::StateUnwritable)) << "stays until a save succeeds";
+}

@@ -2,6 +2,8 @@
 // damaged file costs its contents (reported), never the daemon.
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include <algorithm>
 #include <cstdlib>
 #include <filesystem>
@@ -353,4 +355,44 @@ TEST_F(StateStoreTest, PrepareReportsAFolderThatCannotBeCreated) {
     std::string error;
     EXPECT_FALSE(store.prepare(error));
     EXPECT_NE(error.find(folder.string() + ": cannot create the state folder"), std::string::npos) << error;
+}
+
+// Restored values obey the rules a Modbus write obeys: a count that would wrap, a zone distance of 0 or 1e300,
+// a NaN; each refuses the whole file with the reason, never a wrapped or zeroed value.
+TEST_F(StateStoreTest, OutOfRangeCountsAreRefusedNotWrapped) {
+    for (const char* bad : {"-1", "4294967296", "1e20", "3.7", "true"}) {
+        std::string err;
+        EXPECT_TRUE(load_counts_from(std::string(R"({"lines":[{"name":"door","in":)") + bad + R"(,"out":0}]})", err)
+                        .empty())
+            << bad;
+        EXPECT_NE(err.find("counts.json"), std::string::npos) << bad << ": " << err;
+        EXPECT_NE(err.find("not a count"), std::string::npos) << bad << ": " << err;
+    }
+    std::string err;
+    ASSERT_EQ(load_counts_from(R"({"lines":[{"name":"door","in":4294967295,"out":0}]})", err).size(), 1u) << err;
+}
+
+TEST_F(StateStoreTest, SavedZoneSettingsOutsideTheWriteRulesAreRefused) {
+    for (const char* bad : {R"("distance_m":0,"hysteresis_m":0)", R"("distance_m":-1,"hysteresis_m":0)",
+                            R"("distance_m":1e300,"hysteresis_m":0)", R"("distance_m":0.8,"hysteresis_m":6)"}) {
+        std::string err;
+        EXPECT_TRUE(load_settings_from(std::string(R"({"zones":[{"name":"stop",)") + bad + "}]}", err).empty()) << bad;
+        EXPECT_NE(err.find("zone stop"), std::string::npos) << bad << ": " << err;
+    }
+    EXPECT_TRUE(zone_setting_problem({"z", std::nan(""), 0}).has_value());
+    EXPECT_FALSE(zone_setting_problem({"z", 0.8, 0.05}).has_value());
+}
+
+TEST_F(StateStoreTest, AFileThatIsThereButUnreadableIsAnErrorNotNoState) {
+    // A symlink loop: before, this read as "no state yet", and the counts restarted at zero over it.
+    std::filesystem::create_symlink(root_ / "counts.json", root_ / "counts.json");
+    std::string err;
+    EXPECT_TRUE(StateStore(root_.string()).load_counts(err).empty());
+    EXPECT_NE(err.find("counts.json: cannot read"), std::string::npos) << err;
+    std::string kept;
+    ASSERT_TRUE(StateStore(root_.string()).keep_aside("counts.json", kept));
+    EXPECT_TRUE(std::filesystem::is_symlink(kept));
+    err.clear();
+    EXPECT_TRUE(StateStore(root_.string()).load_counts(err).empty());
+    EXPECT_TRUE(err.empty()) << err;
 }

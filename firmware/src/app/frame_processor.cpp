@@ -38,8 +38,28 @@ std::vector<LineReport> FrameProcessor::counts() const {
 }
 
 bool FrameProcessor::save_counts(std::string& error) const {
-    if (!store_.enabled() || !motion_) return true;
+    if (!store_.enabled() || !motion_ || counts_save_blocked_) return true;
     return store_.save_counts(motion_->counts(), error);
+}
+
+void FrameProcessor::refuse_saved_counts(bool kept_aside) {
+    counts_refused_ = true;
+    counts_save_blocked_ = !kept_aside;
+}
+
+void FrameProcessor::refuse_saved_settings() { settings_refused_ = true; }
+
+FaultBits FrameProcessor::state_faults() const {
+    FaultBits f = 0;
+    if (counts_refused_ || settings_refused_) f |= fault_bit(Fault::StateInvalid);
+    if (save_failed_) f |= fault_bit(Fault::StateUnwritable);
+    return f;
+}
+
+void FrameProcessor::note_save(bool ok, const std::string& what, const std::string& error) {
+    if (!ok) log::rate_limited(log::Level::Error, "save", what + " not saved: " + error + " (fault state_unwritable)");
+    else if (save_failed_) log::info(what + " saved again");
+    save_failed_ = !ok;
 }
 
 int FrameProcessor::worst_case_confirm_frames() const {
@@ -57,12 +77,19 @@ void FrameProcessor::apply_commands() {
             log::info("zone " + now[k].name + ": distance_m " + fixed(now[k].distance_m, 3) + ", hysteresis_m " +
                       fixed(now[k].hysteresis_m, 3) + " (written over Modbus)");
         }
-        std::string err;
-        if (store_.enabled() && !store_.save_settings(now, err)) log::error("settings not saved: " + err);
+        if (store_.enabled()) {
+            std::string err;
+            const bool ok = store_.save_settings(now, err);
+            note_save(ok, "settings", err);
+            // The written values replace the refused file: the operator has set them.
+            if (ok) settings_refused_ = false;
+        }
     }
     for (int line : control_.take_count_resets()) {
         if (motion_) motion_->reset(line);
         counts_dirty_ = true;
+        // A reset is the operator's acknowledgement of refused counts: new counts may overwrite them.
+        counts_refused_ = counts_save_blocked_ = false;
         log::info(line < 0 ? std::string("all counts reset") : "counts of line " + std::to_string(line) + " reset");
     }
     if (control_.take_latch_reset())
@@ -104,9 +131,10 @@ Report FrameProcessor::process(const Frame& frame, const FrameContext& context) 
         for (const auto& l : config_.lines) r.lines.push_back({l.name, 0, 0});
     }
     // Counts are saved at most every save_interval_s of frame time, and on exit.
-    if (store_.enabled() && counts_dirty_ && r.time_s - last_save_s_ >= config_.state.save_interval_s) {
+    if (store_.enabled() && counts_dirty_ && !counts_save_blocked_ &&
+        r.time_s - last_save_s_ >= config_.state.save_interval_s) {
         std::string err;
-        if (!store_.save_counts(r.lines, err)) log::rate_limited(log::Level::Error, "save", "counts not saved: " + err);
+        note_save(store_.save_counts(r.lines, err), "counts", err);
         counts_dirty_ = false;
         last_save_s_ = r.time_s;
     }
@@ -117,6 +145,7 @@ Report FrameProcessor::process(const Frame& frame, const FrameContext& context) 
     for (const auto& d : ranging.zone_depth_m)
         if (d && (!r.nearest_m || *d < *r.nearest_m)) r.nearest_m = d;
     if (context.sink_failed) faults |= fault_bit(Fault::SinkFailed);
+    faults |= state_faults();
     r.faults = faults;
     if (faults == 0) ever_good_ = true;
     // Until the first good frame every output stays de-energized (start-up is not "all well").

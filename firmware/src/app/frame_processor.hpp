@@ -43,6 +43,11 @@ public:
     // Zone thresholds read from the state folder at start (already checked); applied before the first frame.
     void apply_zone_settings(const std::vector<ZoneSetting>& saved);
     void restore_counts(const std::vector<LineReport>& counts);
+    // A saved file was refused at start (fault state_invalid until acknowledged: a count reset for the counts,
+    // a zone write for the settings). `kept_aside`: the refused file was moved out of the way, so new state may
+    // be saved; otherwise nothing overwrites it.
+    void refuse_saved_counts(bool kept_aside);
+    void refuse_saved_settings();
     std::vector<LineReport> counts() const;
     // Saves the counts (at exit); false and the reason when the state folder refuses.
     bool save_counts(std::string& error) const;
@@ -54,6 +59,8 @@ public:
 
 private:
     void apply_commands();
+    void note_save(bool ok, const std::string& what, const std::string& error);
+    FaultBits state_faults() const;
 
     Config config_;
     std::unique_ptr<Ranging> ranging_;
@@ -69,6 +76,8 @@ private:
     int overrun_run_ = 0;
     uint64_t processed_ = 0, measured_frames_ = 0;
     bool counts_dirty_ = false;
+    bool counts_refused_ = false, counts_save_blocked_ = false, settings_refused_ = false;
+    bool save_failed_ = false;  // the last save was refused by the folder: fault state_unwritable
     double last_save_s_ = -1e9;
     std::vector<LineReport> last_counts_;
     Report last_;

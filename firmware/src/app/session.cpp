@@ -30,6 +30,7 @@ Session::Session(const Config& config, const Options& options, const Carry& carr
     else if (source_->live()) budget_ms = 1000.0 / source_->fps();
     processor_ = std::make_unique<FrameProcessor>(config, make_ranging(config), *control_, store_, budget_ms);
     processor_->apply_zone_settings(saved);
+    if (settings_refused_) processor_->refuse_saved_settings();
     restore_counts(config, carry);
     build_sinks(config, options);
     lossless_ = !source_->live();
@@ -78,7 +79,14 @@ std::vector<ZoneSetting> Session::restore_settings(const Config& config, std::ve
                       fixed(s.hysteresis_m, 3) + " (written over Modbus, from " + config.state.path + ")");
         }
     }
-    if (!err.empty()) log::warn(err);
+    if (!err.empty()) {
+        // Refused whole: the config's values stay in force, and the fault says the saved ones were not applied.
+        std::string kept;
+        const bool moved = store_.keep_aside("settings.json", kept);
+        log::error(err + "; the config's zone values apply (fault state_invalid" +
+                   (moved ? ", the file is kept as " + kept : std::string()) + ")");
+        settings_refused_ = true;
+    }
     return applied;
 }
 
@@ -86,7 +94,13 @@ void Session::restore_counts(const Config& config, const Carry& carry) {
     if (store_.enabled()) {
         std::string err;
         const auto counts = store_.load_counts(err);
-        if (!err.empty()) log::warn(err);
+        if (!err.empty()) {
+            std::string kept;
+            const bool moved = store_.keep_aside("counts.json", kept);
+            log::error(err + " (fault state_invalid until the counts are reset; " +
+                       (moved ? "the file is kept as " + kept : "the file is left as it is and not overwritten") + ")");
+            processor_->refuse_saved_counts(moved);
+        }
         if (processor_->counting() && !counts.empty()) {
             processor_->restore_counts(counts);
             log::info("counts restored from " + config.state.path + "/counts.json");

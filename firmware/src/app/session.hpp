@@ -67,6 +67,7 @@ private:
     bool lossless_ = false, paced_ = false;
     long max_frames_ = 0;
     bool finished_ = false;
+    bool settings_refused_ = false;  // settings.json was refused at start
 };
 
 }  // namespace ranged

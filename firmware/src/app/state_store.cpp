@@ -2,11 +2,15 @@
 #include "app/state_store.hpp"
 
 #include <cerrno>
+#include <climits>
+#include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <fcntl.h>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <stdexcept>
 #include <unistd.h>
 
 #include <nlohmann/json.hpp>
@@ -51,8 +55,23 @@ bool StateStore::write_atomic(const std::string& name, const std::string& text, 
 
 std::optional<std::string> StateStore::read(const std::string& name, std::string& error) const {
     const std::string path = folder_ + "/" + name;
+    // Only a file that is not there is "no state yet"; one that is there but cannot be read (a symlink loop, no
+    // permission, a folder by that name) is an error, or counts would silently restart at zero and overwrite it.
+    std::error_code ec;
+    const auto st = fs::symlink_status(path, ec);
+    if (ec || st.type() == fs::file_type::not_found) {
+        if (ec && ec != std::errc::no_such_file_or_directory) error = path + ": cannot read: " + ec.message();
+        return std::nullopt;
+    }
+    if (!fs::is_regular_file(path, ec)) {
+        error = path + ": cannot read: " + (ec ? ec.message() : std::string("not a regular file"));
+        return std::nullopt;
+    }
     std::ifstream in(path);
-    if (!in) return std::nullopt;  // no state yet: not an error
+    if (!in) {
+        error = path + ": cannot read: " + std::strerror(errno);
+        return std::nullopt;
+    }
     std::ostringstream ss;
     ss << in.rdbuf();
     if (!in.good() && !in.eof()) {
@@ -69,8 +88,14 @@ std::vector<LineReport> StateStore::load_counts(std::string& error) const {
     if (!text) return out;
     try {
         const auto j = nlohmann::json::parse(*text);
-        for (const auto& l : j.at("lines"))
-            out.push_back({l.at("name").get<std::string>(), l.at("in").get<uint32_t>(), l.at("out").get<uint32_t>()});
+        // A count is a whole number a 32-bit register holds: -1, 4294967296 or 1e20 must not wrap or truncate.
+        auto count = [](const nlohmann::json& v, const char* key) -> uint32_t {
+            const auto& x = v.at(key);
+            if (!x.is_number_unsigned() || x.get<uint64_t>() > UINT32_MAX)
+                throw std::runtime_error(std::string(key) + ": " + x.dump() + " is not a count from 0 to 4294967295");
+            return static_cast<uint32_t>(x.get<uint64_t>());
+        };
+        for (const auto& l : j.at("lines")) out.push_back({l.at("name").get<std::string>(), count(l, "in"), count(l, "out")});
     } catch (const std::exception& e) {
         error = folder_ + "/counts.json: damaged, counts start at zero (" + e.what() + ")";
         out.clear();
@@ -85,6 +110,14 @@ bool StateStore::save_counts(const std::vector<LineReport>& counts, std::string&
     return write_atomic("counts.json", j.dump(2) + "\n", error);
 }
 
+bool StateStore::keep_aside(const std::string& name, std::string& kept) const {
+    const std::string path = folder_ + "/" + name;
+    kept = path + ".refused";
+    std::error_code ec;
+    fs::rename(path, kept, ec);
+    return !ec;
+}
+
 std::vector<ZoneSetting> StateStore::load_settings(std::string& error) const {
     std::vector<ZoneSetting> out;
     if (!enabled()) return out;
@@ -92,9 +125,13 @@ std::vector<ZoneSetting> StateStore::load_settings(std::string& error) const {
     if (!text) return out;
     try {
         const auto j = nlohmann::json::parse(*text);
-        for (const auto& z : j.at("zones"))
-            out.push_back({z.at("name").get<std::string>(), z.at("distance_m").get<double>(),
-                           z.at("hysteresis_m").get<double>()});
+        for (const auto& z : j.at("zones")) {
+            const ZoneSetting s{z.at("name").get<std::string>(), z.at("distance_m").get<double>(),
+                                z.at("hysteresis_m").get<double>()};
+            // The same rules as a write over Modbus: a saved value is applied only if it could have been written.
+            if (auto why = zone_setting_problem(s)) throw std::runtime_error("zone " + s.name + ": " + *why);
+            out.push_back(s);
+        }
     } catch (const std::exception& e) {
         error = folder_ + "/settings.json: damaged, the config's values apply (" + e.what() + ")";
         out.clear();

@@ -19,12 +19,19 @@ public:
     // Creates the folder if needed; false and the reason otherwise.
     bool prepare(std::string& error) const;
 
+    // The saved counts; a file that is there but cannot be read, is damaged, or holds a count that is not a
+    // whole number from 0 to 2^32 - 1 is refused whole (empty, `error` set). No file: empty, no error.
     std::vector<LineReport> load_counts(std::string& error) const;
     bool save_counts(const std::vector<LineReport>& counts, std::string& error) const;
 
-    // Zone settings by name; entries for zones no longer in the config are ignored.
+    // Zone settings by name; entries for zones no longer in the config are ignored. A file that is there but
+    // cannot be read, is damaged, or holds a value the write rules refuse is refused whole (empty, `error` set).
     std::vector<ZoneSetting> load_settings(std::string& error) const;
     bool save_settings(const std::vector<ZoneSetting>& zones, std::string& error) const;
+
+    // A refused file is renamed NAME.refused (kept for a person to look at, never overwritten by new state);
+    // `kept` is where it went. False when it cannot be moved.
+    bool keep_aside(const std::string& name, std::string& kept) const;
 
 private:
     bool write_atomic(const std::string& name, const std::string& text, std::string& error) const;

@@ -15,6 +15,12 @@ struct ZoneSetting {
     double hysteresis_m = 0;
 };
 
+// The write rules of a zone setting changed at run time (the Modbus holding registers take exactly these, in
+// mm) and of one restored from the state folder: 0.05 to 60 m, hysteresis 0 to 5 m.
+constexpr double kZoneSettingDistanceMinM = 0.05, kZoneSettingDistanceMaxM = 60.0, kZoneSettingHysteresisMaxM = 5.0;
+// The reason a setting breaks those rules (NaN and infinities included), or nullopt.
+std::optional<std::string> zone_setting_problem(const ZoneSetting& setting);
+
 // Thread-safe: servers write, the processing thread reads once per frame. Reads of the current values
 // (Modbus holding registers) see a write at once, before the frame loop has applied it.
 class ControlState {

@@ -19,6 +19,8 @@ enum class Fault : uint8_t {
     ProcessingOverrun = 7,
     SinkFailed = 8,
     CorruptFrame = 9,
+    StateUnwritable = 10,
+    StateInvalid = 11,
 };
 
 struct FaultInfo {
@@ -28,7 +30,7 @@ struct FaultInfo {
 };
 
 // Order is bit order; append only, never renumber: PLC programs test these bits.
-inline constexpr std::array<FaultInfo, 10> kFaultTable{{
+inline constexpr std::array<FaultInfo, 12> kFaultTable{{
     {Fault::StaleFrames, "stale_frames", "no new frame for [faults] stale_ms"},
     {Fault::CameraLost, "camera_lost", "the camera could not be read; it is re-opened with backoff"},
     {Fault::NoCalibration, "no_calibration", "ranging needs a calibration that is missing or invalid"},
@@ -39,6 +41,11 @@ inline constexpr std::array<FaultInfo, 10> kFaultTable{{
     {Fault::ProcessingOverrun, "processing_overrun", "processing a frame took longer than the frame period"},
     {Fault::SinkFailed, "sink_failed", "an output (serial, Modbus, GPIO) failed"},
     {Fault::CorruptFrame, "corrupt_frame", "the last frame could not be decoded (cleared by the next good frame)"},
+    {Fault::StateUnwritable, "state_unwritable",
+     "the [state] folder refused a save (full, read-only); cleared by the next save that succeeds"},
+    {Fault::StateInvalid, "state_invalid",
+     "a saved file in [state] was refused (unreadable, damaged, out of range) and kept aside; cleared by a count "
+     "reset (counts) or a zone write (settings)"},
 }};
 
 using FaultBits = uint32_t;

@@ -37,8 +37,10 @@ constexpr int kCoilCount = kMaxLines + 2;     // 80..97
 constexpr int kDiscreteCount = 35;            // 80..114
 constexpr int kCoilResetAll = kExtStart + kMaxLines;      // 96
 constexpr int kCoilResetLatches = kExtStart + kMaxLines + 1;  // 97
-constexpr int kZoneDistanceMinMm = 50, kZoneDistanceMaxMm = 60000;
-constexpr int kZoneHysteresisMaxMm = 5000;
+// The zone write rules of common/control.hpp, in the registers' millimetres.
+constexpr int kZoneDistanceMinMm = static_cast<int>(kZoneSettingDistanceMinM * 1000 + 0.5);
+constexpr int kZoneDistanceMaxMm = static_cast<int>(kZoneSettingDistanceMaxM * 1000 + 0.5);
+constexpr int kZoneHysteresisMaxMm = static_cast<int>(kZoneSettingHysteresisMaxM * 1000 + 0.5);
 
 std::vector<RegisterDef> register_map();
 std::string register_map_json();
