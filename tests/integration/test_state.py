@@ -45,7 +45,7 @@ def test_out_of_range_saved_counts_are_refused_and_kept(count: str, recordings, 
     line = scene["lines"][0]
     state = tmp_path / "state"
     state.mkdir()
-    bad = '{"lines": [{"name": "%s", "in": %s, "out": 0}]}' % (line["name"], count)
+    bad = f'{{"lines": [{{"name": "{line["name"]}", "in": {count}, "out": 0}}]}}'
     (state / "counts.json").write_text(bad)
     cfg = tmp_path / "count.toml"
     cfg.write_text(f'[camera]\nsource = "{rec["source"]}"\n[motion]\nenabled = true\n'
