@@ -37,7 +37,7 @@ unit: build
 	cd $(BUILD) && ctest --output-on-failure
 
 lint: venv
-	$(VENV)/bin/ruff check --config host/pyproject.toml host tests/integration tests/vm tools
+	$(VENV)/bin/ruff check --config host/pyproject.toml host tests/integration tests/support tests/vm tools
 
 # Two workers (pytest-xdist): the tests are CPU-bound on one core each (rendering, the daemon), and each
 # picks its own ports and folders. INTEGRATION_WORKERS=0 runs them in one process.

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -13,9 +13,12 @@ import pytest
 
 from rangecfg import synth
 
-ROOT = Path(__file__).resolve().parents[2]
+# The helpers shared with the VM tests (tests/support/ranged_test.py), importable from here and from the
+# test modules however pytest is started.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "support"))
+from ranged_test import RANGED, ROOT, read_jsonl, write_config  # noqa: E402
+
 SHARED_DATA = Path(os.environ.get("RANGED_SHARED_DATA", ROOT.parent / "shared" / "data"))
-RANGED = Path(os.environ.get("RANGED", ROOT / "build" / "ranged"))
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -60,11 +63,6 @@ def recordings(tmp_path_factory: pytest.TempPathFactory):
     return get
 
 
-def write_config(path: Path, text: str) -> Path:
-    path.write_text(text, encoding="utf-8")
-    return path
-
-
 def mono_config(tmp: Path, source: str, calibration: str, extra: str = "") -> Path:
     return write_config(tmp / "ranged.toml", f"""
 [camera]
@@ -83,14 +81,6 @@ kind = "stop"
 distance_m = 0.80
 {extra}
 """)
-
-
-def run_ranged(args: list[str], timeout: float = 120, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run([str(RANGED), *args], capture_output=True, text=True, timeout=timeout, **kw)
-
-
-def read_jsonl(path: Path) -> list[dict]:
-    return [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line.strip()]
 
 
 def read_truth(info: dict) -> list[dict]:

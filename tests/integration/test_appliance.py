@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import ROOT
+from ranged_test import ROOT
 
 
 def pkg_dir(package: str, variable: str, default: str) -> str:
@@ -62,7 +62,8 @@ def test_sd_notify_ready_watchdog_and_status(recordings, tmp_path: Path) -> None
     import socket
     import time
 
-    from conftest import RANGED, mono_config
+    from conftest import mono_config
+    from ranged_test import RANGED
 
     rec = recordings("approach", frames=90)
     cfg = mono_config(tmp_path, rec["source"], rec["calibration"])

@@ -11,7 +11,8 @@ import cv2
 import numpy as np
 import pytest
 
-from conftest import mono_config, read_jsonl, run_ranged, shared_data
+from conftest import mono_config, shared_data
+from ranged_test import read_jsonl, run_ranged
 
 REF_FX = 535.91573396163199  # left_intrinsics.yml
 REF_RMS = 0.39259098975581364

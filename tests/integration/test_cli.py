@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from conftest import RANGED, mono_config, run_ranged, write_config
+from conftest import mono_config
+from ranged_test import RANGED, run_ranged, write_config
 
 
 def test_version_and_help() -> None:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import ROOT, run_ranged
+from ranged_test import ROOT, run_ranged
 
 CONFIGS = sorted((ROOT / "tests" / "data" / "configs").glob("*.toml")) + sorted((ROOT / "examples").glob("*.toml"))
 DEMO_DIR = "/tmp/ranged-demo"

@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 from pymodbus.client import ModbusTcpClient
 
-from conftest import RANGED, read_jsonl, read_truth, run_ranged, write_config
+from conftest import read_truth
+from ranged_test import RANGED, read_jsonl, run_ranged, write_config
 
 
 def counting_config(tmp: Path, rec: dict, extra: str = "", motion: str = "") -> Path:

@@ -16,7 +16,8 @@ from pymodbus.client import ModbusSerialClient, ModbusTcpClient
 from pymodbus.exceptions import ModbusIOException
 from pymodbus.pdu.mei_message import ReadDeviceInformationRequest
 
-from conftest import RANGED, mono_config, read_jsonl
+from conftest import mono_config
+from ranged_test import RANGED, read_jsonl
 
 
 def free_port() -> int:

@@ -5,7 +5,8 @@ from __future__ import annotations
 import statistics
 from pathlib import Path
 
-from conftest import read_jsonl, read_truth, run_ranged, write_config
+from conftest import read_truth
+from ranged_test import read_jsonl, run_ranged, write_config
 
 CLASSES = {  # OpenCV HSV ranges for the synthesized paints (rangecfg synth COLOURS)
     "red": ([170, 120, 50], [10, 255, 255]),

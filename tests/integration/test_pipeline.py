@@ -9,7 +9,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from conftest import mono_config, read_jsonl, read_truth, run_ranged, write_config
+from conftest import mono_config, read_truth
+from ranged_test import read_jsonl, run_ranged, write_config
 
 VOLATILE = ("latency_ms",)
 

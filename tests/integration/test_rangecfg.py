@@ -13,7 +13,8 @@ from pathlib import Path
 import cv2
 import pytest
 
-from conftest import RANGED, mono_config, run_ranged
+from conftest import mono_config
+from ranged_test import RANGED, run_ranged
 
 
 def rangecfg(*args: str, env: dict | None = None, timeout: float = 120) -> subprocess.CompletedProcess:

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import cv2
 
-from conftest import RANGED, mono_config, read_jsonl, read_truth, run_ranged, write_config
+from conftest import mono_config, read_truth
+from ranged_test import RANGED, read_jsonl, run_ranged, write_config
 
 GPIO = """
 [[zone]]

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import serial
 
-from conftest import RANGED, mono_config, read_jsonl
+from conftest import mono_config
+from ranged_test import RANGED, read_jsonl
 
 
 def checksum(body: str) -> int:

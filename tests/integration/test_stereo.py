@@ -11,7 +11,8 @@ import cv2
 import numpy as np
 import pytest
 
-from conftest import read_jsonl, read_truth, run_ranged, shared_data, write_config
+from conftest import read_truth, shared_data
+from ranged_test import read_jsonl, run_ranged, write_config
 
 F_PX, B_M = 700.0, 0.06
 

@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import contextlib
-import json
-import subprocess
-import time
+import sys
 import uuid
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -13,8 +11,10 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
-RANGED = ROOT / "build" / "ranged"
+# The helpers shared with the integration tests (tests/support/ranged_test.py), importable from here and
+# from the test modules however pytest is started.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "support"))
+import ranged_test  # noqa: E402
 
 
 def need_module(name: str) -> None:
@@ -28,29 +28,8 @@ EMULATION_FAULTS = "[faults]\noverrun_ms = 60000\n"
 
 
 def write_config(path: Path, text: str) -> Path:
-    if "[faults]" in text:
-        text = text.replace("[faults]\n", EMULATION_FAULTS)
-    else:
-        text += "\n" + EMULATION_FAULTS
-    path.write_text(text)
-    return path
-
-
-def run_ranged(args: list[str], timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run([str(RANGED), *args], capture_output=True, text=True, timeout=timeout, check=False)
-
-
-def read_jsonl(path: Path) -> list[dict]:
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-
-
-def wait_for(predicate, timeout_s: float, what: str) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+    """ranged_test.write_config with the emulation's overrun budget in [faults]."""
+    return ranged_test.write_config(path, text, faults=EMULATION_FAULTS)
 
 
 @dataclass

@@ -15,7 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from conftest import ROOT, SimChip, gpio_sim_chip, need_module, read_jsonl, wait_for, write_config
+from conftest import SimChip, gpio_sim_chip, need_module, write_config
+from ranged_test import ROOT, read_jsonl, wait_for
 
 BACKENDS = {"libgpiod1": ROOT / "build" / "ranged", "libgpiod2": ROOT / "build-gpiod2" / "ranged"}
 DATA = ROOT / "build" / "vm" / "data"  # rendered on the host by make test-vm (rendering is slow under emulation)

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from conftest import need_module, read_jsonl, run_ranged, write_config
+from conftest import need_module, write_config
+from ranged_test import read_jsonl, run_ranged
 
 
 @pytest.fixture(autouse=True)

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from conftest import ROOT, need_module, read_jsonl, run_ranged, write_config
+from conftest import need_module, write_config
+from ranged_test import ROOT, read_jsonl, run_ranged
 
 DATA = ROOT / "build" / "vm" / "data"  # rendered on the host by make test-vm
 

@@ -21,7 +21,8 @@ from pathlib import Path
 import pytest
 from pymodbus.client import ModbusTcpClient
 
-from conftest import SimChip, gpio_sim_chip, need_module, wait_for, write_config
+from conftest import SimChip, gpio_sim_chip, need_module, write_config
+from ranged_test import wait_for
 
 pytestmark = pytest.mark.skipif(not Path("/run/systemd/system").is_dir(),
                                 reason="needs systemd as PID 1: run in the test VM (make test-vm)")

@@ -18,7 +18,8 @@ from pathlib import Path
 import pytest
 from pymodbus.client import ModbusTcpClient
 
-from conftest import RANGED, need_module, read_jsonl, run_ranged, wait_for, write_config
+from conftest import need_module, write_config
+from ranged_test import RANGED, read_jsonl, run_ranged, wait_for
 
 
 @pytest.fixture(autouse=True)

@@ -19,7 +19,8 @@ from pathlib import Path
 import cv2
 import pytest
 
-from conftest import RANGED, ROOT, need_module, read_jsonl, wait_for, write_config
+from conftest import need_module, write_config
+from ranged_test import RANGED, ROOT, read_jsonl, wait_for
 
 DATA = ROOT / "build" / "vm" / "data" / "approach"
 DEVICE = "/dev/video10"
