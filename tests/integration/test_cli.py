@@ -124,8 +124,9 @@ def test_generated_docs_are_current() -> None:
     import sys
 
     root = Path(__file__).resolve().parents[2]
-    r = subprocess.run([sys.executable, str(root / "tools" / "gen_docs.py"), "--check"], capture_output=True,
-                       text=True, check=False)
+    # The daemon under test (RANGED), not gen_docs' default build/ranged, which a run on another build lacks.
+    r = subprocess.run([sys.executable, str(root / "tools" / "gen_docs.py"), "--check", "--ranged", str(RANGED)],
+                       capture_output=True, text=True, check=False)
     assert r.returncode == 0, r.stderr
 
 
