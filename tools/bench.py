@@ -25,21 +25,25 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "host"))
 
 from rangecfg import synth  # noqa: E402
+from rangecfg.demo_object import object_toml, red_box  # noqa: E402
 
 sys.path.insert(0, str(ROOT / "tools"))
 from platforms import CACHE as PLATFORMS_CACHE  # noqa: E402  (make test-platforms' arm64 builds)
 
+# The demo class with a V floor of 40 under its 50: in the accuracy table's 0.25x exposure row about half of
+# the near box's pixels and nearly all of the far box's are darker than V 50, and most clear V 40.
+MONO_OBJECT = object_toml(red_box(v_min=40))
+# The demo class as tests/integration/test_stereo.py has it (named "red", S 100 and V 40, which its 0.25x
+# recording needs); the stereo rows here render at 1x, where the box clears the demo's floors as well.
+STEREO_OBJECT = object_toml(red_box(name="red", s_min=100, v_min=40))
+
+# (The object tables have no braces: these stay format templates.)
 MONO_CONFIG = """
 [camera]
 source = "file:{video}"
 calibration = "{calib}"
 
-[[object]]
-name = "red_box"
-hsv_min = [170, 120, 40]
-hsv_max = [10, 255, 255]
-size_m = 0.20
-
+""" + MONO_OBJECT + """
 [motion]
 enabled = {motion}
 
@@ -249,12 +253,7 @@ calibration = "{calib}"
 num_disparities = {ndisp}
 block_size = 15
 
-[[object]]
-name = "red"
-hsv_min = [170, 100, 40]
-hsv_max = [10, 255, 255]
-size_m = 0.2
-
+""" + STEREO_OBJECT + """
 [[zone]]
 name = "near"
 kind = "stop"

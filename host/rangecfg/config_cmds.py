@@ -11,7 +11,12 @@ from pathlib import Path
 import tomlkit
 
 from rangecfg import config as cfgcheck
+from rangecfg.demo_object import red_box
 from rangecfg.errors import UsageError
+
+# The mono template's class: the demo class, with the V floor of 70 the template has had since it was
+# written (the demo's 50 is what the synthesized box needs at low exposure).
+TEMPLATE_OBJECT = red_box(v_min=70)
 
 TEMPLATES = {
     "mono": '''# ranged: mono distance to objects of known size (pinhole model, Z = f * L / w).
@@ -22,10 +27,10 @@ source = "{camera}"
 calibration = "calib/mono.yaml"   # from: rangecfg calibrate mono ... (or: focal_px = 612.0 from rangecfg focal)
 
 [[object]]                        # a class of objects of known size
-name = "red_box"
-hsv_min = [170, 120, 70]          # OpenCV HSV: H 0-179; a min H above the max H wraps through red
-hsv_max = [10, 255, 255]
-size_m = 0.20                     # its known width, metres
+name = "{object_name}"
+hsv_min = {hsv_min}          # OpenCV HSV: H 0-179; a min H above the max H wraps through red
+hsv_max = {hsv_max}
+size_m = {size_m:.2f}                     # its known width, metres
 dimension = "width"               # width | height | max
 
 [[zone]]
@@ -99,7 +104,9 @@ def _print_problems(problems: list[cfgcheck.Problem]) -> int:
 
 
 def cmd_init(args) -> int:
-    text = TEMPLATES[args.use].format(camera=args.camera)
+    o = TEMPLATE_OBJECT
+    text = TEMPLATES[args.use].format(camera=args.camera, object_name=o["name"], hsv_min=o["hsv_min"],
+                                      hsv_max=o["hsv_max"], size_m=o["size_m"])
     if args.output in (None, "-"):
         sys.stdout.write(text)
         return 0

@@ -19,6 +19,8 @@ from typing import Any
 import cv2
 import numpy as np
 
+from rangecfg.demo_object import PAINT, RED_BOX
+
 # Linear radiance of the object colours, BGR in [0, 1] (saturated paints under normal light).
 COLOURS: dict[str, tuple[float, float, float]] = {
     "red": (0.08, 0.08, 0.78),
@@ -429,12 +431,16 @@ def scene_from_dict(d: dict[str, Any], where: str = "scene") -> Scene:
                  flicker=float(d.get("flicker", 0.0)), seed=int(d.get("seed", 1)))
 
 
+def _red_box(keyframes: list[list[float]], **more: Any) -> dict[str, Any]:
+    """The box of the demo object class (rangecfg.demo_object): its paint and size, so that the class finds it."""
+    return {"id": 1, "class": PAINT, "size_m": RED_BOX["size_m"], "keyframes": keyframes, **more}
+
+
 def _approach(fps: float = 30.0) -> dict[str, Any]:
     # 0.2 m red box: 3.0 m -> 0.5 m in 5 s, holds, then back out to 3.0 m.
     return {"name": "approach", "frames": int(12 * fps), "fps": fps,
-            "objects": [{"id": 1, "class": "red", "size_m": 0.2,
-                         "keyframes": [[0, 0.05, 0.02, 3.0], [5, 0.02, 0.0, 0.5], [7, 0.02, 0.0, 0.5],
-                                       [12, 0.05, 0.02, 3.0]]}]}
+            "objects": [_red_box([[0, 0.05, 0.02, 3.0], [5, 0.02, 0.0, 0.5], [7, 0.02, 0.0, 0.5],
+                                  [12, 0.05, 0.02, 3.0]])]}
 
 
 def _demo() -> dict[str, Any]:
@@ -445,7 +451,7 @@ def _demo() -> dict[str, Any]:
     return {"name": "demo", "frames": 360, "fps": 30.0,
             # Textured like a real surface: a uniform box moving slowly shows background subtraction only
             # its rims, since its inside looks unchanged.
-            "objects": [{"id": 1, "class": "red", "size_m": 0.2, "keyframes": kfs, "textured": True}],
+            "objects": [_red_box(kfs, textured=True)],
             "lines": [{"name": "door", "from_px": [320, 0], "to_px": [320, 479]}]}
 
 
@@ -460,8 +466,7 @@ def _distances() -> dict[str, Any]:
         y = 0.2 * z * math.cos(j * 2.3) * 0.5
         kfs.append([t0, x, y, z])
         kfs.append([t0 + (hold - 0.5) / 30.0, x, y, z])
-    return {"name": "distances", "frames": hold * len(dists), "fps": 30.0,
-            "objects": [{"id": 1, "class": "red", "size_m": 0.2, "keyframes": kfs}]}
+    return {"name": "distances", "frames": hold * len(dists), "fps": 30.0, "objects": [_red_box(kfs)]}
 
 
 def _multi() -> dict[str, Any]:
@@ -549,7 +554,7 @@ def _intruder() -> dict[str, Any]:
                 [t_out - 0.01, 9.0, 0.0, 0.6]]
     return {"name": "intruder", "frames": 360, "fps": 30.0,
             "camera": {"shutter_fraction": 0.2},
-            "objects": [{"id": 1, "class": "red", "size_m": 0.2, "keyframes": kfs}]}
+            "objects": [_red_box(kfs)]}
 
 
 def _stereo_approach() -> dict[str, Any]:

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from rangecfg import synth
+from rangecfg.demo_object import object_toml
 
 # The helpers shared with the VM tests (tests/support/ranged_test.py), importable from here and from the
 # test modules however pytest is started.
@@ -69,12 +70,7 @@ def mono_config(tmp: Path, source: str, calibration: str, extra: str = "") -> Pa
 source = "{source}"
 calibration = "{calibration}"
 
-[[object]]
-name = "red_box"
-hsv_min = [170, 120, 50]
-hsv_max = [10, 255, 255]
-size_m = 0.20
-
+{object_toml()}
 [[zone]]
 name = "stop"
 kind = "stop"

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from rangecfg.demo_object import object_toml, red_box
+
 from conftest import mono_config
 from ranged_test import RANGED, run_ranged, write_config
 
@@ -48,16 +50,12 @@ def test_check_config_ok(tmp_path: Path) -> None:
 
 
 def test_check_config_lists_every_problem_as_file_line_key(tmp_path: Path) -> None:
-    cfg = write_config(tmp_path / "bad.toml", """[camera]
+    # The demo class with a size out of range on line 9 (the object table starts on line 5).
+    cfg = write_config(tmp_path / "bad.toml", f"""[camera]
 source = "file:/x.mkv"
 focal_px = 600
 
-[[object]]
-name = "red_box"
-hsv_min = [170, 120, 50]
-hsv_max = [10, 255, 255]
-size_m = -0.2
-
+{object_toml(red_box(size_m=-0.2))}
 [[zone]]
 name = "stop"
 kind = "stop"

@@ -49,3 +49,13 @@ def test_both_readers_agree(path: Path, tmp_path: Path, recordings) -> None:
     if path.name != "bad-syntax.toml":
         assert sorted(daemon.stdout.splitlines()) == sorted(
             line for line in tool.stdout.splitlines() if LINE.match(line)) or d == set()
+
+
+def test_the_demo_config_has_the_demo_class() -> None:
+    """examples/demo-mono.toml (make demo) cannot import the demo class, being TOML: it must agree with it."""
+    import tomllib
+
+    from rangecfg.demo_object import RED_BOX
+
+    obj = tomllib.loads((ROOT / "examples" / "demo-mono.toml").read_text(encoding="utf-8"))["object"][0]
+    assert {k: obj.get(k) for k in RED_BOX} == RED_BOX

@@ -5,11 +5,13 @@ from __future__ import annotations
 import statistics
 from pathlib import Path
 
+from rangecfg.demo_object import RED_BOX
+
 from conftest import read_truth
 from ranged_test import read_jsonl, run_ranged, write_config
 
 CLASSES = {  # OpenCV HSV ranges for the synthesized paints (rangecfg synth COLOURS)
-    "red": ([170, 120, 50], [10, 255, 255]),
+    "red": (RED_BOX["hsv_min"], RED_BOX["hsv_max"]),  # the demo class's paint
     "green": ([45, 100, 50], [85, 255, 255]),
     "blue": ([100, 120, 50], [130, 255, 255]),
     "yellow": ([20, 120, 80], [35, 255, 255]),

@@ -11,10 +11,16 @@ import cv2
 import numpy as np
 import pytest
 
+from rangecfg.demo_object import object_toml, red_box
+
 from conftest import read_truth, shared_data
 from ranged_test import read_jsonl, run_ranged, write_config
 
 F_PX, B_M = 700.0, 0.06
+# The demo class under the name the stereo configs have always given it, with floors under its S 120 and V 50:
+# stereo_range_rec renders the box at 0.25x exposure too, where about half of its pixels are darker than V 50
+# and some nine in ten clear V 40. S 100 is the stereo configs' own floor since they were written.
+STEREO_OBJECT = object_toml(red_box(name="red", s_min=100, v_min=40))
 
 
 def stereo_config(tmp: Path, source: str, calibration: str, zone_m: float = 1.0, extra: str = "") -> Path:
@@ -24,12 +30,7 @@ calibration = "{calibration}"
 num_disparities = 96
 block_size = 15
 
-[[object]]
-name = "red"
-hsv_min = [170, 100, 40]
-hsv_max = [10, 255, 255]
-size_m = 0.2
-
+{STEREO_OBJECT}
 [[zone]]
 name = "near"
 kind = "stop"

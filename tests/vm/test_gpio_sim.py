@@ -15,6 +15,8 @@ from pathlib import Path
 
 import pytest
 
+from rangecfg.demo_object import object_toml
+
 from conftest import SimChip, gpio_sim_chip, need_module, write_config
 from ranged_test import ROOT, read_jsonl, wait_for
 
@@ -46,8 +48,7 @@ def recording(name: str) -> Path:
 
 def config(tmp: Path, source: str, calibration: str | None, chip: str, extra: str = "") -> Path:
     cal = f'calibration = "{calibration}"\n' if calibration else ""
-    objects = ('[[object]]\nname = "red_box"\nhsv_min = [170, 120, 50]\nhsv_max = [10, 255, 255]\nsize_m = 0.20\n'
-               if calibration else "")
+    objects = object_toml() if calibration else ""
     zone = (f'[[zone]]\nname = "stop"\nkind = "stop"\ndistance_m = 0.80\nhysteresis_m = 0.05\ngpio_line = {ZONE}\n'
             if calibration else "")
     return write_config(tmp / "ranged.toml", f'[camera]\nsource = "{source}"\n{cal}{objects}{zone}'

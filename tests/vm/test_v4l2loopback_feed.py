@@ -19,6 +19,8 @@ from pathlib import Path
 import cv2
 import pytest
 
+from rangecfg.demo_object import object_toml
+
 from conftest import need_module, write_config
 from ranged_test import RANGED, ROOT, read_jsonl, wait_for
 
@@ -92,12 +94,7 @@ def test_distances_through_v4l2loopback_match_the_truth(tmp_path: Path, fmt: str
     cfg = write_config(tmp_path / "ranged.toml", f"""[camera]
 source = "v4l2:{DEVICE}?format={fmt}&fps=30"
 calibration = "{DATA / 'calib.yaml'}"
-[[object]]
-name = "red_box"
-hsv_min = [170, 120, 50]
-hsv_max = [10, 255, 255]
-size_m = 0.20
-""")
+{object_toml()}""")
     p = subprocess.Popen([str(RANGED), "-c", str(cfg), "--jsonl", str(out)], stderr=subprocess.PIPE, text=True)
     try:
         # One pass of the 12 s recording after the daemon is up.
