@@ -63,7 +63,7 @@ def test_sd_notify_ready_watchdog_and_status(recordings, tmp_path: Path) -> None
     import time
 
     from conftest import mono_config
-    from ranged_test import RANGED
+    from ranged_test import DEADLINE_S, RANGED
 
     rec = recordings("approach", frames=90)
     cfg = mono_config(tmp_path, rec["source"], rec["calibration"])
@@ -76,14 +76,26 @@ def test_sd_notify_ready_watchdog_and_status(recordings, tmp_path: Path) -> None
                             stderr=subprocess.DEVNULL)
     env["WATCHDOG_PID"] = str(proc.pid)
     msgs: list[str] = []
-    t_end = time.monotonic() + 10
-    while time.monotonic() < t_end and proc.poll() is None:
-        try:
-            msgs.append(s.recv(4096).decode())
-        except TimeoutError:
-            pass
-    proc.wait(timeout=10)
-    s.close()
+    # Read until the daemon exits at the end of the recording, however long a loaded machine takes to play
+    # it: a reader that stopped early would leave the daemon blocked on a full socket.
+    t_end = time.monotonic() + DEADLINE_S
+    try:
+        while time.monotonic() < t_end and proc.poll() is None:
+            try:
+                msgs.append(s.recv(4096).decode())
+            except TimeoutError:
+                pass
+        while True:  # what it sent before it exited
+            try:
+                msgs.append(s.recv(4096).decode())
+            except TimeoutError:
+                break
+        assert proc.poll() is not None, f"ranged still running after {DEADLINE_S} s of a 3 s recording"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait(timeout=10)
+        s.close()
     assert msgs and msgs[0] == "READY=1", msgs[:3]
     assert sum(m == "WATCHDOG=1" for m in msgs) >= 10  # every 100 ms (a quarter of 400 ms) for 3 s
     assert any(m.startswith("STATUS=") and "fps, nearest" in m for m in msgs)

@@ -5,14 +5,25 @@ from __future__ import annotations
 import json
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import pytest
 from pymodbus.client import ModbusTcpClient
 
 from conftest import read_truth
-from ranged_test import RANGED, read_jsonl, run_ranged, write_config
+from ranged_test import (
+    RANGED,
+    read_jsonl,
+    read_jsonl_so_far,
+    run_ranged,
+    wait_for,
+    wait_for_frame,
+    wait_for_text,
+    write_config,
+)
+
+# 5.5 s into the crossing recording at its 30 fps: past its first two crossings (at about 1.5 s and 3.75 s).
+PAST_TWO_CROSSINGS = 165
 
 
 def counting_config(tmp: Path, rec: dict, extra: str = "", motion: str = "") -> Path:
@@ -56,7 +67,7 @@ def test_counts_survive_a_restart_and_sigterm_loses_none(recordings, tmp_path: P
     cfg = counting_config(tmp_path, rec, extra=f'[state]\npath = "{state}"\nsave_interval_s = 3600\n')
     proc = subprocess.Popen([str(RANGED), "-c", str(cfg), "--jsonl", str(tmp_path / "a.jsonl")],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    time.sleep(5.5)  # past the first two crossings at the recorded rate
+    wait_for_frame(tmp_path / "a.jsonl", PAST_TWO_CROSSINGS, proc=proc)
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(timeout=20) == 0
     last = read_jsonl(tmp_path / "a.jsonl")[-1]["lines"][0]
@@ -96,14 +107,22 @@ def test_counts_reset_over_modbus(recordings, tmp_path: Path) -> None:
     proc = subprocess.Popen([str(RANGED), "-c", str(cfg), "--jsonl", str(out)], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
     try:
-        time.sleep(5.5)
+        wait_for_frame(out, PAST_TWO_CROSSINGS, proc=proc)
         c = ModbusTcpClient("127.0.0.1", port=port)
         assert c.connect()
+
+        def frames_processed() -> int:
+            regs = c.read_input_registers(4, count=2, device_id=1).registers
+            return regs[0] << 16 | regs[1]
+
         before = c.read_input_registers(16, count=4, device_id=1).registers
         assert sum(before) >= 1
         assert c.write_coil(81, True, device_id=1).isError()  # line 1 does not exist: exception 02
         assert not c.write_coil(80, True, device_id=1).isError()
-        time.sleep(0.2)
+        # The reset is taken at the start of the frame after the one in hand when the coil was written:
+        # two more published frames than were published then, and the registers hold its result.
+        written_at = frames_processed()
+        wait_for(lambda: frames_processed() >= written_at + 2, 60, "two frames after the coil write", proc)
         after = c.read_input_registers(16, count=4, device_id=1).registers
         c.close()
         # The same through rangecfg.
@@ -115,7 +134,7 @@ def test_counts_reset_over_modbus(recordings, tmp_path: Path) -> None:
     finally:
         proc.terminate()
         proc.wait(timeout=20)
-    # Reset to zero; a crossing in the 0.2 s before the read may already count again.
+    # Reset to zero; a crossing in the frames before the read may already count again.
     assert sum(after) < sum(before), (before, after)
     err = proc.stderr.read()
     assert "counts of line 0 reset" in err and "all counts reset" in err
@@ -163,18 +182,37 @@ def test_count_reset_input(recordings, tmp_path: Path) -> None:
     log = tmp_path / "gpio.jsonl"
     cfg = counting_config(tmp_path, rec, extra=f'[outputs.gpio]\nchip = "sim:{log}"\ncount_reset_line = 6\n'
                                                'debounce_ms = 20\n')
-    proc = subprocess.Popen([str(RANGED), "-c", str(cfg), "--jsonl", str(tmp_path / "o.jsonl")],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    out = tmp_path / "o.jsonl"
+    inputs = Path(str(log) + ".inputs")
+    err_path = tmp_path / "stderr.txt"
+    with err_path.open("w") as err_file:
+        proc = subprocess.Popen([str(RANGED), "-c", str(cfg), "--jsonl", str(out)],
+                                stdout=subprocess.DEVNULL, stderr=err_file, text=True)
+
+    def total(r: dict) -> int:
+        return r["lines"][0]["in"] + r["lines"][0]["out"]
+
+    def reset_recorded() -> bool:
+        # A record whose count is below one before it (counts only fall by a reset).
+        peak = 0
+        for r in read_jsonl_so_far(out):
+            if total(r) < peak:
+                return True
+            peak = max(peak, total(r))
+        return False
+
     try:
-        time.sleep(5.5)
-        Path(str(log) + ".inputs").write_text("6 1\n")
-        time.sleep(0.4)
-        Path(str(log) + ".inputs").write_text("6 0\n")
-        time.sleep(0.3)
+        wait_for_frame(out, PAST_TWO_CROSSINGS, proc=proc)
+        inputs.write_text("6 1\n")
+        # Held until the daemon, which reads the input once a frame, has seen it for debounce_ms.
+        wait_for_text(err_path, "GPIO count-reset input: every line's counts reset", proc=proc)
+        inputs.write_text("6 0\n")
+        # The reset takes effect at a frame boundary: wait for its record.
+        wait_for(reset_recorded, 60, "a record after the count reset", proc)
     finally:
         proc.terminate()
         proc.wait(timeout=20)
-    assert "GPIO count-reset input: every line's counts reset" in proc.stderr.read()
-    counts = [r["lines"][0]["in"] + r["lines"][0]["out"] for r in read_jsonl(tmp_path / "o.jsonl")]
+    assert "GPIO count-reset input: every line's counts reset" in err_path.read_text()
+    counts = [total(r) for r in read_jsonl(out)]
     peak = max(counts)
     assert peak >= 1 and counts[-1] < peak  # reset to zero, then counting on

@@ -17,7 +17,7 @@ from pymodbus.exceptions import ModbusIOException
 from pymodbus.pdu.mei_message import ReadDeviceInformationRequest
 
 from conftest import mono_config
-from ranged_test import RANGED, read_jsonl
+from ranged_test import RANGED, read_jsonl, wait_for_frame
 
 
 def free_port() -> int:
@@ -62,6 +62,10 @@ class Daemon:
 
     def records(self) -> dict[int, dict]:
         return {r["frame"]: r for r in read_jsonl(self.jsonl)}
+
+    def wait_frame(self, frame: int) -> None:
+        """Until the record of `frame` (or a later one) is written: the registers have the frames before it."""
+        wait_for_frame(self.jsonl, frame, proc=self.proc)
 
 
 def status_bits(r: dict) -> int:
@@ -108,7 +112,9 @@ def test_tcp_core_registers_match_the_json_record(approach, tmp_path: Path) -> N
             rr = client.read_input_registers(0, count=8, device_id=1)
             assert not rr.isError(), rr
             samples.append(rr.registers)
-            time.sleep(0.1)
+            # Three frames on (0.1 s at the recorded rate) before the next sample, however fast the
+            # machine plays them; the registers lag the written records by a frame at most.
+            d.wait_frame(((rr.registers[4] << 16) | rr.registers[5]) + 2)
         client.close()
     finally:
         assert d.stop() == 0, d.stderr
@@ -124,7 +130,7 @@ def test_mbpoll_reads_the_core_registers_over_tcp(approach, tmp_path: Path) -> N
     d = Daemon(tmp_path, approach, f'tcp = "127.0.0.1:{port}"')
     try:
         d.wait_listening(port)
-        time.sleep(0.5)
+        d.wait_frame(2)  # the registers then hold a frame: their record is there to compare with
         out = subprocess.run(["mbpoll", "-m", "tcp", "-p", str(port), "-a", "1", "-t", "3", "-r", "1", "-c", "8",
                               "-1", "127.0.0.1"], capture_output=True, text=True, timeout=20)
     finally:
@@ -140,7 +146,7 @@ def test_rtu_over_a_pty_pair_with_pymodbus_and_mbpoll(approach, tmp_path: Path, 
     # A Linux pty refuses parity (tcsetattr with PARENB: EINVAL), so the pair runs 8N1; real ports default to 8E1.
     d = Daemon(tmp_path, approach, f'rtu = "{pty_pair.a}"\nbaud = 19200\nparity = "none"\nunit_id = 7')
     try:
-        time.sleep(1.0)
+        d.wait_frame(0)  # the serial server opens before the frame loop starts
         client = ModbusSerialClient(str(pty_pair.b), baudrate=19200, parity="N", stopbits=1, timeout=1)
         assert client.connect()
         samples = []

@@ -7,14 +7,13 @@ import os
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import cv2
 import pytest
 
 from conftest import mono_config
-from ranged_test import RANGED, run_ranged
+from ranged_test import RANGED, run_ranged, wait_for_frame
 
 
 def rangecfg(*args: str, env: dict | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
@@ -123,9 +122,12 @@ def test_monitor_over_modbus_tcp(recordings, tmp_path: Path) -> None:
     port = _port()
     cfg = mono_config(tmp_path, rec["source"], rec["calibration"],
                       extra=f'[outputs.modbus]\ntcp = "127.0.0.1:{port}"')
-    proc = subprocess.Popen([str(RANGED), "-c", str(cfg)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    out = tmp_path / "o.jsonl"
+    proc = subprocess.Popen([str(RANGED), "-c", str(cfg), "--jsonl", str(out)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
     try:
-        time.sleep(1.0)
+        # Frames are being processed (and so Modbus TCP listens, opened before the frame loop).
+        wait_for_frame(out, 1, proc=proc)
         plot = tmp_path / "plot.png"
         r = rangecfg("monitor", "--modbus", f"127.0.0.1:{port}", "--json", "--seconds", "2", "--plot", str(plot))
         assert r.returncode == 0, r.stderr
@@ -149,7 +151,9 @@ def test_monitor_over_a_serial_pty(recordings, tmp_path: Path, pty_pair) -> None
                       extra=f'[outputs.serial]\ndevice = "{pty_pair.a}"\nformat = "ascii"')
     proc = subprocess.Popen([str(RANGED), "-c", str(cfg)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        r = rangecfg("monitor", "--serial", str(pty_pair.b), "--json", "--seconds", "2.5")
+        # Until five updates have come (one line a frame from the daemon), however long they take on this
+        # machine; a minute at the most.
+        r = rangecfg("monitor", "--serial", str(pty_pair.b), "--json", "--count", "5", "--seconds", "60")
         assert r.returncode == 0, r.stderr
         records = [json.loads(x) for x in r.stdout.splitlines()]
         assert len(records) >= 5

@@ -15,7 +15,16 @@ from pathlib import Path
 import cv2
 
 from conftest import mono_config, read_truth
-from ranged_test import RANGED, read_jsonl, run_ranged, write_config
+from ranged_test import (
+    RANGED,
+    read_jsonl,
+    read_jsonl_so_far,
+    run_ranged,
+    wait_for_frame,
+    wait_for_record,
+    wait_for_text,
+    write_config,
+)
 
 GPIO = """
 [[zone]]
@@ -140,7 +149,9 @@ def test_sigterm_de_energizes_and_sigkill_stops_the_heartbeat(recordings, tmp_pa
         log = tmp_path / f"gpio-{sig.name}.jsonl"
         proc = subprocess.Popen([str(RANGED), "-c", str(stop_config(tmp_path, rec, log))],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        time.sleep(2.0)
+        # Two seconds into the recording by its own clock: the outputs are driven, the heartbeat toggles.
+        wait_for_record(log, lambda e: e["line"] == 27 and e["frame"] >= 60, "the heartbeat at frame 60",
+                        proc=proc)
         proc.send_signal(sig)
         rc = proc.wait(timeout=20)
         t_stop = time.monotonic_ns()
@@ -163,23 +174,30 @@ def test_sigterm_de_energizes_and_sigkill_stops_the_heartbeat(recordings, tmp_pa
 def test_sighup_applies_a_valid_config_and_refuses_a_bad_one(recordings, tmp_path: Path) -> None:
     rec = recordings("approach", frames=240)
     log = tmp_path / "gpio.jsonl"
+    out = tmp_path / "o.jsonl"
     cfg = stop_config(tmp_path, rec, log)
-    proc = subprocess.Popen([str(RANGED), "-c", str(cfg), "--jsonl", str(tmp_path / "o.jsonl")],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    # stderr to a file, to wait for the daemon's answer to each SIGHUP while it runs.
+    err_path = tmp_path / "stderr.txt"
+    with err_path.open("w") as err_file:
+        proc = subprocess.Popen([str(RANGED), "-c", str(cfg), "--jsonl", str(out)],
+                                stdout=subprocess.DEVNULL, stderr=err_file, text=True)
     good = cfg.read_text()
     try:
-        time.sleep(1.0)
+        wait_for_frame(out, 30, proc=proc)  # in the frame loop, which answers SIGHUP
         cfg.write_text(good.replace("distance_m = 0.80", "distanse_m = 0.80"))
         proc.send_signal(signal.SIGHUP)
-        time.sleep(1.0)
+        wait_for_text(err_path, "SIGHUP: the new config is refused", proc=proc)
+        # The running config stays in force: frames go on (30 more, a second at the recorded rate).
+        last = read_jsonl_so_far(out)[-1]["frame"]
+        wait_for_frame(out, last + 30, proc=proc)
         assert proc.poll() is None
         cfg.write_text(good.replace("distance_m = 0.80", "distance_m = 1.25"))
         proc.send_signal(signal.SIGHUP)
-        time.sleep(1.5)
+        wait_for_text(err_path, "is valid; restarting with it", proc=proc)
     finally:
         proc.terminate()
         proc.wait(timeout=20)
-    err = proc.stderr.read()
+    err = err_path.read_text()
     assert "SIGHUP: the new config is refused; the running one stays in force" in err
     assert "zone.stop.distanse_m: unknown key" in err
     assert "is valid; restarting with it" in err
@@ -190,21 +208,34 @@ def test_latched_zone_needs_the_reset_input(recordings, tmp_path: Path) -> None:
     log = tmp_path / "gpio.jsonl"
     cfg = stop_config(tmp_path, rec, log, extra="reset_line = 5\ndebounce_ms = 30\n")
     cfg.write_text(cfg.read_text().replace("gpio_line = 18\n", "gpio_line = 18\nlatch = true\n"))
-    proc = subprocess.Popen([str(RANGED), "-c", str(cfg), "--jsonl", str(tmp_path / "o.jsonl")],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    out = tmp_path / "o.jsonl"
+    inputs = Path(str(log) + ".inputs")
+    err_path = tmp_path / "stderr.txt"
+    with err_path.open("w") as err_file:
+        proc = subprocess.Popen([str(RANGED), "-c", str(cfg), "--jsonl", str(out)],
+                                stdout=subprocess.DEVNULL, stderr=err_file, text=True)
+
+    def stop_zone(r: dict) -> dict:
+        return next(z for z in r["zones"] if z["name"] == "stop")
+
+    latched = 300  # 10 s in: past the retreat, the object left the zone some 2 s before
     try:
-        time.sleep(10.5)  # past the retreat: the latched zone still alarms
-        (Path(str(log) + ".inputs")).write_text("5 1\n")  # press the reset button
-        time.sleep(0.5)
-        (Path(str(log) + ".inputs")).write_text("5 0\n")
-        time.sleep(0.5)
+        # Frame 300's record is written before the press, which therefore cannot reach it.
+        wait_for_frame(out, latched, proc=proc)
+        inputs.write_text("5 1\n")  # press the reset button
+        # Held until the daemon, which reads the input once a frame, has seen it for debounce_ms.
+        wait_for_text(err_path, "GPIO reset input: latched zones released", proc=proc)
+        inputs.write_text("5 0\n")
+        # The release takes effect at a frame boundary: the first record after it.
+        wait_for_record(out, lambda r: r["frame"] > latched and not stop_zone(r)["alarm"],
+                        "a record with the stop zone released", proc=proc)
     finally:
         proc.terminate()
         proc.wait(timeout=20)
-    assert "GPIO reset input: latched zones released" in proc.stderr.read()
-    records = read_jsonl(tmp_path / "o.jsonl")
-    stop = [next(z for z in r["zones"] if z["name"] == "stop") for r in records]
-    assert stop[300]["alarm"]  # latched long after the object left the zone
+    assert "GPIO reset input: latched zones released" in err_path.read_text()
+    records = read_jsonl(out)
+    stop = [stop_zone(r) for r in records]
+    assert stop[latched]["alarm"]  # latched long after the object left the zone
     assert not stop[-1]["alarm"]  # released by the input
 
 

@@ -18,7 +18,7 @@ import pytest
 from rangecfg.demo_object import object_toml
 
 from conftest import SimChip, gpio_sim_chip, need_module, write_config
-from ranged_test import ROOT, read_jsonl, wait_for
+from ranged_test import ROOT, read_jsonl, read_jsonl_so_far, wait_for
 
 BACKENDS = {"libgpiod1": ROOT / "build" / "ranged", "libgpiod2": ROOT / "build-gpiod2" / "ranged"}
 DATA = ROOT / "build" / "vm" / "data"  # rendered on the host by make test-vm (rendering is slow under emulation)
@@ -135,15 +135,17 @@ def test_reset_input_releases_a_latched_zone(tmp_path: Path, sim: SimChip, range
     sim.pull(RESET, up=False)
     p = subprocess.Popen([str(ranged), "-c", str(cfg), "--jsonl", str(out)], stderr=subprocess.PIPE, text=True)
     try:
-        # Wait until the zone has latched and the object has gone back out.
-        wait_for(lambda: out.exists() and any(r["zones"][0]["alarm"] for r in read_jsonl(out)), 60, "the alarm")
-        wait_for(lambda: (lambda rs: rs and rs[-1]["nearest_m"] and rs[-1]["nearest_m"] > 1.0)(read_jsonl(out)),
+        # Wait until the zone has latched and the object has gone back out (records read while the daemon
+        # writes them: read_jsonl_so_far leaves out a line not yet complete).
+        wait_for(lambda: any(r["zones"][0]["alarm"] for r in read_jsonl_so_far(out)), 60, "the alarm")
+        wait_for(lambda: (lambda rs: rs and rs[-1]["nearest_m"] and rs[-1]["nearest_m"] > 1.0)(read_jsonl_so_far(out)),
                  60, "the object to recede")
-        assert read_jsonl(out)[-1]["zones"][0]["alarm"], "latched: still in alarm with the object gone"
-        sim.pull(RESET, up=True)  # the button
-        time.sleep(0.2)
+        assert read_jsonl_so_far(out)[-1]["zones"][0]["alarm"], "latched: still in alarm with the object gone"
+        # The button, held until the latch is released: the daemon reads it once a frame and must see it
+        # pressed for debounce_ms, which a fixed hold may not cover when emulated frames are slow.
+        sim.pull(RESET, up=True)
+        wait_for(lambda: not read_jsonl_so_far(out)[-1]["zones"][0]["alarm"], 10, "the reset to release the latch")
         sim.pull(RESET, up=False)
-        wait_for(lambda: not read_jsonl(out)[-1]["zones"][0]["alarm"], 10, "the reset to release the latch")
         wait_for(lambda: sim.value(ZONE) == 1, 5, "the zone output to energize")
     finally:
         p.send_signal(signal.SIGTERM)

@@ -19,7 +19,7 @@ import pytest
 from pymodbus.client import ModbusTcpClient
 
 from conftest import need_module, write_config
-from ranged_test import RANGED, read_jsonl, run_ranged, wait_for
+from ranged_test import RANGED, read_jsonl, read_jsonl_so_far, run_ranged, wait_for
 
 
 @pytest.fixture(autouse=True)
@@ -113,7 +113,8 @@ def test_unplugged_camera_raises_camera_lost_and_comes_back(tmp_path: Path) -> N
         return rr.registers[0]
 
     try:
-        wait_for(lambda: out.exists() and len(read_jsonl(out)) > 20, 20, "frames before the unplug")
+        # (read_jsonl_so_far: the daemon is writing the file; a line not yet complete is left out.)
+        wait_for(lambda: len(read_jsonl_so_far(out)) > 20, 20, "frames before the unplug")
         assert client.connect()
         assert fault_register() == 0
         # vivid stays unplugged until its last file handle closes: hold one for 2 s, as a cable out for 2 s.
@@ -126,8 +127,8 @@ def test_unplugged_camera_raises_camera_lost_and_comes_back(tmp_path: Path) -> N
         assert "camera back" not in Path(log.name).read_text()
         os.close(holder)
         wait_for(lambda: "camera back" in Path(log.name).read_text(), 15, "the camera to be re-opened")
-        n = len(read_jsonl(out))
-        wait_for(lambda: len(read_jsonl(out)) > n + 20, 10, "frames after the re-open")
+        n = len(read_jsonl_so_far(out))
+        wait_for(lambda: len(read_jsonl_so_far(out)) > n + 20, 10, "frames after the re-open")
         wait_for(lambda: fault_register() == 0, 5, "the fault register to clear")
     finally:
         client.close()

@@ -22,7 +22,7 @@ import pytest
 from rangecfg.demo_object import object_toml
 
 from conftest import need_module, write_config
-from ranged_test import RANGED, ROOT, read_jsonl, wait_for
+from ranged_test import RANGED, ROOT, read_jsonl, read_jsonl_so_far, wait_for
 
 DATA = ROOT / "build" / "vm" / "data" / "approach"
 DEVICE = "/dev/video10"
@@ -98,7 +98,7 @@ calibration = "{DATA / 'calib.yaml'}"
     p = subprocess.Popen([str(RANGED), "-c", str(cfg), "--jsonl", str(out)], stderr=subprocess.PIPE, text=True)
     try:
         # One pass of the 12 s recording after the daemon is up.
-        wait_for(lambda: out.exists() and len(read_jsonl(out)) > 0, 60, "the first record")
+        wait_for(lambda: read_jsonl_so_far(out), 60, "the first record")
         time.sleep(len(feeder.frames) / feeder.fps + 1)
     finally:
         p.send_signal(signal.SIGTERM)
