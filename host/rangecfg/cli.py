@@ -116,22 +116,25 @@ def cmd_monitor(args: argparse.Namespace) -> int:
 
 
 def cmd_counts(args: argparse.Namespace) -> int:
-    """Resets counts over Modbus (coil 96 for every line, 80 + k for line k); needs write_enable."""
+    """Resets counts over Modbus (coil reset_all_lines, or reset_line<k> for line k); needs write_enable."""
     from pymodbus.client import ModbusTcpClient
+
+    from rangecfg.monitor import register, slots
 
     if not args.modbus:
         raise UsageError("--modbus HOST[:PORT] is needed (or set RANGECFG_MODBUS)")
     host, _, port = args.modbus.partition(":")
     if not host or (port and not port.isdigit()):
         raise UsageError(f"--modbus: expected HOST[:PORT], found '{args.modbus}'")
-    if args.line is not None and not 0 <= args.line < 16:
-        raise UsageError(f"--line: expected 0 to 15, found {args.line}")
+    n_lines = slots("coil", "reset_line{k}")
+    if args.line is not None and not 0 <= args.line < n_lines:
+        raise UsageError(f"--line: expected 0 to {n_lines - 1}, found {args.line}")
     c = ModbusTcpClient(host, port=int(port or 502), timeout=2)
     if not c.connect():
         raise Failure(f"--modbus: cannot connect to {host}:{port or 502}")
     try:
-        coil = 96 if args.line is None else 80 + args.line
-        r = c.write_coil(coil, True, device_id=args.unit)
+        name = "reset_all_lines" if args.line is None else f"reset_line{args.line}"
+        r = c.write_coil(register("coil", name)["address"], True, device_id=args.unit)
         if r.isError():
             why = {1: "writes are off (set [outputs.modbus] write_enable = true)", 2: "no such line"}.get(
                 getattr(r, "exception_code", 0), str(r))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import sys
 import time
@@ -13,9 +14,32 @@ from typing import Any
 from rangecfg.errors import Failure, UsageError
 
 
+@functools.cache
 def register_map() -> dict[str, Any]:
     """The daemon's register map (generated from its one definition into the package by tools/gen_docs.py)."""
     return json.loads(resources.files("rangecfg").joinpath("register_map.json").read_text(encoding="utf-8"))
+
+
+@functools.cache
+def _registers_by_name() -> dict[tuple[str, str], dict[str, Any]]:
+    return {(r["table"], r["name"]): r for r in register_map()["registers"]}
+
+
+def register(table: str, name: str) -> dict[str, Any]:
+    """The map's entry for register `name` of `table` ("input", "holding", "coil", "discrete"): its address
+    and words. A name the map lacks is a KeyError that says which: the map and this tool disagree."""
+    try:
+        return _registers_by_name()[(table, name)]
+    except KeyError:
+        raise KeyError(f"register map version {register_map()['map_version']} has no {table} register {name}") from None
+
+
+def slots(table: str, name: str) -> int:
+    """How many numbered registers `name` (a format with {k}: "object{k}_flags") the map has, from k = 0."""
+    k = 0
+    while (table, name.format(k=k)) in _registers_by_name():
+        k += 1
+    return k
 
 
 def fault_names(bits: int) -> list[str]:
@@ -46,22 +70,32 @@ def _mm(v: int) -> float | None:
 
 
 def from_registers(a: list[int], b: list[int], t: float) -> Sample:
-    """a = input registers 0..79, b = 80..137 (see docs/modbus.md)."""
-    frames = (a[4] << 16) | a[5]
-    s = Sample(t, frames - 1 if frames else None, _mm(a[3]), status=a[1])
-    s.faults = fault_names(a[7])
-    for k in range(8):
-        d, cls, oid, flags = b[4 * k:4 * k + 4]
-        if flags & 1:
-            s.objects.append({"id": oid, "class": cls, "distance_m": _mm(d), "cut_off": bool(flags & 2)})
-    n_zones, n_lines = b[130 - 80], b[131 - 80]
-    for k in range(n_zones):
-        s.zones.append({"index": k, "alarm": bool(b[128 - 80] >> k & 1), "distance_m": _mm(b[112 - 80 + k]),
-                        "output": "on" if b[129 - 80] >> k & 1 else "off"})
-    for k in range(n_lines):
-        s.lines.append({"index": k, "in": (a[16 + 4 * k] << 16) | a[17 + 4 * k],
-                        "out": (a[18 + 4 * k] << 16) | a[19 + 4 * k]})
-    s.fps = b[132 - 80] / 100.0
+    """a and b: the input table's registers from address 0, in two reads (see ModbusSource.read and
+    docs/modbus.md); each register is found by name in the map."""
+    regs = a + b  # the input table from address 0, so a register's address is its index
+
+    def value(name: str) -> int:
+        r = register("input", name)
+        v = 0
+        for word in regs[r["address"]:r["address"] + r["words"]]:  # 32-bit values: high word first
+            v = v << 16 | word
+        return v
+
+    frames = value("frames_processed")
+    s = Sample(t, frames - 1 if frames else None, _mm(value("nearest_mm")), status=value("status"))
+    s.faults = fault_names(value("fault_bits"))
+    for k in range(slots("input", "object{k}_flags")):
+        if value(f"object{k}_flags") & 1:
+            s.objects.append({"id": value(f"object{k}_id"), "class": value(f"object{k}_class"),
+                              "distance_m": _mm(value(f"object{k}_distance_mm")),
+                              "cut_off": bool(value(f"object{k}_flags") & 2)})
+    alarms, outputs = value("zone_alarm_bits"), value("zone_output_bits")
+    for k in range(value("zone_count")):
+        s.zones.append({"index": k, "alarm": bool(alarms >> k & 1), "distance_m": _mm(value(f"zone{k}_distance_mm")),
+                        "output": "on" if outputs >> k & 1 else "off"})
+    for k in range(value("line_count")):
+        s.lines.append({"index": k, "in": value(f"line{k}_in"), "out": value(f"line{k}_out")})
+    s.fps = value("fps_x100") / 100.0
     return s
 
 
@@ -107,8 +141,12 @@ class ModbusSource:
 
     def read(self) -> Sample | None:
         t = time.time()
-        a = self.client.read_input_registers(0, count=80, device_id=1)
-        b = self.client.read_input_registers(80, count=58, device_id=1)
+        # The whole input table, in two reads (a request takes 125 registers at most): to the objects' block,
+        # then from it to the end.
+        split = register("input", "object0_distance_mm")["address"]
+        end = max(r["address"] + r["words"] for r in register_map()["registers"] if r["table"] == "input")
+        a = self.client.read_input_registers(0, count=split, device_id=1)
+        b = self.client.read_input_registers(split, count=end - split, device_id=1)
         if a.isError() or b.isError():
             return None
         return from_registers(a.registers, b.registers, t)
