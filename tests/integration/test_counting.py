@@ -13,12 +13,13 @@ from pymodbus.client import ModbusTcpClient
 from conftest import read_truth
 from ranged_test import (
     RANGED,
+    press_sim_input,
     read_jsonl,
     read_jsonl_so_far,
     run_ranged,
+    start_ranged,
     wait_for,
     wait_for_frame,
-    wait_for_text,
     write_config,
 )
 
@@ -183,11 +184,8 @@ def test_count_reset_input(recordings, tmp_path: Path) -> None:
     cfg = counting_config(tmp_path, rec, extra=f'[outputs.gpio]\nchip = "sim:{log}"\ncount_reset_line = 6\n'
                                                'debounce_ms = 20\n')
     out = tmp_path / "o.jsonl"
-    inputs = Path(str(log) + ".inputs")
     err_path = tmp_path / "stderr.txt"
-    with err_path.open("w") as err_file:
-        proc = subprocess.Popen([str(RANGED), "-c", str(cfg), "--jsonl", str(out)],
-                                stdout=subprocess.DEVNULL, stderr=err_file, text=True)
+    proc = start_ranged(["-c", str(cfg), "--jsonl", str(out)], err_path)
 
     def total(r: dict) -> int:
         return r["lines"][0]["in"] + r["lines"][0]["out"]
@@ -203,10 +201,7 @@ def test_count_reset_input(recordings, tmp_path: Path) -> None:
 
     try:
         wait_for_frame(out, PAST_TWO_CROSSINGS, proc=proc)
-        inputs.write_text("6 1\n")
-        # Held until the daemon, which reads the input once a frame, has seen it for debounce_ms.
-        wait_for_text(err_path, "GPIO count-reset input: every line's counts reset", proc=proc)
-        inputs.write_text("6 0\n")
+        press_sim_input(log, 6, err_path, "GPIO count-reset input: every line's counts reset", proc)
         # The reset takes effect at a frame boundary: wait for its record.
         wait_for(reset_recorded, 60, "a record after the count reset", proc)
     finally:

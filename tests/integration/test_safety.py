@@ -17,9 +17,11 @@ import cv2
 from conftest import mono_config, read_truth
 from ranged_test import (
     RANGED,
+    press_sim_input,
     read_jsonl,
     read_jsonl_so_far,
     run_ranged,
+    start_ranged,
     wait_for_frame,
     wait_for_record,
     wait_for_text,
@@ -176,11 +178,8 @@ def test_sighup_applies_a_valid_config_and_refuses_a_bad_one(recordings, tmp_pat
     log = tmp_path / "gpio.jsonl"
     out = tmp_path / "o.jsonl"
     cfg = stop_config(tmp_path, rec, log)
-    # stderr to a file, to wait for the daemon's answer to each SIGHUP while it runs.
-    err_path = tmp_path / "stderr.txt"
-    with err_path.open("w") as err_file:
-        proc = subprocess.Popen([str(RANGED), "-c", str(cfg), "--jsonl", str(out)],
-                                stdout=subprocess.DEVNULL, stderr=err_file, text=True)
+    err_path = tmp_path / "stderr.txt"  # to wait for the daemon's answer to each SIGHUP
+    proc = start_ranged(["-c", str(cfg), "--jsonl", str(out)], err_path)
     good = cfg.read_text()
     try:
         wait_for_frame(out, 30, proc=proc)  # in the frame loop, which answers SIGHUP
@@ -209,11 +208,8 @@ def test_latched_zone_needs_the_reset_input(recordings, tmp_path: Path) -> None:
     cfg = stop_config(tmp_path, rec, log, extra="reset_line = 5\ndebounce_ms = 30\n")
     cfg.write_text(cfg.read_text().replace("gpio_line = 18\n", "gpio_line = 18\nlatch = true\n"))
     out = tmp_path / "o.jsonl"
-    inputs = Path(str(log) + ".inputs")
     err_path = tmp_path / "stderr.txt"
-    with err_path.open("w") as err_file:
-        proc = subprocess.Popen([str(RANGED), "-c", str(cfg), "--jsonl", str(out)],
-                                stdout=subprocess.DEVNULL, stderr=err_file, text=True)
+    proc = start_ranged(["-c", str(cfg), "--jsonl", str(out)], err_path)
 
     def stop_zone(r: dict) -> dict:
         return next(z for z in r["zones"] if z["name"] == "stop")
@@ -222,10 +218,7 @@ def test_latched_zone_needs_the_reset_input(recordings, tmp_path: Path) -> None:
     try:
         # Frame 300's record is written before the press, which therefore cannot reach it.
         wait_for_frame(out, latched, proc=proc)
-        inputs.write_text("5 1\n")  # press the reset button
-        # Held until the daemon, which reads the input once a frame, has seen it for debounce_ms.
-        wait_for_text(err_path, "GPIO reset input: latched zones released", proc=proc)
-        inputs.write_text("5 0\n")
+        press_sim_input(log, 5, err_path, "GPIO reset input: latched zones released", proc)  # the reset button
         # The release takes effect at a frame boundary: the first record after it.
         wait_for_record(out, lambda r: r["frame"] > latched and not stop_zone(r)["alarm"],
                         "a record with the stop zone released", proc=proc)

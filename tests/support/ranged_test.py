@@ -101,3 +101,19 @@ def wait_for_text(path: Path, text: str, timeout_s: float = DEADLINE_S, proc: su
         return content if content.count(text) >= count else None
 
     return wait_for(found, timeout_s, f"{text!r} in {path.name}", proc)
+
+
+def start_ranged(args: list[str], stderr: Path) -> subprocess.Popen:
+    """The daemon in the background with its stderr going to a file, for wait_for_text while it runs."""
+    with stderr.open("w", encoding="utf-8") as f:
+        return subprocess.Popen([str(RANGED), *args], stdout=subprocess.DEVNULL, stderr=f, text=True)
+
+
+def press_sim_input(chip_log: Path, line: int, stderr: Path, answer: str, proc: subprocess.Popen) -> None:
+    """Presses input `line` of the simulated GPIO chip whose log is chip_log (it reads FILE.inputs) and holds it
+    until the daemon's stderr says `answer`: the daemon reads inputs once a frame and acts on a press it has
+    seen for debounce_ms, so a hold of fixed length is too short when frames are slow. Then releases it."""
+    inputs = Path(str(chip_log) + ".inputs")
+    inputs.write_text(f"{line} 1\n", encoding="utf-8")
+    wait_for_text(stderr, answer, proc=proc)
+    inputs.write_text(f"{line} 0\n", encoding="utf-8")
