@@ -19,7 +19,10 @@ from pathlib import Path
 import cv2
 import pytest
 
-from conftest import RANGED, ROOT, need_module, read_jsonl, wait_for, write_config
+from rangecfg.demo_object import object_toml
+
+from conftest import need_module, write_config
+from ranged_test import RANGED, ROOT, read_jsonl, read_jsonl_so_far, wait_for
 
 DATA = ROOT / "build" / "vm" / "data" / "approach"
 DEVICE = "/dev/video10"
@@ -91,16 +94,11 @@ def test_distances_through_v4l2loopback_match_the_truth(tmp_path: Path, fmt: str
     cfg = write_config(tmp_path / "ranged.toml", f"""[camera]
 source = "v4l2:{DEVICE}?format={fmt}&fps=30"
 calibration = "{DATA / 'calib.yaml'}"
-[[object]]
-name = "red_box"
-hsv_min = [170, 120, 50]
-hsv_max = [10, 255, 255]
-size_m = 0.20
-""")
+{object_toml()}""")
     p = subprocess.Popen([str(RANGED), "-c", str(cfg), "--jsonl", str(out)], stderr=subprocess.PIPE, text=True)
     try:
         # One pass of the 12 s recording after the daemon is up.
-        wait_for(lambda: out.exists() and len(read_jsonl(out)) > 0, 60, "the first record")
+        wait_for(lambda: read_jsonl_so_far(out), 60, "the first record")
         time.sleep(len(feeder.frames) / feeder.fps + 1)
     finally:
         p.send_signal(signal.SIGTERM)
