@@ -8,6 +8,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from rangecfg.demo_object import object_toml
+
 from conftest import mono_config, read_jsonl, run_ranged, write_config
 
 
@@ -49,12 +51,7 @@ def test_a_mono_frame_of_another_size_is_corrupt_not_a_distance(tmp_path: Path) 
 source = "file:{frames}/*.png"
 focal_px = 600.0
 
-[[object]]
-name = "red_box"
-hsv_min = [170, 120, 50]
-hsv_max = [10, 255, 255]
-size_m = 0.20
-
+{object_toml()}
 [[zone]]
 name = "stop"
 kind = "stop"
