@@ -3,7 +3,6 @@
 #include <cstdio>
 #include <sstream>
 
-#include "capture/pair_source.hpp"
 #include "common/log.hpp"
 #include "common/startup_error.hpp"
 #include "io/console_sink.hpp"
@@ -45,22 +44,8 @@ Session::~Session() {
 }
 
 void Session::open_source(const Config& config, const Options& opt) {
-    const bool stereo = config.stereo.has_value();
-    SourceOptions so;
-    so.default_fps = stereo ? config.stereo->fps : config.camera->fps;
     std::string error;
-    if (stereo && opt.source.empty() && (!opt.left.empty() || config.stereo->source.empty())) {
-        const std::string l = opt.left.empty() ? config.stereo->left : opt.left;
-        const std::string r = opt.right.empty() ? config.stereo->right : opt.right;
-        auto a = make_source(l, so, error);
-        auto b = a ? make_source(r, so, error) : nullptr;
-        if (a && b) source_ = std::make_unique<PairSource>(std::move(a), std::move(b));
-    } else {
-        const std::string uri = !opt.source.empty() ? opt.source : stereo ? config.stereo->source : config.camera->source;
-        source_ = make_source(uri, so, error);
-        if (source_ && stereo && uri.rfind("sbs:", 0) != 0)
-            throw StartupError("stereo needs a side-by-side source (sbs:URI) or --left and --right, not " + uri);
-    }
+    source_ = make_configured_source(config, {opt.source, opt.left, opt.right}, error);
     if (!source_ || !source_->open(error)) throw StartupError(error);
 }
 

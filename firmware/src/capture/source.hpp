@@ -5,6 +5,7 @@
 #include <string>
 
 #include "capture/frame.hpp"
+#include "config/config.hpp"
 
 namespace ranged {
 
@@ -37,6 +38,16 @@ public:
 struct SourceOptions {
     double default_fps = 30.0;  // for image sequences, which carry no rate
 };
+
+// The command line's overrides of the config's camera URIs (empty: the config's).
+struct SourceOverrides {
+    std::string source, left, right;
+};
+
+// The camera the config names: [camera] source, or for [stereo] one side-by-side source or a left and right
+// pair; nullptr and `error` (unknown scheme, a stereo source that is neither) when it cannot be built.
+std::unique_ptr<FrameSource> make_configured_source(const Config& config, const SourceOverrides& overrides,
+                                                    std::string& error);
 
 // Builds a source from a URI (file:, sbs:, v4l2:, libcamera:); nullptr and `error` for an unknown scheme.
 std::unique_ptr<FrameSource> make_source(const std::string& uri, const SourceOptions& options, std::string& error);

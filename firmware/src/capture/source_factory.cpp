@@ -1,5 +1,6 @@
 // Chooses a source from its URI scheme: adding a camera type is one file and one line here.
 #include "capture/file_source.hpp"
+#include "capture/pair_source.hpp"
 #include "capture/sbs_source.hpp"
 #include "capture/source.hpp"
 #include "capture/v4l2_source.hpp"
@@ -34,6 +35,25 @@ std::unique_ptr<FrameSource> make_source(const std::string& uri, const SourceOpt
     }
     error = "\"" + uri + "\": unknown source; expected file:PATH, sbs:URI, v4l2:DEVICE or libcamera:INDEX";
     return nullptr;
+}
+
+std::unique_ptr<FrameSource> make_configured_source(const Config& config, const SourceOverrides& o, std::string& error) {
+    const bool stereo = config.stereo.has_value();
+    SourceOptions so;
+    so.default_fps = stereo ? config.stereo->fps : config.camera->fps;
+    if (stereo && o.source.empty() && (!o.left.empty() || config.stereo->source.empty())) {
+        auto a = make_source(o.left.empty() ? config.stereo->left : o.left, so, error);
+        auto b = a ? make_source(o.right.empty() ? config.stereo->right : o.right, so, error) : nullptr;
+        if (!a || !b) return nullptr;
+        return std::make_unique<PairSource>(std::move(a), std::move(b));
+    }
+    const std::string uri = !o.source.empty() ? o.source : stereo ? config.stereo->source : config.camera->source;
+    auto source = make_source(uri, so, error);
+    if (source && stereo && uri.rfind("sbs:", 0) != 0) {
+        error = "stereo needs a side-by-side source (sbs:URI) or --left and --right, not " + uri;
+        return nullptr;
+    }
+    return source;
 }
 
 }  // namespace ranged
