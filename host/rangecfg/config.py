@@ -276,77 +276,134 @@ def _get(t: dict | None, spec: dict, key: str) -> Any:
     return s.get("default")
 
 
+def _typed(v: Any, spec: dict) -> Any:
+    """A value of the key's schema type, else None ("" too): what a rule counts as given."""
+    t = spec["type"]
+    ok = (_is_num(v) if t in ("integer", "number") else isinstance(v, bool) if t == "boolean"
+          else isinstance(v, str) if t in ("string", "path", "endpoint", "enum") else isinstance(v, list))
+    return v if ok and v != "" else None
+
+
+def _apply_rules(root: dict, chk: Checker, sch: dict) -> None:
+    """The schema's "rules" (its "rules_doc" says how they read); the daemon's Rules reads them the same way."""
+    T, L = sch["tables"], chk.lines
+
+    def split(p: str) -> tuple[str, bool, str]:  # "zone[].source" -> ("zone", True, "source")
+        if "[]" in p:
+            t, _, k = p.partition("[]")
+            return t, True, k[1:]
+        return (p, False, "") if p in T else (p.rpartition(".")[0], False, p.rpartition(".")[2])
+
+    def table(t: str, each: bool, i: int) -> tuple[dict | None, int]:  # the table and its Lines index
+        node: Any = root
+        for part in t.split("."):
+            node = node.get(part) if isinstance(node, dict) else None
+        if not isinstance(node, list):
+            return (node if isinstance(node, dict) else None), -1
+        idx = i if each else 0
+        ok = all(isinstance(x, dict) for x in node) and idx < len(node)
+        return (node[idx] if ok else None), idx
+
+    def value(p: str, i: int, default: bool = False) -> Any:
+        t, each, k = split(p)
+        tab, _ = table(t, each, i)
+        if not k:
+            return True if tab is not None else None
+        spec = T[t]["keys"][k]
+        v = _typed((tab or {}).get(k), spec)
+        return spec.get("default") if v is None and default else v
+
+    def holds(c: Any, i: int) -> bool:
+        if isinstance(c, str):
+            return value(c, i) is not None
+        (p, want), = c.items()
+        return value(p, i, True) == want
+
+    def key(p: str, i: int) -> str:
+        t, each, k = split(p)
+        if each:
+            n = table(t, True, i)[0].get("name")
+            t = f"{t}.{n if isinstance(n, str) and n else i}"
+        return f"{t}.{k}" if k else t
+
+    def line(p: str, i: int) -> int:
+        t, each, k = split(p)
+        tab, idx = table(t, each, i)
+        if tab is None:
+            return 1
+        return L.key(t, idx, k) if k and value(p, i) is not None else L.table(t, idx)
+
+    def count(t: str) -> int:
+        arr = root.get(t)
+        return len(arr) if isinstance(arr, list) and all(isinstance(x, dict) for x in arr) else 0
+
+    def listed(x: Any) -> list:
+        return x if isinstance(x, list) else [] if x is None else [x]
+
+    def report(rule: dict, at: str, i: int, v: str = "") -> None:
+        chk.add(line(rule.get("line", rule.get("at", at)), i), key(rule.get("key", rule.get("at", at)), i),
+                rule["message"].replace("{value}", v))
+
+    for rule in sch.get("rules", []):
+        scope = json.dumps({k: v for k, v in rule.items() if k not in ("to", "message")})
+        each = re.search(r'"(\w+)\[\]', scope)
+        seen: list = []
+        targets = [value(rule["to"], j) for j in range(count(split(rule["to"])[0]))] if "refers" in rule else []
+        for i in range(count(each.group(1))) if each else [-1]:
+            if not all(holds(c, i) for c in listed(rule.get("if"))):
+                continue
+            kind = next((k for k in ("requires", "one_of", "excludes") if k in rule), None)
+            if kind:
+                items = listed(rule[kind])
+                hit = [c if isinstance(c, str) else next(iter(c)) for c in items
+                       if holds(c, i) == (kind == "excludes")]
+                if hit and (kind != "one_of" or len(hit) == len(items)):
+                    report(rule, hit[0], i)
+            elif "not_above" in rule:
+                a, b = (value(p, i, True) for p in rule["not_above"])
+                if _is_num(a) and _is_num(b) and a > b:
+                    report(rule, rule["not_above"][0], i)
+            elif "unique" in rule:
+                v = value(rule["unique"], i)
+                if v is not None and v in seen:
+                    report(rule, rule["unique"], i, str(v))
+                seen.append(v)
+            elif "refers" in rule:
+                for x in listed(value(rule["refers"], i)):
+                    if isinstance(x, str) and x not in targets:
+                        report(rule, rule["refers"], i, x)
+            else:
+                chk.add(1, "(schema)", f"schema error: unknown rule {json.dumps(rule)}")
+
+
 def _rules(root: dict, chk: Checker, sch: dict) -> None:
+    """The rules across keys that need code; the rest are data in the schema (_apply_rules)."""
     T = sch["tables"]
     L = chk.lines
-    cam, st = root.get("camera") if isinstance(root.get("camera"), dict) else None, \
-        root.get("stereo") if isinstance(root.get("stereo"), dict) else None
     objs = [o for o in root.get("object", []) if isinstance(o, dict)] if isinstance(root.get("object"), list) else []
     zones = [z for z in root.get("zone", []) if isinstance(z, dict)] if isinstance(root.get("zone"), list) else []
     lines = [x for x in root.get("line", []) if isinstance(x, dict)] if isinstance(root.get("line"), list) else []
     outputs = root.get("outputs") if isinstance(root.get("outputs"), dict) else {}
-    if cam is None and st is None:
-        chk.add(1, "camera", "one of [camera] or [stereo] is required")
-    if cam is not None and st is not None:
-        chk.add(L.table("stereo"), "stereo", "[camera] and [stereo] exclude each other; keep one")
-    if st is not None:
-        sl = L.table("stereo")
-        left, right, src = (_get(st, T["stereo"], k) or "" for k in ("left", "right", "source"))
-        if src and (left or right):
-            chk.add(sl, "stereo.source", "give either source (side by side) or left and right, not both")
-        elif not src and (not left or not right):
-            chk.add(sl, "stereo.left" if not left else "stereo.right",
-                    "stereo needs left and right, or one side-by-side source")
-        if not _get(st, T["stereo"], "calibration"):
-            chk.add(sl, "stereo.calibration", "stereo ranging needs a calibration file")
-    if cam is not None:
-        has_cal = bool(_get(cam, T["camera"], "calibration"))
-        has_f = _is_num(cam.get("focal_px"))
-        if has_cal and has_f:
-            chk.add(L.key("camera", -1, "focal_px"), "camera.focal_px", "give calibration or focal_px, not both")
-        if objs and not has_cal and not has_f:
-            chk.add(L.table("camera"), "camera.calibration",
-                    "objects are configured, so ranging needs calibration = FILE or focal_px")
 
     def names(items: list[dict]) -> list[str]:
         return [i.get("name") if isinstance(i.get("name"), str) else "" for i in items]
 
-    for table, items in (("object", objs), ("zone", zones), ("line", lines)):
-        seen: set[str] = set()
-        for i, n in enumerate(names(items)):
-            if n and n in seen:
-                chk.add(L.table(table, i), f"{table}.{n}.name", f'duplicate name "{n}"')
-            seen.add(n)
     onames = names(objs)
     for i, o in enumerate(objs):
         k = f"object.{onames[i] or i}"
-        method = _get(o, T["object"], "method")
-        has_min, has_max = "hsv_min" in o, "hsv_max" in o
-        if method == "hsv":
-            if not has_min or not has_max:
-                chk.add(L.table("object", i), k + (".hsv_max" if has_min else ".hsv_min"),
-                        'method "hsv" needs hsv_min and hsv_max')
-            else:
-                for r, x in enumerate(o.get("hsv_ranges", []) if isinstance(o.get("hsv_ranges"), list) else []):
-                    if isinstance(x, list) and len(x) == 6 and all(_is_int(y) for y in x) and \
-                            (x[1] > x[4] or x[2] > x[5]):
-                        chk.add(L.key("object", i, "hsv_ranges"), f"{k}.hsv_ranges[{r}]",
-                                "saturation or value range is inverted (min above max)")
-                lo, hi = o["hsv_min"], o["hsv_max"]
-                if isinstance(lo, list) and isinstance(hi, list) and len(lo) == 3 and len(hi) == 3 and \
-                        all(_is_num(x) for x in lo + hi):
-                    if lo[1] > hi[1]:
-                        chk.add(L.key("object", i, "hsv_min"), k + ".hsv_min",
-                                "saturation range is inverted (min above max)")
-                    if lo[2] > hi[2]:
-                        chk.add(L.key("object", i, "hsv_min"), k + ".hsv_min",
-                                "value range is inverted (min above max)")
-        elif has_min or has_max or "hsv_ranges" in o:
-            which = "hsv_min" if has_min else "hsv_max" if has_max else "hsv_ranges"
-            chk.add(L.key("object", i, which), k + ".hsv_min",
-                    'method "difference" takes channel, not HSV ranges')
-        if _get(o, T["object"], "min_area_px") > _get(o, T["object"], "max_area_px"):
-            chk.add(L.key("object", i, "min_area_px"), k + ".min_area_px", "min_area_px is above max_area_px")
+        if _get(o, T["object"], "method") != "hsv" or "hsv_min" not in o or "hsv_max" not in o:
+            continue
+        for r, x in enumerate(o.get("hsv_ranges", []) if isinstance(o.get("hsv_ranges"), list) else []):
+            if isinstance(x, list) and len(x) == 6 and all(_is_int(y) for y in x) and (x[1] > x[4] or x[2] > x[5]):
+                chk.add(L.key("object", i, "hsv_ranges"), f"{k}.hsv_ranges[{r}]",
+                        "saturation or value range is inverted (min above max)")
+        lo, hi = o["hsv_min"], o["hsv_max"]
+        if isinstance(lo, list) and isinstance(hi, list) and len(lo) == 3 and len(hi) == 3 and \
+                all(_is_num(x) for x in lo + hi):
+            if lo[1] > hi[1]:
+                chk.add(L.key("object", i, "hsv_min"), k + ".hsv_min", "saturation range is inverted (min above max)")
+            if lo[2] > hi[2]:
+                chk.add(L.key("object", i, "hsv_min"), k + ".hsv_min", "value range is inverted (min above max)")
     gpio = outputs.get("gpio") if isinstance(outputs.get("gpio"), dict) else None
     users: dict[int, str] = {}
 
@@ -360,27 +417,12 @@ def _rules(root: dict, chk: Checker, sch: dict) -> None:
 
     znames = names(zones)
     for i, z in enumerate(zones):
-        k = f"zone.{znames[i] or i}"
-        for on in _get(z, T["zone"], "objects") or []:
-            if isinstance(on, str) and on not in onames:
-                chk.add(L.key("zone", i, "objects"), k + ".objects", f'no [[object]] is named "{on}"')
-        src = _get(z, T["zone"], "source")
-        if src == "stereo" and st is None:
-            chk.add(L.key("zone", i, "source"), k + ".source", 'source "stereo" needs a [stereo] camera')
-        if src == "objects" and not objs:
-            chk.add(L.table("zone", i), k, "the zone watches objects but no [[object]] is configured")
         if _is_num(z.get("gpio_line")):
-            if gpio is None:
-                chk.add(L.key("zone", i, "gpio_line"), k + ".gpio_line", "gpio_line needs an [outputs.gpio] table")
-            claim(z.get("gpio_line"), k + ".gpio_line", L.key("zone", i, "gpio_line"))
+            claim(z.get("gpio_line"), f"zone.{znames[i] or i}.gpio_line", L.key("zone", i, "gpio_line"))
     if gpio is not None:
         for key in ("fault_line", "heartbeat_line", "reset_line", "count_reset_line"):
             if _is_num(gpio.get(key)):
                 claim(gpio.get(key), f"outputs.gpio.{key}", L.key("outputs.gpio", -1, key))
-    modbus = outputs.get("modbus") if isinstance(outputs.get("modbus"), dict) else None
-    if modbus is not None and not _get(modbus, T["outputs.modbus"], "tcp") and \
-            not _get(modbus, T["outputs.modbus"], "rtu"):
-        chk.add(L.table("outputs.modbus"), "outputs.modbus", 'give tcp = "HOST:PORT", rtu = DEVICE, or both')
     lnames = names(lines)
     for i, ln in enumerate(lines):
         a, b = _get(ln, T["line"], "from_px"), _get(ln, T["line"], "to_px")
@@ -388,9 +430,6 @@ def _rules(root: dict, chk: Checker, sch: dict) -> None:
         pb = b if isinstance(b, list) and len(b) == 2 else [0, 0]
         if pa == pb:
             chk.add(L.table("line", i), f"line.{lnames[i]}.to_px", "a line needs two different points")
-    motion = root.get("motion") if isinstance(root.get("motion"), dict) else None
-    if lines and not _get(motion, T["motion"], "enabled"):
-        chk.add(L.table("line", 0), "motion.enabled", "counting lines need [motion] enabled = true")
 
 
 def check_text(text: str, file: str) -> list[Problem]:
@@ -438,6 +477,7 @@ def check_text(text: str, file: str) -> list[Problem]:
             for i, item in enumerate(v):
                 label = item["name"] if isinstance(item.get("name"), str) else str(i)
                 chk.table(item, spec, f"{name}.{label}", name, i)
+    _apply_rules(root, chk, sch)
     _rules(root, chk, sch)
     return sorted(chk.problems, key=lambda p: p.line)
 
