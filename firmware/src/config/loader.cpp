@@ -365,53 +365,154 @@ std::array<int, 3> to3(const std::vector<double>& v, std::array<int, 3> dflt) {
     return {static_cast<int>(v[0]), static_cast<int>(v[1]), static_cast<int>(v[2])};
 }
 
-// Rules that span keys: the schema states them in words in docs/config.md and rangecfg applies the same.
-void check_rules(const toml::table& root, Config& c, Checker& chk) {
-    const int root_line = 1;
-    if (!c.camera && !c.stereo) chk.problem(root_line, "camera", "one of [camera] or [stereo] is required");
-    if (c.camera && c.stereo) {
-        chk.problem(line_of(*root.get("stereo")), "stereo", "[camera] and [stereo] exclude each other; keep one");
-    }
-    if (c.stereo) {
-        const auto* st = root.get("stereo")->as_table();
-        const int l = line_of(*root.get("stereo"));
-        const bool pair = !c.stereo->left.empty() || !c.stereo->right.empty();
-        if (!c.stereo->source.empty() && pair)
-            chk.problem(l, "stereo.source", "give either source (side by side) or left and right, not both");
-        else if (c.stereo->source.empty() && (c.stereo->left.empty() || c.stereo->right.empty()))
-            chk.problem(l, c.stereo->left.empty() ? "stereo.left" : "stereo.right",
-                        "stereo needs left and right, or one side-by-side source");
-        if (c.stereo->calibration.empty()) chk.problem(l, "stereo.calibration", "stereo ranging needs a calibration file");
-        (void)st;
-    }
-    if (c.camera) {
-        const auto* cam = root.get("camera");
-        const View v(cam->as_table(), schema()["tables"]["camera"]);
-        if (!c.camera->calibration.empty() && c.camera->focal_px)
-            chk.problem(v.line("focal_px"), "camera.focal_px", "give calibration or focal_px, not both");
-        if (!c.objects.empty() && c.camera->calibration.empty() && !c.camera->focal_px)
-            chk.problem(line_of(*cam), "camera.calibration",
-                        "objects are configured, so ranging needs calibration = FILE or focal_px");
+// The schema's "rules": rules across keys kept as data (the schema's "rules_doc" says how they read);
+// rangecfg's _apply_rules reads them the same way.
+class Rules {
+public:
+    Rules(const toml::table& root, Checker& chk) : root_(root), chk_(chk), tables_(schema().at("tables")) {}
+
+    void apply() {
+        for (const json& rule : schema().value("rules", json::array())) apply(rule);
     }
 
-    auto unique = [&](const char* table, const std::vector<std::string>& names) {
-        std::set<std::string> seen;
-        const auto* arr = root.get(table) ? root.get(table)->as_array() : nullptr;
-        for (size_t i = 0; i < names.size(); ++i) {
-            if (!names[i].empty() && !seen.insert(names[i]).second) {
-                const int l = arr && i < arr->size() ? line_of(*arr->get(i)) : 0;
-                chk.problem(l, std::string(table) + "." + names[i] + ".name", "duplicate name \"" + names[i] + "\"");
+private:
+    struct Path {
+        std::string table;
+        bool each;  // x[]: the [[x]] table being checked
+        std::string key;
+    };
+    Path split(const std::string& p) const {
+        if (const auto b = p.find("[]"); b != std::string::npos)
+            return {p.substr(0, b), true, b + 3 <= p.size() ? p.substr(b + 3) : ""};
+        if (tables_.contains(p)) return {p, false, ""};
+        const auto dot = p.rfind('.');
+        return {p.substr(0, dot), false, p.substr(dot + 1)};
+    }
+    // The table a path is in: table i of an array (its first without []), else null.
+    const toml::table* table(const Path& p, long i) const {
+        const auto n = root_.at_path(p.table);
+        if (const auto* arr = n.as_array()) {
+            const size_t k = p.each ? static_cast<size_t>(i) : 0;
+            return arr->is_array_of_tables() && k < arr->size() ? arr->get(k)->as_table() : nullptr;
+        }
+        return n.as_table();
+    }
+    size_t count(const std::string& name) const {
+        const auto* arr = root_.get(name) ? root_.get(name)->as_array() : nullptr;
+        return arr && arr->is_array_of_tables() ? arr->size() : 0;
+    }
+    static json to_json(const toml::node& n) {
+        if (const auto* s = n.as_string()) return s->get();
+        if (const auto* x = n.as_integer()) return x->get();
+        if (const auto* x = n.as_floating_point()) return x->get();
+        if (const auto* b = n.as_boolean()) return b->get();
+        json out = json::array();
+        if (const auto* a = n.as_array())
+            for (auto&& item : *a) out.push_back(to_json(item));
+        return n.is_array() ? out : json();
+    }
+    // A key's value if of its schema type and not "" (given), else null, or with dflt its default;
+    // a table path: true when the table is there.
+    json value(const std::string& path, long i, bool dflt = false) const {
+        const Path p = split(path);
+        const toml::table* t = table(p, i);
+        if (p.key.empty()) return t ? json(true) : json();
+        const json& spec = tables_.at(p.table).at("keys").at(p.key);
+        const std::string type = spec.at("type");
+        const json v = t && t->get(p.key) ? to_json(*t->get(p.key)) : json();
+        const bool ok = (type == "integer" || type == "number")  ? v.is_number()
+                        : type == "boolean"                      ? v.is_boolean()
+                        : type == "string" || type == "path" || type == "endpoint" || type == "enum"
+                            ? v.is_string() && !v.get<std::string>().empty()
+                            : v.is_array();
+        if (ok) return v;
+        return dflt && spec.contains("default") ? spec.at("default") : json();
+    }
+    static std::string path_of(const json& c) { return c.is_string() ? c.get<std::string>() : c.begin().key(); }
+    bool holds(const json& c, long i) const {
+        return c.is_string() ? !value(c, i).is_null() : value(c.begin().key(), i, true) == c.begin().value();
+    }
+    std::string key(const std::string& path, long i) const {
+        const Path p = split(path);
+        std::string k = p.table;
+        if (p.each) {
+            const auto* n = table(p, i)->get("name");
+            k += "." + (n && n->is_string() && !n->as_string()->get().empty() ? n->as_string()->get() : std::to_string(i));
+        }
+        return p.key.empty() ? k : k + "." + p.key;
+    }
+    int line(const std::string& path, long i) const {
+        const Path p = split(path);
+        const toml::table* t = table(p, i);
+        if (!t) return 1;
+        return !p.key.empty() && !value(path, i).is_null() ? line_of(*t->get(p.key)) : line_of(*t);
+    }
+    static json listed(const json& rule, const std::string& name) {
+        if (!rule.contains(name)) return json::array();
+        return rule.at(name).is_array() ? rule.at(name) : json::array({rule.at(name)});
+    }
+    void report(const json& rule, const std::string& at, long i, const std::string& v = "") {
+        std::string msg = rule.at("message");
+        if (const auto p = msg.find("{value}"); p != std::string::npos) msg.replace(p, 7, v);
+        chk_.problem(line(rule.value("line", rule.value("at", at)), i), key(rule.value("key", rule.value("at", at)), i),
+                     msg);
+    }
+    // The [[x]] tables a rule names as x[] ("" when none): it is checked for each of them.
+    static std::string each_of(json rule) {
+        rule.erase("to");
+        rule.erase("message");
+        const std::string s = rule.dump();
+        const auto at = s.find("[]");
+        if (at == std::string::npos) return "";
+        const auto quote = s.rfind('"', at);
+        return s.substr(quote + 1, at - quote - 1);
+    }
+    void apply(const json& rule) {
+        const std::string each = each_of(rule);
+        std::set<json> seen, targets;
+        if (rule.contains("refers")) {
+            const std::string to = rule.at("to");
+            for (size_t j = 0; j < count(split(to).table); ++j) targets.insert(value(to, static_cast<long>(j)));
+        }
+        const long n = each.empty() ? 0 : static_cast<long>(count(each));
+        for (long i = each.empty() ? -1 : 0; i < n; ++i) {
+            bool ok = true;
+            for (const json& c : listed(rule, "if")) ok = ok && holds(c, i);
+            if (!ok) continue;
+            const std::string kind = rule.contains("requires") ? "requires"
+                                     : rule.contains("one_of") ? "one_of"
+                                     : rule.contains("excludes") ? "excludes"
+                                                                 : "";
+            if (!kind.empty()) {
+                const json items = listed(rule, kind);
+                std::vector<std::string> hit;  // the items that do not hold (that hold, for excludes)
+                for (const json& c : items)
+                    if (holds(c, i) == (kind == "excludes")) hit.push_back(path_of(c));
+                if (!hit.empty() && (kind != "one_of" || hit.size() == items.size())) report(rule, hit[0], i);
+            } else if (rule.contains("not_above")) {
+                const json& pair = rule.at("not_above");
+                const json a = value(pair[0], i, true), b = value(pair[1], i, true);
+                if (a.is_number() && b.is_number() && a.get<double>() > b.get<double>()) report(rule, pair[0], i);
+            } else if (rule.contains("unique")) {
+                const json v = value(rule.at("unique"), i);
+                if (!v.is_null() && !seen.insert(v).second) report(rule, rule.at("unique"), i, v.get<std::string>());
+            } else if (rule.contains("refers")) {
+                const json v = value(rule.at("refers"), i);
+                for (const json& x : v.is_array() ? v : json::array({v}))
+                    if (x.is_string() && !targets.count(x)) report(rule, rule.at("refers"), i, x.get<std::string>());
+            } else {
+                chk_.problem(1, "(schema)", "schema error: unknown rule " + rule.dump());
             }
         }
-    };
-    std::vector<std::string> onames, znames, lnames;
-    for (const auto& o : c.objects) onames.push_back(o.name);
-    for (const auto& z : c.zones) znames.push_back(z.name);
-    for (const auto& l : c.lines) lnames.push_back(l.name);
-    unique("object", onames);
-    unique("zone", znames);
-    unique("line", lnames);
+    }
 
+    const toml::table& root_;
+    Checker& chk_;
+    const json& tables_;
+};
+
+// The rules across keys that need code; the rest are data in the schema (Rules).
+void check_rules(const toml::table& root, Config& c, Checker& chk) {
     const auto* oarr = root.get("object") ? root.get("object")->as_array() : nullptr;
     for (size_t i = 0; i < c.objects.size(); ++i) {
         const auto& o = c.objects[i];
@@ -419,28 +520,17 @@ void check_rules(const toml::table& root, Config& c, Checker& chk) {
         if (!t) continue;
         const View v(t, schema()["tables"]["object"]);
         const std::string k = "object." + (o.name.empty() ? std::to_string(i) : o.name);
-        if (o.method == DetectMethod::Hsv) {
-            if (!v.has("hsv_min") || !v.has("hsv_max")) {
-                chk.problem(line_of(*oarr->get(i)), k + (v.has("hsv_min") ? ".hsv_max" : ".hsv_min"),
-                            "method \"hsv\" needs hsv_min and hsv_max");
-            } else {
-                for (size_t r = 0; r < o.extra_ranges.size(); ++r) {
-                    const auto& x = o.extra_ranges[r];
-                    if (x[1] > x[4] || x[2] > x[5])
-                        chk.problem(v.line("hsv_ranges"), k + ".hsv_ranges[" + std::to_string(r) + "]",
-                                    "saturation or value range is inverted (min above max)");
-                }
-                if (o.hsv_min[1] > o.hsv_max[1])
-                    chk.problem(v.line("hsv_min"), k + ".hsv_min", "saturation range is inverted (min above max)");
-                if (o.hsv_min[2] > o.hsv_max[2])
-                    chk.problem(v.line("hsv_min"), k + ".hsv_min", "value range is inverted (min above max)");
-            }
-        } else if (v.has("hsv_min") || v.has("hsv_max") || v.has("hsv_ranges")) {
-            chk.problem(v.line(v.has("hsv_min") ? "hsv_min" : v.has("hsv_max") ? "hsv_max" : "hsv_ranges"),
-                        k + ".hsv_min", "method \"difference\" takes channel, not HSV ranges");
+        if (o.method != DetectMethod::Hsv || !v.has("hsv_min") || !v.has("hsv_max")) continue;
+        for (size_t r = 0; r < o.extra_ranges.size(); ++r) {
+            const auto& x = o.extra_ranges[r];
+            if (x[1] > x[4] || x[2] > x[5])
+                chk.problem(v.line("hsv_ranges"), k + ".hsv_ranges[" + std::to_string(r) + "]",
+                            "saturation or value range is inverted (min above max)");
         }
-        if (o.min_area_px > o.max_area_px)
-            chk.problem(v.line("min_area_px"), k + ".min_area_px", "min_area_px is above max_area_px");
+        if (o.hsv_min[1] > o.hsv_max[1])
+            chk.problem(v.line("hsv_min"), k + ".hsv_min", "saturation range is inverted (min above max)");
+        if (o.hsv_min[2] > o.hsv_max[2])
+            chk.problem(v.line("hsv_min"), k + ".hsv_min", "value range is inverted (min above max)");
     }
 
     const auto* zarr = root.get("zone") ? root.get("zone")->as_array() : nullptr;
@@ -452,20 +542,9 @@ void check_rules(const toml::table& root, Config& c, Checker& chk) {
     for (size_t i = 0; i < c.zones.size(); ++i) {
         const auto& z = c.zones[i];
         const auto* t = zarr ? zarr->get(i)->as_table() : nullptr;
-        if (!t) continue;
+        if (!t || !z.gpio_line) continue;
         const View v(t, schema()["tables"]["zone"]);
-        const std::string k = "zone." + (z.name.empty() ? std::to_string(i) : z.name);
-        for (const auto& on : z.objects)
-            if (std::find(onames.begin(), onames.end(), on) == onames.end())
-                chk.problem(v.line("objects"), k + ".objects", "no [[object]] is named \"" + on + "\"");
-        if (z.source == ZoneSource::Stereo && !c.stereo)
-            chk.problem(v.line("source"), k + ".source", "source \"stereo\" needs a [stereo] camera");
-        if (z.source == ZoneSource::Objects && c.objects.empty())
-            chk.problem(line_of(*zarr->get(i)), k, "the zone watches objects but no [[object]] is configured");
-        if (z.gpio_line) {
-            if (!c.gpio) chk.problem(v.line("gpio_line"), k + ".gpio_line", "gpio_line needs an [outputs.gpio] table");
-            claim(*z.gpio_line, k + ".gpio_line", v.line("gpio_line"));
-        }
+        claim(*z.gpio_line, "zone." + (z.name.empty() ? std::to_string(i) : z.name) + ".gpio_line", v.line("gpio_line"));
     }
     if (c.gpio) {
         const View v(root.at_path("outputs.gpio").as_table(), schema()["tables"]["outputs.gpio"]);
@@ -476,17 +555,11 @@ void check_rules(const toml::table& root, Config& c, Checker& chk) {
             claim(*c.gpio->count_reset_line, "outputs.gpio.count_reset_line", v.line("count_reset_line"));
     }
 
-    if (c.modbus && c.modbus->tcp.empty() && c.modbus->rtu.empty())
-        chk.problem(line_of(*root.at_path("outputs.modbus").node()), "outputs.modbus", "give tcp = \"HOST:PORT\", rtu = DEVICE, or both");
-
     const auto* larr = root.get("line") ? root.get("line")->as_array() : nullptr;
     for (size_t i = 0; i < c.lines.size(); ++i) {
         const auto& l = c.lines[i];
         if (l.from_px.x == l.to_px.x && l.from_px.y == l.to_px.y)
             chk.problem(larr ? line_of(*larr->get(i)) : 0, "line." + l.name + ".to_px", "a line needs two different points");
-    }
-    if (!c.lines.empty() && !c.motion.enabled) {
-        chk.problem(larr ? line_of(*larr->get(0)) : 0, "motion.enabled", "counting lines need [motion] enabled = true");
     }
 }
 
@@ -712,6 +785,7 @@ LoadResult load_from(const std::string& text, const std::string& file) {
         c.state.save_interval_s = v.num("save_interval_s");
     }
 
+    Rules(root, chk).apply();
     check_rules(root, c, chk);
     result.problems = std::move(chk.problems());
     std::stable_sort(result.problems.begin(), result.problems.end(),
