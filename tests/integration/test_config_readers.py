@@ -49,3 +49,31 @@ def test_both_readers_agree(path: Path, tmp_path: Path, recordings) -> None:
     if path.name != "bad-syntax.toml":
         assert sorted(daemon.stdout.splitlines()) == sorted(
             line for line in tool.stdout.splitlines() if LINE.match(line)) or d == set()
+
+
+def test_rangecfg_reads_the_rules_from_the_schema(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The rules across keys that are data come from the schema: a rule added there is applied, each kind."""
+    from rangecfg import config
+
+    sch = config.schema()
+    assert {k for r in sch["rules"] for k in ("requires", "one_of", "excludes", "not_above", "unique", "refers")
+            if k in r} == {"requires", "one_of", "excludes", "not_above", "unique", "refers"}
+    sch["rules"] = [
+        {"if": "camera", "requires": "camera.fps", "message": "t1"},
+        {"if": {"zone[].kind": "warn"}, "one_of": ["zone[].hold_ms", "zone[].latch"], "at": "zone[]",
+         "message": "t2"},
+        {"excludes": ["zone[].latch"], "message": "t3"},
+        {"not_above": ["zone[].distance_m", "zone[].hysteresis_m"], "message": "t4"},
+        {"unique": "zone[].kind", "line": "zone[]", "message": "t5 {value}"},
+        {"refers": "zone[].objects", "to": "line[].name", "message": "t6 {value}"},
+        {"bogus": "camera", "message": "t7"},
+    ]
+    monkeypatch.setattr(config, "schema", lambda: sch)
+    text = ('[camera]\nsource = "file:/x"\nfocal_px = 600\n'
+            '[[zone]]\nname = "a"\nkind = "warn"\ndistance_m = 0.01\nobjects = ["n"]\n'
+            '[[zone]]\nname = "b"\nkind = "warn"\ndistance_m = 1\nlatch = true\n')
+    got = {p.format() for p in config.check_text(text, "c.toml")}
+    assert got == {"c.toml:1: camera.fps: t1", "c.toml:4: zone.a: t2", "c.toml:13: zone.b.latch: t3",
+                   "c.toml:12: zone.b.distance_m: t4", "c.toml:9: zone.b.kind: t5 warn",
+                   "c.toml:8: zone.a.objects: t6 n",
+                   'c.toml:1: (schema): schema error: unknown rule {"bogus": "camera", "message": "t7"}'}

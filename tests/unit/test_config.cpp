@@ -3,6 +3,8 @@
 
 #include <algorithm>
 
+#include <nlohmann/json.hpp>
+
 #include "config/config.hpp"
 
 using namespace ranged;
@@ -29,6 +31,20 @@ distance_m = 0.80
 bool has_problem(const LoadResult& r, const std::string& key, int line = -1) {
     return std::any_of(r.problems.begin(), r.problems.end(),
                        [&](const ConfigProblem& p) { return p.key == key && (line < 0 || p.line == line); });
+}
+
+bool has_problem(const LoadResult& r, const std::string& key, int line, const std::string& message) {
+    return std::any_of(r.problems.begin(), r.problems.end(), [&](const ConfigProblem& p) {
+        return p.key == key && p.line == line && p.message == message;
+    });
+}
+
+// The rule of the schema's "rules" whose `field` is `value`, or null.
+nlohmann::json schema_rule(const std::string& field, const nlohmann::json& value) {
+    static const auto schema = nlohmann::json::parse(config_schema_json());
+    for (const auto& rule : schema.at("rules"))
+        if (rule.contains(field) && rule.at(field) == value) return rule;
+    return nullptr;
 }
 
 std::string dump(const LoadResult& r) {
@@ -138,6 +154,38 @@ gpio_line = 4
     EXPECT_TRUE(has_problem(r, "object.a.name", 9)) << dump(r);             // duplicate name
     EXPECT_TRUE(has_problem(r, "zone.z.objects", 17)) << dump(r);           // unknown class
     EXPECT_TRUE(has_problem(r, "zone.z.gpio_line", 18)) << dump(r);         // no [outputs.gpio]
+}
+
+TEST(Config, SchemaRulesAreApplied) {
+    // The rules across keys that are data come from the schema, with its messages ({value} filled in).
+    const auto needs_gpio = schema_rule("if", "zone[].gpio_line");
+    const auto unique = schema_rule("unique", "zone[].name");
+    const auto refers = schema_rule("refers", "zone[].objects");
+    ASSERT_TRUE(needs_gpio.is_object() && unique.is_object() && refers.is_object());
+    const auto r = load_config_text(R"(
+[camera]
+source = "file:/x"
+focal_px = 600
+[[object]]
+name = "box"
+method = "difference"
+size_m = 0.2
+[[zone]]
+name = "z"
+kind = "stop"
+distance_m = 1
+gpio_line = 4
+[[zone]]
+name = "z"
+kind = "warn"
+distance_m = 2
+objects = ["box", "ball"]
+)", "c.toml");
+    EXPECT_TRUE(has_problem(r, "zone.z.gpio_line", 13, needs_gpio.at("message").get<std::string>())) << dump(r);
+    EXPECT_TRUE(has_problem(r, "zone.z.name", 14, "duplicate name \"z\"")) << dump(r);
+    EXPECT_EQ(unique.at("message"), "duplicate name \"{value}\"");
+    EXPECT_TRUE(has_problem(r, "zone.z.objects", 18, "no [[object]] is named \"ball\"")) << dump(r);
+    EXPECT_EQ(r.problems.size(), 3u) << dump(r);  // and every rule is of a kind the loader knows
 }
 
 TEST(Config, StereoRules) {
