@@ -36,7 +36,12 @@ def config_md(schema: dict) -> str:
            "`[stereo]`;",
            "- every GPIO line is used once; `gpio_line` needs `[outputs.gpio]`;",
            "- a `[[line]]` needs two different points, and counting lines need `[motion] enabled = true`;",
-           "- `min_area_px` is not above `max_area_px`.", ""]
+           "- `min_area_px` is not above `max_area_px`.", "",
+           "Those that are data are the schema's `rules`, listed below. " + schema["rules_doc"], "",
+           "| rule | message |", "| --- | --- |"]
+    out += [f"| `{json.dumps({k: v for k, v in r.items() if k != 'message'})}` | {r['message']} |"
+            for r in schema["rules"]]
+    out.append("")
     for name, t in schema["tables"].items():
         head = f"[[{name}]]" if t["kind"] == "array" else f"[{name}]"
         out += [f"## `{head}`", "", t["doc"] + (f" At most {t['max_items']}." if "max_items" in t else ""), "",
