@@ -322,7 +322,7 @@ def _apply_rules(root: dict, chk: Checker, sch: dict) -> None:
     def key(p: str, i: int) -> str:
         t, each, k = split(p)
         if each:
-            n = table(t, True, i)[0].get("name")
+            n = (table(t, True, i)[0] or {}).get("name")
             t = f"{t}.{n if isinstance(n, str) and n else i}"
         return f"{t}.{k}" if k else t
 
@@ -373,7 +373,8 @@ def _apply_rules(root: dict, chk: Checker, sch: dict) -> None:
                     if isinstance(x, str) and x not in targets:
                         report(rule, rule["refers"], i, x)
             else:
-                chk.add(1, "(schema)", f"schema error: unknown rule {json.dumps(rule)}")
+                chk.add(1, "(schema)", "schema error: unknown rule " +
+                        json.dumps(rule, sort_keys=True, separators=(",", ":"), ensure_ascii=False))
 
 
 def _rules(root: dict, chk: Checker, sch: dict) -> None:

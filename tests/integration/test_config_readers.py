@@ -76,4 +76,4 @@ def test_rangecfg_reads_the_rules_from_the_schema(monkeypatch: pytest.MonkeyPatc
     assert got == {"c.toml:1: camera.fps: t1", "c.toml:4: zone.a: t2", "c.toml:13: zone.b.latch: t3",
                    "c.toml:12: zone.b.distance_m: t4", "c.toml:9: zone.b.kind: t5 warn",
                    "c.toml:8: zone.a.objects: t6 n",
-                   'c.toml:1: (schema): schema error: unknown rule {"bogus": "camera", "message": "t7"}'}
+                   'c.toml:1: (schema): schema error: unknown rule {"bogus":"camera","message":"t7"}'}

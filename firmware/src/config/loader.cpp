@@ -436,7 +436,8 @@ private:
         const Path p = split(path);
         std::string k = p.table;
         if (p.each) {
-            const auto* n = table(p, i)->get("name");
+            const toml::table* t = table(p, i);
+            const toml::node* n = t ? t->get("name") : nullptr;
             k += "." + (n && n->is_string() && !n->as_string()->get().empty() ? n->as_string()->get() : std::to_string(i));
         }
         return p.key.empty() ? k : k + "." + p.key;
