@@ -438,7 +438,8 @@ private:
         if (p.each) {
             const toml::table* t = table(p, i);
             const toml::node* n = t ? t->get("name") : nullptr;
-            k += "." + (n && n->is_string() && !n->as_string()->get().empty() ? n->as_string()->get() : std::to_string(i));
+            const bool named = n && n->is_string() && !n->as_string()->get().empty();
+            k += "." + (named ? n->as_string()->get() : std::to_string(i));
         }
         return p.key.empty() ? k : k + "." + p.key;
     }
@@ -545,7 +546,8 @@ void check_rules(const toml::table& root, Config& c, Checker& chk) {
         const auto* t = zarr ? zarr->get(i)->as_table() : nullptr;
         if (!t || !z.gpio_line) continue;
         const View v(t, schema()["tables"]["zone"]);
-        claim(*z.gpio_line, "zone." + (z.name.empty() ? std::to_string(i) : z.name) + ".gpio_line", v.line("gpio_line"));
+        const std::string k = "zone." + (z.name.empty() ? std::to_string(i) : z.name);
+        claim(*z.gpio_line, k + ".gpio_line", v.line("gpio_line"));
     }
     if (c.gpio) {
         const View v(root.at_path("outputs.gpio").as_table(), schema()["tables"]["outputs.gpio"]);
