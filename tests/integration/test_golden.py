@@ -14,7 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from conftest import ROOT, mono_config, read_jsonl, run_ranged, write_config
+from conftest import mono_config
+from ranged_test import ROOT, read_jsonl, run_ranged, write_config
 
 GOLDEN = ROOT / "tests" / "data" / "golden"
 UPDATE = os.environ.get("RANGED_UPDATE_GOLDEN") == "1"

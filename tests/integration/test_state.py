@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from conftest import mono_config, read_jsonl, run_ranged
+from conftest import mono_config
+from ranged_test import read_jsonl, run_ranged
 
 
 @pytest.mark.parametrize("distance_m", [0, -1, 1e300])

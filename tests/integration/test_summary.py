@@ -10,7 +10,8 @@ import numpy as np
 
 from rangecfg.demo_object import object_toml
 
-from conftest import mono_config, read_jsonl, run_ranged, write_config
+from conftest import mono_config
+from ranged_test import read_jsonl, run_ranged, write_config
 
 
 def test_summary_json_agrees_with_the_records(recordings, tmp_path: Path) -> None:
