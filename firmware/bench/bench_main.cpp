@@ -16,6 +16,7 @@
 #include "app/frame_processor.hpp"
 #include "app/state_store.hpp"
 #include "capture/source.hpp"
+#include "common/stats.hpp"
 #include "config/config.hpp"
 #include "vision/calibration.hpp"
 #include "vision/mono_ranger.hpp"
@@ -42,13 +43,6 @@ bool int_option(const std::string& flag, const std::string& text, int min_value,
     }
     out = v;
     return true;
-}
-
-double pct(std::vector<double> v, double p) {
-    if (v.empty()) return 0;
-    std::sort(v.begin(), v.end());
-    const size_t i = std::min(v.size() - 1, static_cast<size_t>(std::ceil(p * static_cast<double>(v.size())) - 1));
-    return v[i];
 }
 
 int usage() {
@@ -263,12 +257,12 @@ int main(int argc, char** argv) {
     out["width"] = size.width;
     out["height"] = size.height;
     out["frames_timed"] = total.size();
-    out["median_ms"] = pct(total, 0.5);
-    out["p99_ms"] = pct(total, 0.99);
-    out["fps"] = total.empty() ? 0.0 : 1000.0 / pct(total, 0.5);
+    out["median_ms"] = percentile(total, 0.5);
+    out["p99_ms"] = percentile(total, 0.99);
+    out["fps"] = total.empty() ? 0.0 : 1000.0 / percentile(total, 0.5);
     out["peak_rss_mb"] = hwm_mb;
     nlohmann::ordered_json st = nlohmann::ordered_json::object();
-    for (const auto& [k, v] : stages) st[k] = {{"median_ms", pct(v, 0.5)}, {"p99_ms", pct(v, 0.99)}};
+    for (const auto& [k, v] : stages) st[k] = {{"median_ms", percentile(v, 0.5)}, {"p99_ms", percentile(v, 0.99)}};
     out["stages"] = st;
     out["frames"] = frames;
     std::printf("%s\n", out.dump().c_str());
