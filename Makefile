@@ -1,6 +1,6 @@
 # A thin front: CMake builds the daemon, pip installs the host tool into .venv. Every target is idempotent.
 .DEFAULT_GOAL := all
-.PHONY: all deps build venv test unit integration golden lint test-vm test-rig gpio-v2 test-platforms deb test-deb demo bench fuzz install clean
+.PHONY: all deps build venv test test-all unit integration golden lint test-vm test-rig gpio-v2 test-platforms deb test-deb demo bench fuzz install clean
 
 BUILD     ?= build
 VENV      ?= .venv
@@ -84,11 +84,19 @@ $(VM_DATA)/stereo/.ok: host/rangecfg/synth.py
 	$(VENV)/bin/rangecfg synth stereo-approach --frames 2 -o $(VM_DATA)/stereo
 	@touch $@
 
+# make test (and .ci/run) is kept under 25 minutes on two cores: the unit tests, the linter, the integration
+# suite and the libgpiod 2 build. The long suites have their own targets, and make test-all runs them all:
+# the VM with real kernel drivers (about 15 minutes under software emulation, more on a loaded host), the
+# other platforms and the package install.
 test: all
 	@$(MAKE) --no-print-directory unit
 	@$(MAKE) --no-print-directory lint
 	@$(MAKE) --no-print-directory -j2 integration gpio-v2
+
+test-all: test
 	@$(MAKE) --no-print-directory test-vm
+	@$(MAKE) --no-print-directory test-platforms
+	@$(MAKE) --no-print-directory test-deb
 
 demo: all
 	$(PY) tools/demo.py --build $(BUILD) --dir $(DEMO_DIR)

@@ -67,7 +67,11 @@ def transitions(levels: list[int]) -> list[int]:
 def test_zone_and_fault_lines_follow_the_records(tmp_path: Path, sim: SimChip, ranged: Path) -> None:
     rec = recording("approach15")
     out = tmp_path / "r.jsonl"
-    cfg = config(tmp_path, f"file:{rec / 'video.mkv'}", str(rec / "calib.yaml"), sim.path)
+    # stale_ms well above the default: under emulation on a loaded host one decoded frame can take longer than
+    # 500 ms, and the outputs then rightly drop out for stale frames, which the records (one per frame) do not
+    # show. Staleness has its own test (the camera pulled out); this one compares the lines with the records.
+    cfg = config(tmp_path, f"file:{rec / 'video.mkv'}", str(rec / "calib.yaml"), sim.path,
+                 "[faults]\nstale_ms = 10000\n")
     assert sim.value(ZONE) == 0 and sim.value(FAULT) == 0
     # --fast: the same records as at the recorded rate; each state still lasts many frames, so a 5 ms
     # poll of sysfs sees every change.
