@@ -246,6 +246,42 @@ def modbus_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     return rows
 
 
+def modbus_attack_table(build: Path, cache: Path, tmp: Path, baseline: Path | None) -> list[str]:
+    """A PLC polling every 50 ms (1 s timeout) while each attack of tools/modbus_attacks.py runs."""
+    import socket
+
+    import modbus_attacks
+
+    info = recording(cache, "approach", size="320x240", frames=900)  # 30 s at 30 fps: time for every attack
+    binaries = [("this build", build / "ranged")] + ([("baseline", baseline)] if baseline else [])
+    rows = ["| attack | server | PLC reads | unanswered within 1 s | RTT median ms | RTT p99 ms |",
+            "| --- | --- | --- | --- | --- | --- |"]
+    for name in modbus_attacks.ATTACKS:
+        for label, binary in binaries:
+            with socket.socket() as s:
+                s.bind(("127.0.0.1", 0))
+                port = s.getsockname()[1]
+            cfg = config_for(tmp, info, False)
+            cfg.write_text(cfg.read_text() + f'\n[outputs.modbus]\ntcp = "127.0.0.1:{port}"\n')
+            daemon = subprocess.Popen(pinned([str(binary), "-c", str(cfg)]), stdout=subprocess.DEVNULL,
+                                      stderr=subprocess.DEVNULL)
+            for _ in range(200):
+                with socket.socket() as s:
+                    if s.connect_ex(("127.0.0.1", port)) == 0:
+                        break
+                time.sleep(0.02)
+            with modbus_attacks.attack(name, port):
+                time.sleep(modbus_attacks.WARMUP_S)
+                rtts = modbus_attacks.plc_reads(port, seconds=5.0)
+            daemon.terminate()
+            daemon.wait(timeout=30)
+            ok = sorted(r for r in rtts if r is not None)
+            med = f"{ok[len(ok) // 2]:.2f}" if ok else "-"
+            p99 = f"{ok[min(len(ok) - 1, int(0.99 * len(ok)))]:.2f}" if ok else "-"
+            rows.append(f"| {name} | {label} | {len(rtts)} | {len(rtts) - len(ok)} | {med} | {p99} |")
+    return rows
+
+
 STEREO_CONFIG = """
 [stereo]
 source = "{source}"
@@ -597,9 +633,10 @@ def board_table(build: Path, cache: Path, tmp: Path) -> list[str]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--build", default="build")
+    ap.add_argument("--baseline", type=Path, help="another ranged binary to run beside this build's (attacks table)")
     ap.add_argument("--cache", default=os.environ.get("RANGED_BENCH_CACHE", "/tmp/ranged-bench"))
     ap.add_argument("--only", choices=["speed", "stereo", "middlebury", "accuracy", "counting", "response", "modbus",
-                                       "board"],
+                                       "attacks", "board"],
                     help="print one table only")
     args = ap.parse_args()
     build = ROOT / args.build
@@ -635,6 +672,11 @@ def main() -> int:
             print("## Modbus TCP: read of input registers 0-7 over loopback while the daemon runs the demo "
                   "recording at 30 fps (daemon on core 0)\n")
             print("\n".join(modbus_table(build, cache, tmp)))
+            print()
+        if args.only in (None, "attacks"):
+            print("## Modbus TCP under attack: a PLC reading input registers 0-7 every 50 ms with a 1 s timeout, over "
+                  "loopback, while the attack runs (daemon on core 0, a 320x240 recording at 30 fps)\n")
+            print("\n".join(modbus_attack_table(build, cache, tmp, args.baseline)))
             print()
         if args.only in (None, "board"):
             print("## On a board: size, memory and instructions per frame of each pipeline (amd64 here; arm64 from "

@@ -90,6 +90,15 @@ def modbus_md(regmap: dict) -> str:
            "is served from one frame's snapshot, so it never mixes two frames and a 32-bit count never tears.", "",
            "Servers: Modbus TCP (`[outputs.modbus] tcp`, several clients, `max_clients`, `idle_timeout_ms`) and "
            "RTU (`rtu`, `baud`, `parity`, `stop_bits`, `unit_id`; RS-485 mode where the port supports it).", "",
+           "No TCP client can hold the server or lock a PLC out: replies are never waited for (a client whose "
+           "unread replies pass 4 KB is not read from, and is closed if it has not caught up within 1 s); a "
+           "request must be complete within 1 s of its first byte; a client is served at most 32 requests per "
+           "round; with `max_clients` connected, a new client takes the place of the one that has waited "
+           "longest without a request (first a connection its peer has closed, then one that has asked nothing "
+           "for 1 s), so a PLC that polls keeps its place. `tcp` may name an IPv4 address, an IPv6 address in "
+           "brackets (`[::]:502` takes IPv4 clients too) or a host name, resolved when the config is checked; "
+           "every address the name resolves to is bound. `make bench` prints a PLC's round trip under each "
+           "attack (`tools/modbus_attacks.py`).", "",
            "Functions: 01 read coils, 02 read discrete inputs, 03 read holding registers, 04 read input registers, "
            "05/15 write coils, 06/16 write holding registers, 17 report server id, 43/14 read device "
            "identification (basic, regular and individual access: vendor, product code, revision, vendor URL, "

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import socket
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
@@ -120,6 +121,38 @@ def _item_bound(spec: dict, name: str, i: int, dflt: float) -> float:
     return (b[i] if i < len(b) else dflt) if isinstance(b, list) else b
 
 
+def endpoint_problem(text: str) -> str | None:
+    """HOST:PORT as the daemon binds it (firmware/src/net/endpoint.cpp): None when it parses and resolves."""
+    expected = f'expected HOST:PORT (IPv6 in brackets, [::1]:502) with a port of 1 to 65535, found "{text}"'
+    host, colon, port = text.rpartition(":")
+    if not colon or not host or not port.isdigit() or len(port) > 5 or not 1 <= int(port) <= 65535:
+        return expected
+    if host.startswith("["):
+        inner = host[1:-1] if host.endswith("]") else ""
+        try:
+            socket.inet_pton(socket.AF_INET6, inner)
+        except OSError:
+            return f'"{host}" is not an IPv6 address in brackets'
+        host = inner
+    elif ":" in host:
+        return f"an IPv6 address must be in brackets: [{host}]:{port}"
+    elif re.fullmatch(r"[0-9.]+", host):
+        try:
+            socket.inet_pton(socket.AF_INET, host)
+        except OSError:
+            return f'"{host}" is not an IPv4 address (four numbers of 0 to 255)'
+    elif len(host) > 253 or not re.fullmatch(r"[A-Za-z0-9.\-]+", host):
+        return f'"{host}" is not a host name or an IP address'
+    try:
+        found = socket.getaddrinfo(host, int(port), type=socket.SOCK_STREAM,
+                                   flags=socket.AI_PASSIVE | socket.AI_NUMERICSERV)
+    except (socket.gaierror, UnicodeError) as e:
+        return f'"{host}" does not resolve: {e.strerror if isinstance(e, socket.gaierror) else e}'
+    if not any(f[0] in (socket.AF_INET, socket.AF_INET6) for f in found):
+        return f'"{host}" has no IPv4 or IPv6 address'
+    return None
+
+
 def _is_int(v: Any) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
 
@@ -148,11 +181,10 @@ class Checker:
                 self.add(line, key, f'"{v}" is not one of' + _enum_hint(spec))
                 return False
             if t == "endpoint":
-                host, _, port = v.rpartition(":")
-                ok = bool(host) and port.isdigit() and 1 <= int(port) <= 65535
-                if not ok:
-                    self.add(line, key, f'expected HOST:PORT with a port of 1 to 65535, found "{v}"')
-                return ok
+                why = endpoint_problem(v)
+                if why:
+                    self.add(line, key, why)
+                return why is None
             if not v:
                 self.add(line, key, "expected a non-empty string")
                 return False

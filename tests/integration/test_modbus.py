@@ -223,11 +223,15 @@ def test_bad_requests_get_the_right_exceptions(approach, tmp_path: Path) -> None
             t0 = time.monotonic()
             assert s.recv(16) == b""
             assert 0.3 < time.monotonic() - t0 < 3
-        # max_clients: the fourth connection is refused while three are open.
+        # max_clients: a fourth connection while three silent ones are open takes the place of the one that
+        # has waited longest without a request (silent connections cannot lock a PLC out); the others stay.
         held = [socket.create_connection(("127.0.0.1", port), timeout=3) for _ in range(3)]
-        time.sleep(0.2)
+        raw_request(held[1], 10, struct.pack(">BHH", 0x04, 0, 8))  # held[1] and held[2] have asked something
+        raw_request(held[2], 11, struct.pack(">BHH", 0x04, 0, 8))
         with socket.create_connection(("127.0.0.1", port), timeout=3) as extra:
-            assert extra.recv(16) == b""
+            assert raw_request(extra, 12, struct.pack(">BHH", 0x04, 0, 8))[0] == 0x04
+            assert held[0].recv(16) == b"", "the silent connection was closed for the new one"
+            assert raw_request(held[1], 13, struct.pack(">BHH", 0x04, 0, 8))[0] == 0x04
         for h in held:
             h.close()
         time.sleep(0.2)

@@ -14,6 +14,7 @@
 #include <toml++/toml.h>
 
 #include "config/config.hpp"
+#include "net/endpoint.hpp"
 
 namespace ranged {
 namespace {
@@ -239,17 +240,12 @@ private:
         return true;
     }
     bool check_endpoint(const std::string& s, int line, const std::string& key) {
-        const auto colon = s.rfind(':');
-        bool ok = colon != std::string::npos && colon > 0 && colon + 1 < s.size();
-        long port = 0;
-        if (ok) {
-            const std::string p = s.substr(colon + 1);
-            ok = std::all_of(p.begin(), p.end(), [](char c) { return std::isdigit(static_cast<unsigned char>(c)); });
-            if (ok) port = std::stol(p);
-            ok = ok && port >= 1 && port <= 65535;
-        }
-        if (!ok) problem(line, key, "expected HOST:PORT with a port of 1 to 65535, found \"" + s + "\"");
-        return ok;
+        // Resolved here, as the server will resolve it: an address that cannot be bound is found at check time.
+        std::string error;
+        const auto ep = parse_endpoint(s, error);
+        if (ep) resolve_endpoint(*ep, error);
+        if (!error.empty()) problem(line, key, error);
+        return error.empty();
     }
     bool check_point(const toml::node& v, const std::string& key, int line = -1) {
         if (line < 0) line = line_of(v);

@@ -38,7 +38,9 @@ private:
     ImageContext image_ctx_;
     std::atomic<bool> stop_{false};
     modbus_t* tcp_ctx_ = nullptr;
-    int listen_fd_ = -1;
+    std::vector<int> listen_fds_;  // every address the configured host resolves to
+    std::vector<std::string> bound_;
+    std::atomic<uint64_t> dropped_clients_{0};  // deadline, stalled, garbage, displaced
     modbus_t* rtu_ctx_ = nullptr;
     bool rs485_ = false;
     std::thread tcp_thread_, rtu_thread_;
