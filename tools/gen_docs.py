@@ -24,6 +24,11 @@ def config_md(schema: dict) -> str:
            "The daemon (`ranged --check-config`) and `rangecfg config check` read this same schema.", "",
            "Every key carries its unit in its name (`_m`, `_ms`, `_px`, `_s`). An unknown key is an error: a typo",
            "in a safety setting must never pass silently. Paths are relative to the config file's folder.", "",
+           f"The file itself: {schema['limits']['doc'][0].lower()}{schema['limits']['doc'][1:]} Here: "
+           f"{schema['limits']['config_bytes']} bytes, {schema['limits']['nesting_depth']} levels, "
+           f"{schema['limits']['pixel_max']} px. UTF-8, with or without a byte order mark. A file that breaks "
+           "one is refused as `FILE:0: (file): why` (a folder, a FIFO, a device, too large) or `FILE:LINE: "
+           "(syntax): why`, exit 2.", "",
            "Rules across keys (checked by both readers):", "",
            "- exactly one of `[camera]` and `[stereo]`;",
            "- `[stereo]` takes `source` (side by side) or both `left` and `right`, and needs `calibration`;",

@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import socket
+import stat
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
@@ -30,7 +32,9 @@ class Problem:
     message: str
 
     def format(self) -> str:
-        return f"{self.file}:{self.line}: {self.key}: {self.message}"
+        # A key can be as long as the file (a careless paste): its start names it well enough.
+        key = self.key if len(self.key) <= 80 else f"{self.key[:60]}... ({len(self.key)} characters)"
+        return f"{self.file}:{self.line}: {key}: {self.message}"
 
 
 class Lines:
@@ -97,6 +101,9 @@ def _enum_hint(spec: dict) -> str:
 
 
 def _suggest(name: str, keys: dict) -> str:
+    if len(name) > 64:  # no key is this long, so it is no typo of one (and the distance costs its length squared)
+        return ""
+
     def dist(a: str, b: str) -> int:
         prev = list(range(len(b) + 1))
         for i in range(1, len(a) + 1):
@@ -163,6 +170,7 @@ def _is_num(v: Any) -> bool:
 
 class Checker:
     def __init__(self, file: str, lines: Lines) -> None:
+        self.pixel_max = schema()["limits"]["pixel_max"]
         self.file, self.lines = file, lines
         self.problems: list[Problem] = []
 
@@ -273,8 +281,15 @@ class Checker:
         if not isinstance(v, list) or len(v) != 2 or not all(_is_num(x) for x in v):
             self.add(line, key, "expected a point [x, y] in pixels")
             return False
+        if not all(math.isfinite(x) for x in v):
+            self.add(line, key, "pixel coordinates must be finite numbers")
+            return False
         if v[0] < 0 or v[1] < 0:
             self.add(line, key, "pixel coordinates must not be negative")
+            return False
+        top = self.pixel_max
+        if v[0] > top or v[1] > top:
+            self.add(line, key, f"pixel coordinates must be at most {_fmt(top)}, found [{_fmt(v[0])}, {_fmt(v[1])}]")
             return False
         return True
 
@@ -465,14 +480,54 @@ def _rules(root: dict, chk: Checker, sch: dict) -> None:
             chk.add(L.table("line", i), f"line.{lnames[i]}.to_px", "a line needs two different points")
 
 
+def _too_deep(text: str, limit: int) -> int | None:
+    """The line where arrays and inline tables nest deeper than `limit` (toml++'s TOML_MAX_NESTED_VALUES, which
+    the daemon enforces), or None. tomllib has no such limit: it recurses until Python's stack runs out."""
+    depth, line, i, n, in_value = 0, 1, 0, len(text), False
+    while i < n:
+        c = text[i]
+        if c == "\n":
+            line += 1
+            in_value = in_value and depth > 0
+        elif c == "#":
+            while i < n and text[i] != "\n":
+                i += 1
+            continue
+        elif c in "\"'":
+            close = c * 3 if text.startswith(c * 3, i) else c
+            j = i + len(close)
+            while j < n and not text.startswith(close, j) and (len(close) == 3 or text[j] != "\n"):
+                j += 2 if c == '"' and text[j] == "\\" else 1
+            line += text.count("\n", i, j)
+            i = j + len(close)
+            continue
+        elif c == "=" and depth == 0:
+            in_value = True
+        elif c in "[{" and in_value:
+            depth += 1
+            if depth > limit:
+                return line
+        elif c in "]}" and depth > 0:
+            depth -= 1
+        i += 1
+    return None
+
+
 def check_text(text: str, file: str) -> list[Problem]:
     sch = schema()
     T = sch["tables"]
+    text = text.removeprefix("\ufeff")  # a UTF-8 byte order mark (Windows editors write one), as toml++ allows
+    deep = _too_deep(text, sch["limits"]["nesting_depth"])
+    if deep is not None:
+        return [Problem(file, deep, "(syntax)",
+                        f"values nested deeper than {sch['limits']['nesting_depth']} (arrays and inline tables)")]
     try:
         root = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         m = re.search(r"line (\d+)", str(e))
         return [Problem(file, int(m.group(1)) if m else 0, "(syntax)", str(e))]
+    except RecursionError:  # nesting the scan above did not see; never a traceback
+        return [Problem(file, 0, "(syntax)", "values nested too deeply")]
     lines = Lines(text)
     chk = Checker(file, lines)
     for name, v in root.items():
@@ -553,10 +608,12 @@ def mono_calibration_problem(p: Path, cv2: Any) -> str | None:
         return f"{p}: calibration file not found"
     try:
         fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
-        ok = fs.isOpened()
-    except cv2.error:
-        ok = False
-    if not ok:
+    except (cv2.error, SystemError) as e:
+        # OpenCV's parser error (the daemon prints the same words); the Python binding wraps it in SystemError.
+        err = e if isinstance(e, cv2.error) else e.__cause__ or e.__context__
+        why = getattr(err, "err", None) or "unreadable"
+        return f"{p}: not a readable calibration file ({why})"
+    if not fs.isOpened():
         return f"{p}: not an OpenCV FileStorage file"
     k = fs.getNode("camera_matrix").mat()
     if k is None:
@@ -579,11 +636,51 @@ def mono_calibration_problem(p: Path, cv2: Any) -> str | None:
     return None
 
 
-def check_file(path: str) -> list[Problem]:
+def _file_kind(mode: int) -> str:
+    for test, kind in ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return kind
+    return "not a regular file"
+
+
+def read_config_bytes(path: str) -> bytes | str:
+    """The file's bytes, read as the daemon reads them (read_config_file in loader.cpp), or why not: a regular
+    file of at most limits.config_bytes, opened without blocking (a FIFO is refused, not waited on)."""
+    limit = schema()["limits"]["config_bytes"]
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
     except OSError as e:
-        return [Problem(path, 0, "(file)", f"cannot open the config file: {e.strerror}")]
+        return f"cannot open the config file: {e.strerror}"
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            return f"expected a regular file, found {_file_kind(st.st_mode)}"
+        if st.st_size > limit:
+            return f"{st.st_size} bytes; a config file is at most {limit} bytes"
+        data = b""
+        while True:
+            chunk = os.read(fd, 8192)
+            if not chunk:
+                return data
+            data += chunk
+            if len(data) > limit:
+                return f"over {limit} bytes; a config file is at most {limit} bytes"
+    except OSError as e:
+        return f"cannot read the config file: {e.strerror}"
+    finally:
+        os.close(fd)
+
+
+def check_file(path: str) -> list[Problem]:
+    data = read_config_bytes(path)
+    if isinstance(data, str):
+        return [Problem(path, 0, "(file)", data)]
+    try:
+        text = data.decode("utf-8").removeprefix("\ufeff")
+    except UnicodeDecodeError as e:
+        line = data.count(b"\n", 0, e.start) + 1
+        return [Problem(path, line, "(syntax)", f"not UTF-8 text (byte {e.start + 1})")]
     problems = check_text(text, path)
     if not problems:
         problems = check_files(text, path)

@@ -182,6 +182,9 @@ struct LoadResult {
 };
 
 // Parses and validates FILE against the schema; collects every problem rather than stopping at the first.
+// Reads a config file as both checkers do: a regular file of at most the schema's limits.config_bytes,
+// opened without blocking (a FIFO is refused, not waited on). False with error saying why.
+bool read_config_file(const std::string& path, std::string& text, std::string& error);
 LoadResult load_config(const std::string& path);
 
 // Same, from text (tests); `name` is the file name used in problems and for relative paths.

@@ -1,4 +1,8 @@
 // Reads ranged.toml against the embedded schema into typed structs, collecting every problem with its line.
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
@@ -254,14 +258,26 @@ private:
             problem(line, key, "expected a point [x, y] in pixels");
             return false;
         }
-        if (arr->get(0)->value<double>().value_or(-1) < 0 || arr->get(1)->value<double>().value_or(-1) < 0) {
+        const double x = arr->get(0)->value<double>().value_or(-1), y = arr->get(1)->value<double>().value_or(-1);
+        const double pixel_max = schema().at("limits").at("pixel_max").get<double>();
+        if (!std::isfinite(x) || !std::isfinite(y)) {
+            problem(line, key, "pixel coordinates must be finite numbers");
+            return false;
+        }
+        if (x < 0 || y < 0) {
             problem(line, key, "pixel coordinates must not be negative");
+            return false;
+        }
+        if (x > pixel_max || y > pixel_max) {
+            problem(line, key, "pixel coordinates must be at most " + fmt(pixel_max) + ", found [" + fmt(x) + ", " + fmt(y) + "]");
             return false;
         }
         return true;
     }
     static std::string suggestion(const std::string& name, const json& keys) {
-        // A typo in a safety setting must be noticed: name the nearest known key.
+        // A typo in a safety setting must be noticed: name the nearest known key. No key is longer than 64
+        // characters, so a longer name is no typo of one (and the distance would cost its length squared).
+        if (name.size() > 64) return "";
         std::string best;
         size_t best_d = 3;
         for (auto it = keys.begin(); it != keys.end(); ++it) {
@@ -795,19 +811,73 @@ LoadResult load_from(const std::string& text, const std::string& file) {
 }  // namespace
 
 std::string ConfigProblem::format() const {
-    return file + ":" + std::to_string(line) + ": " + key + ": " + message;
+    // A key can be as long as the file (a careless paste): its start names it well enough.
+    const std::string shown = key.size() > 80 ? key.substr(0, 60) + "... (" + std::to_string(key.size()) + " characters)" : key;
+    return file + ":" + std::to_string(line) + ": " + shown + ": " + message;
+}
+
+namespace {
+
+const char* file_kind(mode_t mode) {
+    if (S_ISDIR(mode)) return "a folder";
+    if (S_ISFIFO(mode)) return "a FIFO";
+    if (S_ISCHR(mode)) return "a character device";
+    if (S_ISBLK(mode)) return "a block device";
+    if (S_ISSOCK(mode)) return "a socket";
+    return "not a regular file";
+}
+
+}  // namespace
+
+bool read_config_file(const std::string& path, std::string& text, std::string& error) {
+    // Non-blocking: a FIFO with no writer must not hang the check or a reload; it is refused below.
+    const int fd = ::open(path.c_str(), O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+    if (fd < 0) {
+        error = "cannot open the config file: " + std::string(std::strerror(errno));
+        return false;
+    }
+    struct stat st {};
+    const long limit = schema().at("limits").at("config_bytes").get<long>();
+    bool ok = ::fstat(fd, &st) == 0;
+    if (!ok) {
+        error = "cannot open the config file: " + std::string(std::strerror(errno));
+    } else if (!S_ISREG(st.st_mode)) {
+        error = std::string("expected a regular file, found ") + file_kind(st.st_mode);
+        ok = false;
+    } else if (st.st_size > limit) {
+        error = std::to_string(st.st_size) + " bytes; a config file is at most " + std::to_string(limit) + " bytes";
+        ok = false;
+    }
+    text.clear();
+    // Read at most one byte over the limit: a file that grows while it is read is refused too.
+    char buf[8192];
+    while (ok) {
+        const ssize_t n = ::read(fd, buf, sizeof buf);
+        if (n < 0 && errno == EINTR) continue;
+        if (n < 0) {
+            error = "cannot read the config file: " + std::string(std::strerror(errno));
+            ok = false;
+            break;
+        }
+        if (n == 0) break;
+        text.append(buf, static_cast<size_t>(n));
+        if (static_cast<long>(text.size()) > limit) {
+            error = "over " + std::to_string(limit) + " bytes; a config file is at most " + std::to_string(limit) + " bytes";
+            ok = false;
+        }
+    }
+    ::close(fd);
+    return ok;
 }
 
 LoadResult load_config(const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) {
+    std::string text, error;
+    if (!read_config_file(path, text, error)) {
         LoadResult r;
-        r.problems.push_back({path, 0, "(file)", "cannot open the config file: " + std::string(std::strerror(errno))});
+        r.problems.push_back({path, 0, "(file)", error});
         return r;
     }
-    std::ostringstream ss;
-    ss << in.rdbuf();
-    return load_from(ss.str(), path);
+    return load_from(text, path);
 }
 
 LoadResult load_config_text(const std::string& text, const std::string& name) { return load_from(text, name); }
