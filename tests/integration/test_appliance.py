@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -55,6 +56,21 @@ def test_the_unit_says_what_the_sensor_needs() -> None:
         assert line in unit, line
     sysusers = (ROOT / "systemd" / "ranged.sysusers").read_text()
     assert "g gpio" in sysusers and "u ranged" in sysusers
+
+
+def test_the_unit_is_confined(tmp_path: Path) -> None:
+    """systemd's own exposure score of the unit (0 = fully confined, 10 = not at all); it was 2.9."""
+    if not shutil.which("systemd-analyze"):
+        pytest.skip("systemd-analyze is not installed")
+    unit = tmp_path / "ranged.service"
+    unit.write_text((ROOT / "systemd" / "ranged.service").read_text())
+    r = subprocess.run(["systemd-analyze", "security", "--offline=true", "--no-pager", str(unit)],
+                       capture_output=True, text=True, timeout=60)
+    m = re.search(r"Overall exposure level for ranged.service: ([0-9.]+)", r.stdout)
+    assert m, r.stdout + r.stderr
+    assert float(m.group(1)) <= 2.0, r.stdout
+    for line in ("RestrictSUIDSGID=yes", "SystemCallFilter=~@privileged @resources", "MemoryMax=", "IPAddressAllow="):
+        assert line in unit.read_text(), line
 
 
 def test_sd_notify_ready_watchdog_and_status(recordings, tmp_path: Path) -> None:
