@@ -202,6 +202,64 @@ def test_sighup_applies_a_valid_config_and_refuses_a_bad_one(recordings, tmp_pat
     assert "is valid; restarting with it" in err
 
 
+def test_sighup_refuses_what_is_no_config_while_the_frames_go_on(recordings, tmp_path: Path) -> None:
+    """A FIFO (no writer), a link to /dev/zero and a 10 MB file as the new config: each is refused at once
+    (before: a 4 s or endless freeze of the frame loop, std::bad_alloc and exit 1, a 790 ms freeze), the check
+    runs beside the frame loop, and the run goes on to its end."""
+    rec = recordings("approach", frames=240)
+    out = tmp_path / "o.jsonl"
+    cfg = mono_config(tmp_path, rec["source"], rec["calibration"])
+    good = cfg.read_text()
+    err_path = tmp_path / "stderr.txt"
+    proc = start_ranged(["-c", str(cfg), "--jsonl", str(out)], err_path)
+    bad = [("a FIFO", lambda: os.mkfifo(cfg)), ("a character device", lambda: cfg.symlink_to("/dev/zero")),
+           ("10000000 bytes", lambda: cfg.write_text("#" * 9_999_999 + "\n"))]
+    try:
+        wait_for_frame(out, 10, proc=proc)
+        for n, (why, make) in enumerate(bad, start=1):
+            cfg.unlink()
+            make()
+            proc.send_signal(signal.SIGHUP)
+            wait_for_text(err_path, "SIGHUP: the new config is refused", proc=proc, count=n)
+            wait_for_text(err_path, why, proc=proc)
+        cfg.unlink()
+        cfg.write_text(good)
+        assert proc.wait(timeout=60) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    frames = [r["frame"] for r in read_jsonl(out)]
+    assert frames == list(range(240)), "every frame processed, none lost to the reloads"
+
+
+def test_a_valid_reload_keeps_the_energized_outputs(recordings, tmp_path: Path) -> None:
+    """A reload to a config that drives the same lines leaves them as they are (before: every output dropped
+    for about 0.8 s while everything restarted); the new session's frames take them over."""
+    rec = recordings("approach", frames=240)
+    log = tmp_path / "gpio.jsonl"
+    out = tmp_path / "o.jsonl"
+    cfg = stop_config(tmp_path, rec, log)
+    err_path = tmp_path / "stderr.txt"
+    proc = start_ranged(["-c", str(cfg), "--jsonl", str(out)], err_path)
+    try:
+        wait_for_frame(out, 20, proc=proc)  # far away: the fault output and both zones energized
+        t_hup = time.monotonic_ns()
+        cfg.write_text(cfg.read_text().replace("distance_m = 1.5", "distance_m = 1.4"))
+        proc.send_signal(signal.SIGHUP)
+        wait_for_text(err_path, "kept as they were across the reload", proc=proc)
+        wait_for_frame(out, 10, proc=proc)  # the new session's records (its JSON-lines file starts anew)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+    events = gpio_events(log)
+    assert events[0]["why"] == "request" and events[0]["t_ns"] < t_hup, "the lines were not requested anew"
+    assert sum(e["why"] == "request" for e in events) == len({e["line"] for e in events if e["why"] == "request"})
+    fault = [e for e in events if e["line"] == 22 and e["why"] != "release"]
+    first_on = next(i for i, e in enumerate(fault) if e["energized"])
+    assert fault[first_on]["t_ns"] < t_hup
+    assert all(e["energized"] for e in fault[first_on:]), "the fault output stayed energized across the reload"
+
+
 def test_latched_zone_needs_the_reset_input(recordings, tmp_path: Path) -> None:
     rec = recordings("approach")
     log = tmp_path / "gpio.jsonl"

@@ -17,6 +17,7 @@ bool g_checked = false;
 
 void ready() { sd_notify(0, "READY=1"); }
 void stopping() { sd_notify(0, "STOPPING=1"); }
+void reloading() { sd_notify(0, "RELOADING=1"); }
 
 void loop_alive() {
     if (!g_checked) {

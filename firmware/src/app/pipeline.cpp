@@ -6,6 +6,8 @@
 #include <atomic>
 #include <cstdio>
 #include <fstream>
+#include <future>
+#include <optional>
 
 #include "app/notify.hpp"
 #include "app/run_summary.hpp"
@@ -21,19 +23,20 @@ namespace {
 std::atomic<bool> g_stop{false};
 std::atomic<bool> g_reload{false};
 
-// SIGHUP: the new config must pass every check before the old one is given up.
-bool reload_config(const std::string& file, Config& reloaded) {
+// SIGHUP: the new config must pass every check before the old one is given up. Runs on a thread of its own
+// while the frame loop goes on: reading (a regular file of bounded size, never a FIFO) and checking the
+// calibration files it names take what they take, and the outputs keep following the frames meanwhile.
+std::optional<Config> check_new_config(const std::string& file) {
     LoadResult next = load_config(file);
     if (next.ok())
         for (auto& p : check_referenced_files(next.config)) next.problems.push_back(p);
     if (!next.ok()) {
         log::error("SIGHUP: the new config is refused; the running one stays in force:");
         for (const auto& p : next.problems) log::error("  " + p.format());
-        return false;
+        return std::nullopt;
     }
     log::info("SIGHUP: " + file + " is valid; restarting with it");
-    reloaded = next.config;
-    return true;
+    return next.config;
 }
 
 }  // namespace
@@ -56,15 +59,25 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
 
     RunSummary summary;
     const auto t_start = Clock::now();
-    auto last_frame_at = t_start;
+    // After a reload, staleness counts from the old session's last frame: outputs kept across the reload are
+    // held no longer than stale_ms without a frame, as at any other time.
+    auto last_frame_at = carry.last_frame_at.value_or(t_start);
+    carry.last_frame_at.reset();
     // Wake at least every 100 ms, so a lost camera shows at once and not only after stale_ms.
     const auto poll_ms = std::chrono::milliseconds(std::min(config.faults.stale_ms, 100));
     int exit_code = 0;
+    std::future<std::optional<Config>> pending;  // a new config being checked (SIGHUP)
     while (!g_stop) {
         notify::loop_alive();
-        if (g_reload.exchange(false) && reload_config(config.file, reloaded)) {
-            exit_code = kExitReload;
-            break;
+        // One check at a time; a SIGHUP during one is answered after it.
+        if (!pending.valid() && g_reload.exchange(false))
+            pending = std::async(std::launch::async, check_new_config, config.file);
+        if (pending.valid() && pending.wait_for(std::chrono::seconds(0)) == std::future_status::ready) {
+            if (auto next = pending.get()) {
+                reloaded = std::move(*next);
+                exit_code = kExitReload;
+                break;
+            }
         }
         Frame frame;
         const TakeStatus st = s.mailbox().take(frame, poll_ms);
@@ -83,9 +96,11 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
         s.processor().account(total_ms);
         summary.add(r, total_ms);
     }
-    notify::stopping();
+    if (exit_code == kExitReload) notify::reloading();
+    else notify::stopping();
     if (g_stop) log::info("stop requested: outputs de-energized");
-    s.finish(carry);
+    if (exit_code == kExitReload) carry.last_frame_at = last_frame_at;
+    s.finish(carry, exit_code == kExitReload);
 
     RunSummary::Outcome o;
     o.wall_s = std::chrono::duration<double>(Clock::now() - t_start).count();

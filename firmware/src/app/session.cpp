@@ -17,7 +17,7 @@
 
 namespace ranged {
 
-Session::Session(const Config& config, const Options& options, const Carry& carry) : store_(config.state.path) {
+Session::Session(const Config& config, const Options& options, Carry& carry) : store_(config.state.path) {
     open_source(config, options);
     std::vector<ZoneSetting> zone_settings;
     for (const auto& z : config.zones) zone_settings.push_back({z.name, z.distance_m, z.hysteresis_m});
@@ -31,7 +31,7 @@ Session::Session(const Config& config, const Options& options, const Carry& carr
     processor_->apply_zone_settings(saved);
     if (settings_refused_) processor_->refuse_saved_settings();
     restore_counts(config, carry);
-    build_sinks(config, options);
+    build_sinks(config, options, carry);
     lossless_ = !source_->live();
     paced_ = lossless_ && !options.fast;
     max_frames_ = options.frames.value_or(0);
@@ -95,12 +95,22 @@ void Session::restore_counts(const Config& config, const Carry& carry) {
     }
 }
 
-void Session::build_sinks(const Config& config, const Options& opt) {
+void Session::build_sinks(const Config& config, const Options& opt, Carry& carry) {
     const bool lossless = !source_->live();
     // GPIO first: the outputs follow the decision before any slower sink runs.
+    std::unique_ptr<GpioLines> adopted;
+    if (carry.gpio_lines && config.gpio && carry.gpio_key == GpioSink::key(config)) adopted = std::move(carry.gpio_lines);
+    if (carry.gpio_lines) {
+        carry.gpio_lines->release();  // the new config drives other lines, or none: these de-energize now
+        carry.gpio_lines.reset();
+    }
     if (config.gpio) {
-        auto g = std::make_unique<GpioSink>(config, *control_);
-        log::info("GPIO outputs on " + g->describe() + " (all de-energized until the first good frame)");
+        const bool kept = adopted != nullptr;
+        auto g = std::make_unique<GpioSink>(config, *control_, std::move(adopted));
+        log::info("GPIO outputs on " + g->describe() +
+                  (kept ? " (kept as they were across the reload, until the first frame or stale_ms)"
+                        : " (all de-energized until the first good frame)"));
+        gpio_ = g.get();
         sinks_.push_back(std::move(g));
     }
     const std::optional<std::string> jsonl = opt.jsonl ? opt.jsonl : config.jsonl_path;
@@ -160,13 +170,17 @@ void Session::publish_idle(const Report& report) {
     for (auto& s : sinks_) s->publish_idle(report);
 }
 
-void Session::finish(Carry& carry) {
+void Session::finish(Carry& carry, bool reloading) {
     if (finished_) return;
     finished_ = true;
     if (capture_) capture_->stop();
     std::string err;
     if (!processor_->save_counts(err)) log::error("counts not saved at exit: " + err);
     if (processor_->counting()) carry.counts = processor_->counts();
+    if (reloading && gpio_) {
+        carry.gpio_key = gpio_->key();
+        carry.gpio_lines = gpio_->hand_over();
+    }
     for (auto& s : sinks_) s->finish();
 }
 

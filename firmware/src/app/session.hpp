@@ -16,18 +16,27 @@
 #include "capture/source.hpp"
 #include "common/control.hpp"
 #include "config/config.hpp"
+#include "common/clock.hpp"
+#include "io/gpio_lines.hpp"
 #include "io/sink.hpp"
 
 namespace ranged {
 
-// What survives a reload (SIGHUP) without a [state] folder: the counts.
+class GpioSink;
+
+// What survives a reload (SIGHUP): the counts (without a [state] folder), and the GPIO lines when the new
+// config drives the same ones, so that an output energized before the reload stays so until the new
+// session's first frame decides, or stale_ms after the old session's last frame passes without one.
 struct Carry {
     std::vector<LineReport> counts;
+    std::unique_ptr<GpioLines> gpio_lines;
+    std::string gpio_key;  // GpioSink::key of the config that requested them
+    std::optional<Clock::time_point> last_frame_at;
 };
 
 class Session {
 public:
-    Session(const Config& config, const Options& options, const Carry& carry);
+    Session(const Config& config, const Options& options, Carry& carry);
     ~Session();
     Session(const Session&) = delete;
     Session& operator=(const Session&) = delete;
@@ -43,8 +52,9 @@ public:
     FrameContext context() const;
     void publish(const Report& report);
     void publish_idle(const Report& report);
-    // Stops the capture, saves the counts, flushes and releases every sink (outputs de-energized).
-    void finish(Carry& carry);
+    // Stops the capture, saves the counts, flushes and releases every sink (outputs de-energized). For a
+    // reload, the GPIO lines are handed to `carry` as they are instead.
+    void finish(Carry& carry, bool reloading = false);
     // The outputs a user configured (the banner and the summary name them); internal sinks are not listed.
     const std::vector<Sink*>& outputs() const { return outputs_; }
 
@@ -53,7 +63,7 @@ private:
     // Merges the saved zone settings into `zones`; returns those applied.
     std::vector<ZoneSetting> restore_settings(const Config& config, std::vector<ZoneSetting>& zones);
     void restore_counts(const Config& config, const Carry& carry);
-    void build_sinks(const Config& config, const Options& options);
+    void build_sinks(const Config& config, const Options& options, Carry& carry);
     void banner(const Config& config) const;
 
     std::unique_ptr<FrameSource> source_;
@@ -62,6 +72,7 @@ private:
     std::unique_ptr<FrameProcessor> processor_;
     std::vector<std::unique_ptr<Sink>> sinks_;  // outputs first (GPIO first of all), then internal sinks
     std::vector<Sink*> outputs_;
+    GpioSink* gpio_ = nullptr;  // in sinks_, when configured
     std::unique_ptr<Mailbox<Frame>> mailbox_;
     std::unique_ptr<CaptureThread> capture_;
     bool lossless_ = false, paced_ = false;

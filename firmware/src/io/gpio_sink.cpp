@@ -9,8 +9,25 @@
 
 namespace ranged {
 
-GpioSink::GpioSink(const Config& config, ControlState& control) : config_(*config.gpio), control_(control) {
+std::string GpioSink::key(const Config& config) {
+    const GpioConfig& g = *config.gpio;
+    auto line = [](const std::optional<int>& l) { return l ? std::to_string(*l) : std::string("-"); };
+    std::string k = g.chip + "|" + (g.active_low ? "low" : "high") + "|zones";
+    for (const auto& z : config.zones) k += " " + line(z.gpio_line);
+    return k + "|fault " + line(g.fault_line) + "|heartbeat " + line(g.heartbeat_line) + "|reset " + line(g.reset_line) +
+           "|count_reset " + line(g.count_reset_line);
+}
+
+GpioSink::GpioSink(const Config& config, ControlState& control, std::unique_ptr<GpioLines> adopted)
+    : config_(*config.gpio), control_(control), key_(key(config)) {
     std::string error;
+    if (adopted) {
+        lines_ = std::move(adopted);
+        for (const auto& z : config.zones) zone_lines_.push_back(z.gpio_line);
+        if (config_.reset_line) inputs_.push_back({*config_.reset_line});
+        if (config_.count_reset_line) inputs_.push_back({*config_.count_reset_line});
+        return;
+    }
     lines_ = make_gpio_lines(config_.chip, error);
     if (!lines_) throw StartupError(error);
     std::vector<unsigned> outs, ins;
@@ -79,6 +96,11 @@ void GpioSink::publish(const Report& r) {
 void GpioSink::publish_idle(const Report& r) {
     apply(r, false);
     poll_inputs();
+}
+
+std::unique_ptr<GpioLines> GpioSink::hand_over() {
+    finished_ = true;
+    return std::move(lines_);
 }
 
 void GpioSink::finish() {

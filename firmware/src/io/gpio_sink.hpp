@@ -2,6 +2,7 @@
 #pragma once
 
 #include <memory>
+#include <string>
 
 #include "common/control.hpp"
 #include "config/config.hpp"
@@ -13,7 +14,13 @@ namespace ranged {
 class GpioSink : public Sink {
 public:
     // Requests every line at start (de-energized); throws StartupError with the reason when it cannot.
-    GpioSink(const Config& config, ControlState& control);
+    // `adopted`: lines a previous session requested for the same key (a reload), used as they are.
+    GpioSink(const Config& config, ControlState& control, std::unique_ptr<GpioLines> adopted = nullptr);
+    // The chip, the output and input lines and their polarity: equal keys drive the same lines the same way.
+    static std::string key(const Config& config);
+    std::string key() const { return key_; }
+    // Gives the lines up as they are, not released (a reload); the sink is finished after it.
+    std::unique_ptr<GpioLines> hand_over();
     ~GpioSink() override;
     std::string name() const override { return "gpio"; }
     void publish(const Report& report) override;
@@ -39,6 +46,7 @@ private:
     std::vector<Input> inputs_;
     SinkStats stats_;
     bool finished_ = false;
+    std::string key_;
 };
 
 }  // namespace ranged
