@@ -98,6 +98,56 @@ def test_image_sequence_with_a_corrupt_frame(recordings, tmp_path: Path) -> None
     assert "corrupt_frame" in records[7]["faults"]  # the next good frame reports it
 
 
+def png_of_zeros(path: Path, width: int, height: int) -> None:
+    """A valid 8-bit grey PNG of width x height that is small on disk (zeros compress to almost nothing)."""
+    import struct
+    import zlib
+
+    z = zlib.compressobj(9)
+    row = bytes(width + 1)  # filter byte 0, then the pixels
+    data = b"".join(z.compress(row) for _ in range(height)) + z.flush()
+
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0))
+                     + chunk(b"IDAT", data) + chunk(b"IEND", b""))
+
+
+def test_an_image_over_max_image_px_is_a_corrupt_frame_refused_before_decoding(recordings, tmp_path: Path) -> None:
+    """8000x8000 (64 MP, over the default 16 MP): a PNG, and a JPEG under a .png name (OpenCV knows a format by
+    its content). Each is a corrupt frame; the daemon never holds the 192 MB a decoded one would take."""
+    import subprocess
+    import sys
+
+    from ranged_test import RANGED
+
+    rec = recordings("approach", frames=20, fmt="png")
+    frames = tmp_path / "frames"
+    shutil.copytree(Path(rec["dir"]) / "frames", frames)
+    png_of_zeros(frames / "frame_000004.png", 8000, 8000)
+    ok, jpeg = cv2.imencode(".jpg", np.zeros((8000, 8000), np.uint8))
+    (frames / "frame_000009.png").write_bytes(jpeg.tobytes())
+    cfg = mono_config(tmp_path, f"file:{frames}/frame_*.png", rec["calibration"])
+    out, summary = tmp_path / "out.jsonl", tmp_path / "summary.json"
+    # In a process of its own, so that its peak RSS is the daemon's alone.
+    probe = ("import resource, subprocess, sys; r = subprocess.run(sys.argv[1:], capture_output=True, text=True); "
+             "sys.stderr.write(r.stderr); print(r.returncode, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
+    r = subprocess.run([sys.executable, "-c", probe, str(RANGED), "-c", str(cfg), "--fast", "--jsonl", str(out),
+                        "--summary-json", str(summary)], capture_output=True, text=True, timeout=120)
+    rc, peak_kb = (int(x) for x in r.stdout.split())
+    assert rc == 0, r.stderr
+    assert [x["frame"] for x in read_jsonl(out)] == [i for i in range(20) if i not in (4, 9)]
+    assert "larger than max_image_px = 16777216" in r.stderr
+    assert "2 corrupt frames skipped" in r.stderr
+    assert peak_kb < 150_000, f"peak RSS {peak_kb} kB: an 8000x8000 image was decoded"
+    # A limit of one's own: the 640x480 frames are refused by 307199 px.
+    cfg.write_text(cfg.read_text().replace("[camera]\n", "[camera]\nmax_image_px = 307199\n", 1))
+    r2 = run_ranged(["-c", str(cfg), "--fast"])
+    assert r2.returncode == 0 and "20 corrupt frames skipped" in r2.stderr, r2.stderr
+    assert "640x480 is larger than max_image_px = 307199; not decoded" in r2.stderr
+
+
 def test_no_calibration_is_a_fault_not_a_crash(recordings, tmp_path: Path) -> None:
     rec = recordings("approach", frames=20)
     cfg = mono_config(tmp_path, rec["source"], str(tmp_path / "missing.yaml"))

@@ -9,9 +9,40 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "capture/image_header.hpp"
+#include "common/log.hpp"
+
 namespace ranged {
 
 namespace fs = std::filesystem;
+
+cv::Mat FileSource::read_image(const std::string& file) {
+    // Refused from the header where the format allows, before anything is allocated: a 16000x16000 PNG
+    // took 9 GB to decode. Other formats are checked once decoded.
+    const auto header = image_header_size(file);
+    const auto too_large = [&](const cv::Size& s) {
+        return static_cast<int64_t>(s.width) * s.height > static_cast<int64_t>(max_image_px_);
+    };
+    if (header && too_large(*header)) {
+        log::rate_limited(log::Level::Warn, "image-size",
+                          file + ": " + std::to_string(header->width) + "x" + std::to_string(header->height) +
+                              " is larger than max_image_px = " + std::to_string(max_image_px_) + "; not decoded");
+        return {};
+    }
+    cv::Mat image;
+    try {
+        image = cv::imread(file, cv::IMREAD_COLOR);
+    } catch (const cv::Exception&) {
+        return {};  // counted and logged as a corrupt frame by the capture thread
+    }
+    if (!image.empty() && too_large(image.size())) {
+        log::rate_limited(log::Level::Warn, "image-size",
+                          file + ": " + std::to_string(image.cols) + "x" + std::to_string(image.rows) +
+                              " is larger than max_image_px = " + std::to_string(max_image_px_));
+        return {};
+    }
+    return image;
+}
 
 bool FileSource::open(std::string& error) {
     const bool glob = path_.find_first_of("*?[") != std::string::npos;
@@ -47,7 +78,7 @@ bool FileSource::open(std::string& error) {
     if (stream_ && !had) ::unsetenv("OPENCV_FFMPEG_CAPTURE_OPTIONS");
     if (!opened) {
         // A single still image is a one-frame sequence.
-        if (!cv::imread(path_, cv::IMREAD_COLOR).empty()) {
+        if (!read_image(path_).empty()) {
             images_.push_back(path_);
             fps_ = default_fps_;
             return true;
@@ -65,7 +96,7 @@ ReadStatus FileSource::read(Frame& frame) {
     frame.time_s = static_cast<double>(next_index_) / fps_;
     if (!images_.empty()) {
         if (next_index_ >= static_cast<int64_t>(images_.size())) return ReadStatus::EndOfStream;
-        frame.image = cv::imread(images_[static_cast<size_t>(next_index_)], cv::IMREAD_COLOR);
+        frame.image = read_image(images_[static_cast<size_t>(next_index_)]);
         ++next_index_;
         return frame.image.empty() ? ReadStatus::Corrupt : ReadStatus::Ok;
     }

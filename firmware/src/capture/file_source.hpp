@@ -10,7 +10,8 @@ namespace ranged {
 
 class FileSource : public FrameSource {
 public:
-    FileSource(std::string path, double default_fps) : path_(std::move(path)), default_fps_(default_fps) {}
+    FileSource(std::string path, double default_fps, long max_image_px = 16777216)
+        : path_(std::move(path)), default_fps_(default_fps), max_image_px_(max_image_px) {}
     bool open(std::string& error) override;
     ReadStatus read(Frame& frame) override;
     // A FIFO or device node is a live stream (it may stall, it is not paced); a regular file is a recording.
@@ -19,8 +20,12 @@ public:
     std::string describe() const override;
 
 private:
+    // An image file, or an empty Mat when it cannot be decoded or is larger than max_image_px_.
+    cv::Mat read_image(const std::string& file);
+
     std::string path_;
     double default_fps_;
+    long max_image_px_;
     double fps_ = 30.0;
     std::vector<std::string> images_;  // empty: a video
     cv::VideoCapture video_;

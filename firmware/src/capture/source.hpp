@@ -37,6 +37,7 @@ public:
 
 struct SourceOptions {
     double default_fps = 30.0;  // for image sequences, which carry no rate
+    long max_image_px = 16777216;  // image files larger than this are corrupt frames
 };
 
 // The command line's overrides of the config's camera URIs (empty: the config's).

@@ -20,12 +20,14 @@ struct CameraConfig {
     std::string calibration;  // absolute path, empty when focal_px is used or nothing is set
     std::optional<double> focal_px;
     double fps = 30.0;
+    long max_image_px = 16777216;
 };
 
 struct StereoConfig {
     std::string left, right, source;
     std::string calibration;
     double fps = 30.0;
+    long max_image_px = 16777216;
     std::string matcher = "bm";
     int num_disparities = 96;
     int min_disparity = 0;

@@ -660,6 +660,7 @@ LoadResult load_from(const std::string& text, const std::string& file) {
         cam.calibration = v.path("calibration", dir);
         cam.focal_px = v.opt_num("focal_px");
         cam.fps = v.has("fps") ? v.num("fps") : 30.0;
+        cam.max_image_px = v.integer("max_image_px");
         c.camera = cam;
     }
     if (const auto* t = table("stereo")) {
@@ -670,6 +671,7 @@ LoadResult load_from(const std::string& text, const std::string& file) {
         s.source = v.str("source");
         s.calibration = v.path("calibration", dir);
         s.fps = v.has("fps") ? v.num("fps") : 30.0;
+        s.max_image_px = v.integer("max_image_px");
         s.matcher = v.str("matcher");
         s.num_disparities = v.integer("num_disparities");
         s.min_disparity = v.integer("min_disparity");
