@@ -1,6 +1,6 @@
 # A thin front: CMake builds the daemon, pip installs the host tool into .venv. Every target is idempotent.
 .DEFAULT_GOAL := all
-.PHONY: all deps build venv test test-all unit integration golden lint test-vm test-rig gpio-v2 test-platforms deb test-deb demo bench fuzz install clean
+.PHONY: all deps build venv test test-all soak unit integration golden lint test-vm test-rig gpio-v2 test-platforms deb test-deb demo bench fuzz install clean
 
 BUILD     ?= build
 VENV      ?= .venv
@@ -87,7 +87,7 @@ $(VM_DATA)/stereo/.ok: host/rangecfg/synth.py
 # make test (and .ci/run) is kept under 25 minutes on two cores: the unit tests, the linter, the integration
 # suite and the libgpiod 2 build. The long suites have their own targets, and make test-all runs them all:
 # the VM with real kernel drivers (about 15 minutes under software emulation, more on a loaded host), the
-# other platforms and the package install.
+# other platforms, the package install and the memory soak.
 test: all
 	@$(MAKE) --no-print-directory unit
 	@$(MAKE) --no-print-directory lint
@@ -97,6 +97,7 @@ test-all: test
 	@$(MAKE) --no-print-directory test-vm
 	@$(MAKE) --no-print-directory test-platforms
 	@$(MAKE) --no-print-directory test-deb
+	@$(MAKE) --no-print-directory soak
 
 demo: all
 	$(PY) tools/demo.py --build $(BUILD) --dir $(DEMO_DIR)
@@ -129,14 +130,27 @@ install: build
 
 FUZZ_SECONDS ?= 600
 FLOOD_FRAMES ?= 100000
+# Three libFuzzer targets (ASan, UBSan), FUZZ_SECONDS each: the Modbus request handler, the config loader
+# and the state folder's readers; then the flood of the running server.
 fuzz: all
 	@tools/install-deps clang-14 libclang-rt-14-dev
 	CXX=clang++-14 cmake -S firmware -B $(BUILD)-fuzz -G Ninja -DRANGED_FUZZ=ON -DRANGED_TESTS=OFF -DRANGED_BENCH=OFF
-	cmake --build $(BUILD)-fuzz --target ranged_fuzz_modbus
-	@mkdir -p $(BUILD)-fuzz/corpus
+	cmake --build $(BUILD)-fuzz --target ranged_fuzz_modbus ranged_fuzz_config ranged_fuzz_state
+	@mkdir -p $(BUILD)-fuzz/corpus $(BUILD)-fuzz/corpus-config $(BUILD)-fuzz/corpus-state
 	$(BUILD)-fuzz/ranged_fuzz_modbus -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 -artifact_prefix=$(BUILD)-fuzz/ \
 	    $(BUILD)-fuzz/corpus firmware/fuzz/corpus
+	$(BUILD)-fuzz/ranged_fuzz_config -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 \
+	    -artifact_prefix=$(BUILD)-fuzz/config- $(BUILD)-fuzz/corpus-config firmware/fuzz/corpus-config
+	$(BUILD)-fuzz/ranged_fuzz_state -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 \
+	    -artifact_prefix=$(BUILD)-fuzz/state- $(BUILD)-fuzz/corpus-state firmware/fuzz/corpus-state
 	$(PY) tools/modbus_flood.py --build $(BUILD) --frames $(FLOOD_FRAMES)
+
+# make soak (not in make test; in make test-all): SOAK_FRAMES frames of a short recording played in a loop as
+# fast as the machine goes, resident memory against frames, and the slope (tools/soak.py).
+SOAK_FRAMES ?= 1000000
+soak: all
+	$(PY) tools/soak.py --build $(BUILD) --frames $(SOAK_FRAMES)
+	$(PY) tools/soak.py --build $(BUILD) --frames $(SOAK_FRAMES) --motion
 
 clean:
 	rm -rf $(BUILD) $(BUILD)-fuzz

@@ -8,7 +8,7 @@
 namespace ranged {
 
 const char* usage_text() {
-    return "usage: ranged [-c FILE] [--source URI | --left URI --right URI] [--jsonl PATH|-] [--fast] [--frames N]\n"
+    return "usage: ranged [-c FILE] [--source URI | --left URI --right URI] [--jsonl PATH|-] [--fast] [--loop] [--frames N]\n"
            "              [--console] [--summary-json PATH]\n"
            "       ranged --check-config [-c FILE]   exit 0 if valid, else 2 with FILE:LINE: key: message lines\n"
            "       ranged --print-register-map       the Modbus map as JSON\n"
@@ -22,6 +22,7 @@ const char* usage_text() {
            "  --left/--right URI  the two stereo sources, overriding the config\n"
            "  --jsonl PATH|-      write one JSON record per frame to PATH or standard output\n"
            "  --fast              play files as fast as possible (same records as at the recorded rate)\n"
+           "  --loop              play a file: source again from its start at its end (a soak test)\n"
            "  --frames N          stop after N frames\n"
            "  --console           print a human-readable line per frame on standard error\n"
            "  --summary-json PATH write at exit what the summary line says, as JSON (frames, times, counts, outputs)\n"
@@ -73,6 +74,8 @@ bool parse_options(int argc, char** argv, Options& o, std::string& error) {
             o.summary_json = v;
         } else if (a == "--fast") {
             o.fast = true;
+        } else if (a == "--loop") {
+            o.loop = true;
         } else if (a == "--console") {
             o.console = true;
         } else if (a == "--check-config") {

@@ -13,6 +13,7 @@ struct Options {
     std::optional<std::string> jsonl;
     std::optional<std::string> summary_json;  // the run's summary as JSON, written at exit
     bool fast = false;
+    bool loop = false;  // a file: source starts again at its end (soak tests, demos)
     std::optional<long> frames;
     bool console = false;
     bool check_config = false;

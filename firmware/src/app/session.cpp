@@ -45,7 +45,7 @@ Session::~Session() {
 
 void Session::open_source(const Config& config, const Options& opt) {
     std::string error;
-    source_ = make_configured_source(config, {opt.source, opt.left, opt.right}, error);
+    source_ = make_configured_source(config, {opt.source, opt.left, opt.right, opt.loop}, error);
     if (!source_ || !source_->open(error)) throw StartupError(error);
 }
 

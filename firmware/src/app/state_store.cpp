@@ -67,6 +67,13 @@ std::optional<std::string> StateStore::read(const std::string& name, std::string
         error = path + ": cannot read: " + (ec ? ec.message() : std::string("not a regular file"));
         return std::nullopt;
     }
+    // What this daemon writes is a few hundred bytes; anything near a megabyte is not its state.
+    const auto bytes = fs::file_size(path, ec);
+    if (!ec && bytes > kMaxStateBytes) {
+        error = path + ": cannot read: " + std::to_string(bytes) + " bytes, over the " + std::to_string(kMaxStateBytes) +
+                " a state file may have";
+        return std::nullopt;
+    }
     std::ifstream in(path);
     if (!in) {
         error = path + ": cannot read: " + std::strerror(errno);
@@ -86,8 +93,13 @@ std::vector<LineReport> StateStore::load_counts(std::string& error) const {
     if (!enabled()) return out;
     auto text = read("counts.json", error);
     if (!text) return out;
+    return parse_counts(*text, folder_ + "/counts.json", error);
+}
+
+std::vector<LineReport> StateStore::parse_counts(const std::string& text, const std::string& where, std::string& error) {
+    std::vector<LineReport> out;
     try {
-        const auto j = nlohmann::json::parse(*text);
+        const auto j = nlohmann::json::parse(text);
         // A count is a whole number a 32-bit register holds: -1, 4294967296 or 1e20 must not wrap or truncate.
         auto count = [](const nlohmann::json& v, const char* key) -> uint32_t {
             const auto& x = v.at(key);
@@ -97,7 +109,7 @@ std::vector<LineReport> StateStore::load_counts(std::string& error) const {
         };
         for (const auto& l : j.at("lines")) out.push_back({l.at("name").get<std::string>(), count(l, "in"), count(l, "out")});
     } catch (const std::exception& e) {
-        error = folder_ + "/counts.json: damaged, counts start at zero (" + e.what() + ")";
+        error = where + ": damaged, counts start at zero (" + e.what() + ")";
         out.clear();
     }
     return out;
@@ -119,12 +131,17 @@ bool StateStore::keep_aside(const std::string& name, std::string& kept) const {
 }
 
 std::vector<ZoneSetting> StateStore::load_settings(std::string& error) const {
-    std::vector<ZoneSetting> out;
-    if (!enabled()) return out;
+    if (!enabled()) return {};
     auto text = read("settings.json", error);
-    if (!text) return out;
+    if (!text) return {};
+    return parse_settings(*text, folder_ + "/settings.json", error);
+}
+
+std::vector<ZoneSetting> StateStore::parse_settings(const std::string& text, const std::string& where,
+                                                    std::string& error) {
+    std::vector<ZoneSetting> out;
     try {
-        const auto j = nlohmann::json::parse(*text);
+        const auto j = nlohmann::json::parse(text);
         for (const auto& z : j.at("zones")) {
             const ZoneSetting s{z.at("name").get<std::string>(), z.at("distance_m").get<double>(),
                                 z.at("hysteresis_m").get<double>()};
@@ -133,7 +150,7 @@ std::vector<ZoneSetting> StateStore::load_settings(std::string& error) const {
             out.push_back(s);
         }
     } catch (const std::exception& e) {
-        error = folder_ + "/settings.json: damaged, the config's values apply (" + e.what() + ")";
+        error = where + ": damaged, the config's values apply (" + e.what() + ")";
         out.clear();
     }
     return out;

@@ -2,6 +2,7 @@
 // leaves a half-written file (temporary file, fsync, rename, fsync of the folder).
 #pragma once
 
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
@@ -28,6 +29,11 @@ public:
     // cannot be read, is damaged, or holds a value the write rules refuse is refused whole (empty, `error` set).
     std::vector<ZoneSetting> load_settings(std::string& error) const;
     bool save_settings(const std::vector<ZoneSetting>& zones, std::string& error) const;
+
+    // The readers of the two files' text (`where` names the file in errors); the fuzzer calls them directly.
+    static std::vector<LineReport> parse_counts(const std::string& text, const std::string& where, std::string& error);
+    static std::vector<ZoneSetting> parse_settings(const std::string& text, const std::string& where, std::string& error);
+    static constexpr uintmax_t kMaxStateBytes = 1 << 20;
 
     // A refused file is renamed NAME.refused (kept for a person to look at, never overwritten by new state);
     // `kept` is where it went. False when it cannot be moved.

@@ -95,13 +95,16 @@ ReadStatus FileSource::read(Frame& frame) {
     frame.index = next_index_;
     frame.time_s = static_cast<double>(next_index_) / fps_;
     if (!images_.empty()) {
-        if (next_index_ >= static_cast<int64_t>(images_.size())) return ReadStatus::EndOfStream;
-        frame.image = read_image(images_[static_cast<size_t>(next_index_)]);
+        const auto n = static_cast<int64_t>(images_.size());
+        if (next_index_ >= n && !loop_) return ReadStatus::EndOfStream;
+        frame.image = read_image(images_[static_cast<size_t>(next_index_ % n)]);
         ++next_index_;
         return frame.image.empty() ? ReadStatus::Corrupt : ReadStatus::Ok;
     }
     // grab() fails at the end; a grab that works but retrieve() that fails is a damaged frame.
-    if (!video_.grab()) return ReadStatus::EndOfStream;
+    // Looping seeks back to the first frame (FFV1 and MJPEG frames are all key frames); the index goes on.
+    if (!video_.grab() && !(loop_ && !stream_ && next_index_ > 0 && video_.set(cv::CAP_PROP_POS_FRAMES, 0) && video_.grab()))
+        return ReadStatus::EndOfStream;
     ++next_index_;
     if (!video_.retrieve(frame.image) || frame.image.empty()) return ReadStatus::Corrupt;
     if (frame.image.channels() == 1) cv::cvtColor(frame.image, frame.image, cv::COLOR_GRAY2BGR);

@@ -10,8 +10,8 @@ namespace ranged {
 
 class FileSource : public FrameSource {
 public:
-    FileSource(std::string path, double default_fps, long max_image_px = 16777216)
-        : path_(std::move(path)), default_fps_(default_fps), max_image_px_(max_image_px) {}
+    FileSource(std::string path, double default_fps, long max_image_px = 16777216, bool loop = false)
+        : path_(std::move(path)), default_fps_(default_fps), max_image_px_(max_image_px), loop_(loop) {}
     bool open(std::string& error) override;
     ReadStatus read(Frame& frame) override;
     // A FIFO or device node is a live stream (it may stall, it is not paced); a regular file is a recording.
@@ -26,6 +26,7 @@ private:
     std::string path_;
     double default_fps_;
     long max_image_px_;
+    bool loop_;
     double fps_ = 30.0;
     std::vector<std::string> images_;  // empty: a video
     cv::VideoCapture video_;

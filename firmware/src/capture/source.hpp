@@ -38,11 +38,13 @@ public:
 struct SourceOptions {
     double default_fps = 30.0;  // for image sequences, which carry no rate
     long max_image_px = 16777216;  // image files larger than this are corrupt frames
+    bool loop = false;             // a file starts again at its end
 };
 
 // The command line's overrides of the config's camera URIs (empty: the config's).
 struct SourceOverrides {
     std::string source, left, right;
+    bool loop = false;
 };
 
 // The camera the config names: [camera] source, or for [stereo] one side-by-side source or a left and right

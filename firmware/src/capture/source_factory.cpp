@@ -12,7 +12,8 @@ namespace ranged {
 
 std::unique_ptr<FrameSource> make_source(const std::string& uri, const SourceOptions& options, std::string& error) {
     auto starts = [&](const char* p) { return uri.rfind(p, 0) == 0; };
-    if (starts("file:")) return std::make_unique<FileSource>(uri.substr(5), options.default_fps, options.max_image_px);
+    if (starts("file:"))
+        return std::make_unique<FileSource>(uri.substr(5), options.default_fps, options.max_image_px, options.loop);
     if (starts("sbs:")) {
         auto inner = make_source(uri.substr(4), options, error);
         if (!inner) return nullptr;
@@ -42,6 +43,7 @@ std::unique_ptr<FrameSource> make_configured_source(const Config& config, const 
     SourceOptions so;
     so.default_fps = stereo ? config.stereo->fps : config.camera->fps;
     so.max_image_px = stereo ? config.stereo->max_image_px : config.camera->max_image_px;
+    so.loop = o.loop;
     if (stereo && o.source.empty() && (!o.left.empty() || config.stereo->source.empty())) {
         auto a = make_source(o.left.empty() ? config.stereo->left : o.left, so, error);
         auto b = a ? make_source(o.right.empty() ? config.stereo->right : o.right, so, error) : nullptr;

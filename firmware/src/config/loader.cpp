@@ -33,6 +33,14 @@ const json& schema() {
 
 int line_of(const toml::node& n) { return static_cast<int>(n.source().begin.line); }
 
+// Values are read after the check, also from a config the check refused (to report every problem at once):
+// a value outside int's range (hsv_max = [10, 1e13, 255]) must convert without undefined behaviour. The
+// fuzzer found this; the check has already named the key.
+int to_int(double x) {
+    if (!(x == x)) return 0;  // NaN
+    return static_cast<int>(std::clamp(std::round(x), -2147483648.0, 2147483647.0));
+}
+
 class Checker {
 public:
     Checker(std::string file, fs::path dir, std::map<std::string, int>& key_lines)
@@ -232,12 +240,12 @@ private:
         }
         if (integer && spec.contains("multiple_of")) {
             const long m = spec["multiple_of"].get<long>();
-            if (static_cast<long>(x) % m != 0) {
+            if (std::fmod(x, static_cast<double>(m)) != 0) {
                 problem(line, key, "expected a multiple of " + std::to_string(m) + ", found " + fmt(x));
                 return false;
             }
         }
-        if (integer && spec.value("odd", false) && static_cast<long>(x) % 2 == 0) {
+        if (integer && spec.value("odd", false) && std::fmod(x, 2.0) == 0) {
             problem(line, key, "expected an odd number, found " + fmt(x));
             return false;
         }
@@ -319,7 +327,7 @@ public:
         if (auto* n = node(k); n && n->is_number()) return n->value<double>().value_or(0);
         return keys_.at(k).contains("default") ? keys_.at(k)["default"].get<double>() : 0.0;
     }
-    int integer(const char* k) const { return static_cast<int>(std::lround(num(k))); }
+    int integer(const char* k) const { return to_int(num(k)); }
     bool boolean(const char* k) const {
         if (auto* n = node(k); n && n->is_boolean()) return **n->as_boolean();
         return keys_.at(k).value("default", false);
@@ -329,7 +337,7 @@ public:
         return std::nullopt;
     }
     std::optional<int> opt_int(const char* k) const {
-        if (auto v = opt_num(k)) return static_cast<int>(std::lround(*v));
+        if (auto v = opt_num(k)) return to_int(*v);
         return std::nullopt;
     }
     std::vector<double> nums(const char* k) const {
@@ -374,7 +382,7 @@ private:
 
 std::array<int, 3> to3(const std::vector<double>& v, std::array<int, 3> dflt) {
     if (v.size() != 3) return dflt;
-    return {static_cast<int>(v[0]), static_cast<int>(v[1]), static_cast<int>(v[2])};
+    return {to_int(std::trunc(v[0])), to_int(std::trunc(v[1])), to_int(std::trunc(v[2]))};
 }
 
 // The schema's "rules": rules across keys kept as data (the schema's "rules_doc" says how they read);
@@ -700,7 +708,7 @@ LoadResult load_from(const std::string& text, const std::string& file) {
                 const auto* a = item.as_array();
                 if (!a || a->size() != 6) continue;
                 std::array<int, 6> r{};
-                for (size_t i = 0; i < 6; ++i) r[i] = static_cast<int>(a->get(i)->value<double>().value_or(0));
+                for (size_t i = 0; i < 6; ++i) r[i] = to_int(std::trunc(a->get(i)->value<double>().value_or(0)));
                 o.extra_ranges.push_back(r);
             }
         }
