@@ -6,27 +6,13 @@
 #include <nlohmann/json.hpp>
 
 #include "config/config.hpp"
+#include "demo_config.hpp"
 
 using namespace ranged;
 
 namespace {
 
-const char* kGood = R"(
-[camera]
-source = "file:/tmp/x.mkv"
-focal_px = 600.0
-
-[[object]]
-name = "red_box"
-hsv_min = [170, 120, 70]
-hsv_max = [10, 255, 255]
-size_m = 0.20
-
-[[zone]]
-name = "stop"
-kind = "stop"
-distance_m = 0.80
-)";
+const std::string kGood = unit::demo_mono_config("file:/tmp/x.mkv");
 
 bool has_problem(const LoadResult& r, const std::string& key, int line = -1) {
     return std::any_of(r.problems.begin(), r.problems.end(),

@@ -16,6 +16,7 @@
 #include "config/config.hpp"
 #include "io/sink.hpp"
 #include "vision/ranging.hpp"
+#include "demo_config.hpp"
 
 using namespace ranged;
 
@@ -46,22 +47,7 @@ Config config_from(const std::string& toml) {
 }
 
 // 0.20 m red box, f = 600 px: a box `width_px` wide is at 120 / width_px metres.
-const std::string kMono = R"(
-[camera]
-source = "file:/nonexistent.mkv"
-focal_px = 600.0
-
-[[object]]
-name = "red_box"
-hsv_min = [170, 120, 50]
-hsv_max = [10, 255, 255]
-size_m = 0.20
-
-[[zone]]
-name = "stop"
-kind = "stop"
-distance_m = 0.80
-)";
+const std::string kMono = unit::demo_mono_config("file:/nonexistent.mkv");
 
 // A grey scene with sensor noise (identical frames are fault image_frozen) and, optionally, a red box.
 Frame scene(int64_t index, cv::Size size, int box_width_px = 0) {

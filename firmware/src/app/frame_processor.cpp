@@ -114,7 +114,7 @@ Report FrameProcessor::process(const Frame& frame, const FrameContext& context) 
     // Set from the frames before this one: their processing ran over the budget.
     if (overrun_run_ >= config_.faults.overrun_frames) faults |= fault_bit(Fault::ProcessingOverrun);
     RangingResult ranging = ranging_->process(frame);
-    if (auto why = ranging_->misfit(frame))
+    if (const auto& why = ranging.misfit)
         log::rate_limited(log::Level::Warn, "misfit", "frame " + std::to_string(frame.index) + ": " + *why +
                                                           " (fault corrupt_frame, not measured)");
     faults |= ranging.faults;

@@ -22,6 +22,7 @@ public:
                 if (load_mono_calibration(config.camera->calibration, cal, problem_)) {
                     calibration_ = cal;
                 } else {
+                    calibration_file_failed_ = true;
                     log::error(problem_ + " (fault no_calibration: no ranging)");
                 }
             }
@@ -45,7 +46,7 @@ public:
 
     void first_frame(const Frame& frame) override {
         const cv::Size size = frame.image.size();
-        if (!calibration_ && focal_px_ && problem_.rfind("no camera.calibration", 0) == 0) {
+        if (!calibration_ && focal_px_ && !calibration_file_failed_) {
             calibration_ = focal_only_calibration(*focal_px_, size);
             problem_.clear();
         }
@@ -67,7 +68,7 @@ public:
 
     RangingResult process(const Frame& frame) override {
         RangingResult out;
-        if (misfit(frame)) {
+        if ((out.misfit = misfit(frame))) {
             out.faults |= fault_bit(Fault::CorruptFrame);
             return out;
         }
@@ -84,6 +85,7 @@ private:
     std::optional<MonoCalibration> calibration_;
     std::optional<double> focal_px_;
     std::string problem_;
+    bool calibration_file_failed_ = false;  // a named file that did not load: focal_px does not stand in for it
 };
 
 }  // namespace

@@ -20,6 +20,7 @@ struct RangingResult {
     std::vector<std::optional<double>> zone_depth_m;  // per config zone; set for zones the ranging measures itself
     FaultBits faults = 0;                             // corrupt_frame (a frame that does not fit), low_valid_disparity
     std::vector<StageTiming> stages;                  // its own stages, in order (mono: detect, measure)
+    std::optional<std::string> misfit;                // why the frame was not measured (see Ranging::misfit)
 };
 
 class Ranging {
@@ -39,7 +40,8 @@ public:
     // on), a focal-only one is made for it. Called once, before the first process().
     virtual void first_frame(const Frame& frame) = 0;
     // Why this frame cannot be measured with the calibration (its size changed since the first frame, a pair
-    // with one side missing); nullopt when it can. process() reports such a frame as corrupt.
+    // with one side missing); nullopt when it can. process() reports such a frame as corrupt, with this reason
+    // in RangingResult::misfit.
     virtual std::optional<std::string> misfit(const Frame& frame) const = 0;
     virtual RangingResult process(const Frame& frame) = 0;
     // Frames of lag the temporal filter adds (it enters the worst-case response time).

@@ -65,7 +65,7 @@ public:
     RangingResult process(const Frame& frame) override {
         RangingResult out;
         out.zone_depth_m.assign(zone_count_, std::nullopt);
-        if (misfit(frame)) {
+        if ((out.misfit = misfit(frame))) {
             out.faults |= fault_bit(Fault::CorruptFrame);
             return out;
         }
