@@ -68,7 +68,8 @@ def main() -> int:
         scene = synth.load_scene("crossing" if args.motion else "approach")
         synth.resize_scene(scene, 320, 240)
         scene.frames = 300
-        info = synth.render_scene(scene, tmp / "rec")
+        # PNG frames: FFV1 decoding costs 8 ms a frame at 320x240 (the soak would run at 100 fps), PNG about 1.
+        info = synth.render_scene(scene, tmp / "rec", fmt="png")
         port = free_port()
         lines = "".join(f'[[line]]\nname = "{ln["name"]}"\nfrom_px = {list(ln["from_px"])}\n'
                         f'to_px = {list(ln["to_px"])}\n' for ln in info.get("lines", [])) if args.motion else ""
@@ -105,8 +106,9 @@ def main() -> int:
         print(err, file=sys.stderr)
         return 1
     settled = [s for s in samples if s[0] >= args.frames // 10]
-    print(f"## Soak: {args.frames} frames ({'mono + motion + a line' if args.motion else 'mono'}, 320x240, a "
-          f"300-frame recording looped, --fast) in {wall:.0f} s; env {' '.join(args.env) or '(none)'}\n")
+    print(f"## Soak: {args.frames} frames ({'mono + motion + a line' if args.motion else 'mono'}, 320x240, 300 "
+          f"PNG frames looped, --fast) in {wall:.0f} s ({args.frames / wall:.0f} fps); env "
+          f"{' '.join(args.env) or '(none)'}\n")
     print("| frames | RSS MB |")
     print("| --- | --- |")
     step = max(1, len(samples) // 10)
