@@ -57,12 +57,13 @@ def slope_mb_per_million(samples: list[tuple[int, int]]) -> float:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--build", default="build")
+    ap.add_argument("--binary", type=Path, help="another ranged binary than BUILD/ranged (a before-and-after run)")
     ap.add_argument("--frames", type=int, default=1_000_000)
     ap.add_argument("--motion", action="store_true", help="with motion detection and a counting line")
     ap.add_argument("--every-s", type=float, default=1.0, help="sampling period")
     ap.add_argument("--env", action="append", default=[], help="NAME=VALUE for the daemon (e.g. MALLOC_ARENA_MAX=2)")
     args = ap.parse_args()
-    ranged = ROOT / args.build / "ranged"
+    ranged = args.binary or ROOT / args.build / "ranged"
     with tempfile.TemporaryDirectory() as t:
         tmp = Path(t)
         scene = synth.load_scene("crossing" if args.motion else "approach")
@@ -101,6 +102,7 @@ def main() -> int:
                 break
         client.close()
         err = p.stderr.read()
+        p.wait(timeout=60)
         wall = time.monotonic() - t0
     if p.returncode != 0 or not samples:
         print(err, file=sys.stderr)

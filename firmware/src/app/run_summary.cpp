@@ -12,8 +12,8 @@ namespace ranged {
 
 void RunSummary::add(const Report& r, double total_ms) {
     ++processed_;
-    total_ms_.push_back(total_ms);
-    for (const auto& s : r.stages) stage_ms_[s.name].push_back(s.ms);
+    total_ms_.add(total_ms);
+    for (const auto& s : r.stages) stage_ms_[s.name].add(s.ms);
     lines_ = r.lines;
 }
 
@@ -23,7 +23,7 @@ std::string RunSummary::line(const Outcome& o) const {
        << fixed(o.wall_s > 0 ? static_cast<double>(processed_) / o.wall_s : 0, 1) << " fps), " << o.corrupt
        << " corrupt frames skipped, " << o.dropped << " dropped by the newest-frame policy (" << o.driver_drops
        << " more in the driver), " << o.frames_with_objects << " frames with objects; processing median "
-       << fixed(percentile(total_ms_, 0.5), 2) << " ms, p99 " << fixed(percentile(total_ms_, 0.99), 2) << " ms";
+       << fixed(total_ms_.percentile(0.5), 2) << " ms, p99 " << fixed(total_ms_.percentile(0.99), 2) << " ms";
     for (const auto& l : lines_) os << "; line " << l.name << " in " << l.in << " out " << l.out;
     for (const auto& [name, st] : o.outputs) {
         os << "; " << name << " " << st.written << " written";
@@ -41,9 +41,9 @@ std::string RunSummary::json(const Outcome& o) const {
     j["frames_dropped"] = o.dropped;
     j["frames_dropped_in_driver"] = o.driver_drops;
     j["frames_with_objects"] = o.frames_with_objects;
-    j["processing_ms"] = {{"median", percentile(total_ms_, 0.5)}, {"p99", percentile(total_ms_, 0.99)}};
+    j["processing_ms"] = {{"median", total_ms_.percentile(0.5)}, {"p99", total_ms_.percentile(0.99)}};
     nlohmann::ordered_json stages = nlohmann::ordered_json::object();
-    for (const auto& [name, v] : stage_ms_) stages[name] = {{"median_ms", percentile(v, 0.5)}, {"p99_ms", percentile(v, 0.99)}};
+    for (const auto& [name, h] : stage_ms_) stages[name] = {{"median_ms", h.percentile(0.5)}, {"p99_ms", h.percentile(0.99)}};
     j["stages"] = stages;
     nlohmann::ordered_json lines = nlohmann::ordered_json::array();
     for (const auto& l : lines_) lines.push_back({{"name", l.name}, {"in", l.in}, {"out", l.out}});

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "common/report.hpp"
+#include "common/stats.hpp"
 #include "io/sink.hpp"
 
 namespace ranged {
@@ -29,8 +30,9 @@ public:
 
 private:
     uint64_t processed_ = 0;
-    std::vector<double> total_ms_;
-    std::map<std::string, std::vector<double>> stage_ms_;
+    // Bounded: a daemon runs for months (every frame's time kept grew RSS by 50 MB per million frames).
+    DurationHistogram total_ms_;
+    std::map<std::string, DurationHistogram> stage_ms_;
     std::vector<LineReport> lines_;
 };
 
