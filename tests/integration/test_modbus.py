@@ -17,13 +17,7 @@ from pymodbus.exceptions import ModbusIOException
 from pymodbus.pdu.mei_message import ReadDeviceInformationRequest
 
 from conftest import mono_config
-from ranged_test import RANGED, read_jsonl, wait_for_frame
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from ranged_test import RANGED, free_port, read_jsonl, wait_for_frame
 
 
 class Daemon:

@@ -18,16 +18,10 @@ from pymodbus.client import ModbusTcpClient
 
 from rangecfg.demo_object import object_toml
 
-from ranged_test import RANGED, ROOT, read_jsonl, wait_for_frame, write_config
+from ranged_test import RANGED, ROOT, free_port, read_jsonl, wait_for_frame, write_config
 
 sys.path.insert(0, str(ROOT / "tools"))
 import modbus_attacks  # noqa: E402
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def start(tmp: Path, rec: dict, tcp: str) -> tuple[subprocess.Popen, Path]:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import subprocess
 import time
 from collections.abc import Callable
@@ -117,3 +118,10 @@ def press_sim_input(chip_log: Path, line: int, stderr: Path, answer: str, proc: 
     inputs.write_text(f"{line} 1\n", encoding="utf-8")
     wait_for_text(stderr, answer, proc=proc)
     inputs.write_text(f"{line} 0\n", encoding="utf-8")
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on now (the daemon binds it next)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
