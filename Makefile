@@ -52,10 +52,11 @@ golden: all
 	@git --no-pager diff --stat -- tests/data/golden || true
 
 # Tests that need kernel drivers this machine lacks (vivid, the virtual camera) run in a VM that boots
+# (the whole suite takes about 1000 s under emulation, over vm.py's default limit of 900 s)
 # Debian's kernel on a debootstrap root with systemd as PID 1 (tools/vm/vm.py).
 VM_DATA := $(BUILD)/vm/data
 test-vm: all $(VM_DATA)/approach/.ok $(VM_DATA)/approach15/.ok $(VM_DATA)/stereo/.ok
-	$(PY) tools/vm/vm.py run --junit $(BUILD)/vm/out/junit.xml -- $(VENV)/bin/pytest -q -c host/pyproject.toml \
+	$(PY) tools/vm/vm.py run --timeout-s 1800 --junit $(BUILD)/vm/out/junit.xml -- $(VENV)/bin/pytest -q -c host/pyproject.toml \
 	    --rootdir . -p no:cacheprovider --durations=12 --junitxml=$(BUILD)/vm/out/junit.xml tests/vm
 test-rig: test-vm
 
