@@ -20,16 +20,6 @@ std::string GpioSink::key(const Config& config) {
 
 GpioSink::GpioSink(const Config& config, ControlState& control, std::unique_ptr<GpioLines> adopted)
     : config_(*config.gpio), control_(control), key_(key(config)) {
-    std::string error;
-    if (adopted) {
-        lines_ = std::move(adopted);
-        for (const auto& z : config.zones) zone_lines_.push_back(z.gpio_line);
-        if (config_.reset_line) inputs_.push_back({*config_.reset_line});
-        if (config_.count_reset_line) inputs_.push_back({*config_.count_reset_line});
-        return;
-    }
-    lines_ = make_gpio_lines(config_.chip, error);
-    if (!lines_) throw StartupError(error);
     std::vector<unsigned> outs, ins;
     for (const auto& z : config.zones) {
         zone_lines_.push_back(z.gpio_line);
@@ -40,6 +30,13 @@ GpioSink::GpioSink(const Config& config, ControlState& control, std::unique_ptr<
     if (config_.reset_line) inputs_.push_back({*config_.reset_line});
     if (config_.count_reset_line) inputs_.push_back({*config_.count_reset_line});
     for (const auto& i : inputs_) ins.push_back(static_cast<unsigned>(i.line));
+    if (adopted) {  // a reload: the same lines, already requested, left as they are
+        lines_ = std::move(adopted);
+        return;
+    }
+    std::string error;
+    lines_ = make_gpio_lines(config_.chip, error);
+    if (!lines_) throw StartupError(error);
     if (!lines_->request(outs, ins, config_.active_low, error)) throw StartupError(error);
 }
 
