@@ -62,7 +62,10 @@ target_compile_options(ranged_core PRIVATE ${RANGED_WARNINGS})
 target_compile_definitions(ranged_core PUBLIC RANGED_VERSION="${PROJECT_VERSION}")
 pkg_check_modules(MODBUS REQUIRED IMPORTED_TARGET libmodbus>=3.1.6)
 pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
-target_link_libraries(ranged_core PUBLIC ${OpenCV_LIBS} PkgConfig::TOMLPP PkgConfig::MODBUS PkgConfig::GPIOD PkgConfig::SYSTEMD nlohmann_json::nlohmann_json Threads::Threads)
+# Video files are read with FFmpeg's libraries directly: OpenCV's VideoCapture hides damaged frames
+# (capture/av_video.hpp).
+pkg_check_modules(FFMPEG REQUIRED IMPORTED_TARGET libavformat libavcodec libavutil libswscale)
+target_link_libraries(ranged_core PUBLIC ${OpenCV_LIBS} PkgConfig::TOMLPP PkgConfig::MODBUS PkgConfig::GPIOD PkgConfig::SYSTEMD PkgConfig::FFMPEG nlohmann_json::nlohmann_json Threads::Threads)
 # Library headers are not ours to fix: include them as system headers so our warning level applies to our code.
 target_include_directories(ranged_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 if(LIBCAMERA_FOUND)

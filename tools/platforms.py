@@ -28,9 +28,9 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-BUILD_DEPS = ["build-essential", "cmake", "ninja-build", "pkg-config", "libopencv-dev", "libmodbus-dev",
-              "libgpiod-dev", "libcamera-dev", "libsystemd-dev", "libtomlplusplus-dev", "nlohmann-json3-dev",
-              "libgtest-dev", "git", "ca-certificates"]
+BUILD_DEPS = ["build-essential", "cmake", "ninja-build", "pkg-config", "libopencv-dev", "libavformat-dev",
+              "libavcodec-dev", "libswscale-dev", "libmodbus-dev", "libgpiod-dev", "libcamera-dev", "libsystemd-dev",
+              "libtomlplusplus-dev", "nlohmann-json3-dev", "libgtest-dev", "git", "ca-certificates"]
 MIRROR = "http://deb.debian.org/debian"
 # Where the roots (and the VM's kernel, modules and root) are kept, outside any clone.
 CACHE = Path(os.environ.get("RANGED_PLATFORMS_CACHE", "/var/cache/ranged-platforms"))
@@ -38,8 +38,8 @@ CACHE = Path(os.environ.get("RANGED_PLATFORMS_CACHE", "/var/cache/ranged-platfor
 CROSS = {"arm64": "aarch64-linux-gnu"}
 CROSS_TOOLS = ["cmake", "ninja-build", "pkg-config", "git", "ca-certificates", "nlohmann-json3-dev",
                "qemu-user-static"]
-CROSS_LIBS = ["libopencv-dev", "libmodbus-dev", "libgpiod-dev", "libcamera-dev", "libsystemd-dev",
-              "libtomlplusplus-dev", "libgtest-dev"]
+CROSS_LIBS = ["libopencv-dev", "libavformat-dev", "libavcodec-dev", "libswscale-dev", "libmodbus-dev",
+              "libgpiod-dev", "libcamera-dev", "libsystemd-dev", "libtomlplusplus-dev", "libgtest-dev"]
 
 
 # The kernel file systems a booted system has (systemd-tmpfiles needs /proc, apt a pty).

@@ -216,6 +216,21 @@ TEST(PairSource, ACorruptRightFrameInARecordingIsACorruptPair) {
     EXPECT_EQ(origin(f.right), "R1");
 }
 
+TEST(PairSource, ASideThatFailsFailsThePairEvenWhenTheOtherEnds) {
+    // A side that cannot be read on (an I/O error) is an error of the pair, not the end of a recording: the
+    // daemon must exit non-zero for it whatever the other side does.
+    for (const bool left_fails : {true, false}) {
+        SCOPED_TRACE(left_fails ? "left fails" : "right fails");
+        const std::vector<Step> fails = {{ReadStatus::Ok, 0.0}, {ReadStatus::Failed, 0.1}};
+        const std::vector<Step> ends = frames_at({0.0});
+        Rig rig(false, left_fails ? fails : ends, left_fails ? ends : fails);
+        auto pair = rig.open();
+        Frame f;
+        ASSERT_EQ(pair->read(f), ReadStatus::Ok);
+        EXPECT_EQ(pair->read(f), ReadStatus::Failed);
+    }
+}
+
 TEST(PairSource, LiveFramesInStepArePaired) {
     // 10 fps: stamps within 50 ms belong together. The pair numbers its own frames.
     Rig rig(true, frames_at({1.000, 1.100, 1.200}), frames_at({1.010, 1.095, 1.230}));

@@ -96,6 +96,9 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
         s.processor().account(total_ms);
         summary.add(r, total_ms);
     }
+    // A source that failed is not a recording that ended: a non-zero exit makes systemd start us again.
+    const bool source_failed = s.capture_stats().failed && !g_stop && exit_code == 0;
+    if (source_failed) exit_code = kExitSourceFailed;
     if (exit_code == kExitReload) notify::reloading();
     else notify::stopping();
     if (g_stop) log::info("stop requested: outputs de-energized");
@@ -108,6 +111,7 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
     o.dropped = s.mailbox().dropped();
     o.driver_drops = s.source().driver_drops();
     o.frames_with_objects = s.processor().frames_with_objects();
+    if (source_failed) o.source_failure = s.source().failure();
     for (const auto* sink : s.outputs()) o.outputs.emplace_back(sink->name(), sink->stats());
     log::info(summary.line(o));
     if (opt.summary_json) {

@@ -11,6 +11,7 @@ namespace ranged {
 // Checks the files a config names (calibration, state folder) without opening any device.
 std::vector<ConfigProblem> check_referenced_files(const Config& config);
 
+constexpr int kExitSourceFailed = 1;  // the source ended with an error (not at the end of a recording)
 constexpr int kExitReload = -1;  // run_daemon's return: SIGHUP brought a valid new config; run again with it
 
 // Runs until the source ends, --frames is reached or a stop signal arrives. Returns the exit code, or

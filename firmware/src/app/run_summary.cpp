@@ -30,6 +30,7 @@ std::string RunSummary::line(const Outcome& o) const {
         if (st.dropped) os << ", " << st.dropped << " dropped";
         if (st.failed) os << ", FAILED";
     }
+    if (!o.source_failure.empty()) os << "; source FAILED: " << o.source_failure;
     return os.str();
 }
 
@@ -52,6 +53,8 @@ std::string RunSummary::json(const Outcome& o) const {
     for (const auto& [name, st] : o.outputs)
         outs.push_back({{"name", name}, {"written", st.written}, {"dropped", st.dropped}, {"failed", st.failed}});
     j["outputs"] = outs;
+    j["source_failed"] = !o.source_failure.empty();
+    if (!o.source_failure.empty()) j["source_failure"] = o.source_failure;
     return j.dump(2) + "\n";
 }
 

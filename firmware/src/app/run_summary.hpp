@@ -23,6 +23,7 @@ public:
         uint64_t dropped = 0;        // skipped by the newest-frame policy
         uint64_t driver_drops = 0;   // skipped in the driver (a live camera)
         uint64_t frames_with_objects = 0;
+        std::string source_failure;  // why the source ended with an error (empty: it did not)
         std::vector<std::pair<std::string, SinkStats>> outputs;
     };
     std::string line(const Outcome& o) const;

@@ -27,6 +27,12 @@ void CaptureThread::run() {
         Frame f;
         const ReadStatus st = source_.read(f);
         if (st == ReadStatus::EndOfStream) break;
+        if (st == ReadStatus::Failed) {
+            // Not the end of a recording: the daemon exits non-zero and systemd starts it again.
+            log::error(source_.failure() + " (source failed)");
+            stats_.failed = true;
+            break;
+        }
         if (st == ReadStatus::Corrupt) {
             ++stats_.corrupt;
             ++corrupt_run;

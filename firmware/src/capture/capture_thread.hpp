@@ -15,6 +15,7 @@ struct CaptureStats {
     std::atomic<uint64_t> corrupt{0};
     std::atomic<uint64_t> lost{0};
     std::atomic<bool> ended{false};
+    std::atomic<bool> failed{false};  // the source ended with an error (ReadStatus::Failed): exit 1
     std::atomic<bool> camera_lost{false};  // a live camera is gone and is being re-opened
 };
 

@@ -2,12 +2,10 @@
 #include "capture/file_source.hpp"
 
 #include <algorithm>
-#include <cstdlib>
 #include <filesystem>
 #include <system_error>
 
 #include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
 
 #include "capture/image_header.hpp"
 #include "common/log.hpp"
@@ -69,24 +67,24 @@ bool FileSource::open(std::string& error) {
         return false;
     }
     stream_ = !fs::is_regular_file(path_, ec);
-    // FFmpeg probes up to 5 MB of a stream before its first frame; a live stream must start at once and not
-    // buffer (a frame that waits in a buffer is a stale frame). OpenCV reads these options at open.
-    const char* had = std::getenv("OPENCV_FFMPEG_CAPTURE_OPTIONS");  // a user's own options win
-    if (stream_ && !had)
-        ::setenv("OPENCV_FFMPEG_CAPTURE_OPTIONS", "probesize;32768|analyzeduration;0|fflags;nobuffer", 1);
-    const bool opened = video_.open(path_, cv::CAP_FFMPEG) || video_.open(path_, cv::CAP_ANY);
-    if (stream_ && !had) ::unsetenv("OPENCV_FFMPEG_CAPTURE_OPTIONS");
-    if (!opened) {
-        // A single still image is a one-frame sequence.
-        if (!read_image(path_).empty()) {
+    // A still image (known by its content) is a one-frame sequence; FFmpeg would open it as a video and
+    // decode it without the size check.
+    if (!stream_ && image_header_size(path_)) {
+        images_.push_back(path_);
+        fps_ = default_fps_;
+        return true;
+    }
+    std::string why;
+    if (!video_.open(path_, stream_, max_image_px_, why)) {
+        if (!stream_ && !read_image(path_).empty()) {  // an image format whose header we do not parse
             images_.push_back(path_);
             fps_ = default_fps_;
             return true;
         }
-        error = "file:" + path_ + ": cannot be decoded as a video or an image";
+        error = "file:" + path_ + ": cannot be decoded as a video or an image (" + why + ")";
         return false;
     }
-    fps_ = video_.get(cv::CAP_PROP_FPS);
+    fps_ = video_.fps();
     if (!(fps_ > 0 && fps_ < 1000)) fps_ = default_fps_;
     return true;
 }
@@ -101,14 +99,18 @@ ReadStatus FileSource::read(Frame& frame) {
         ++next_index_;
         return frame.image.empty() ? ReadStatus::Corrupt : ReadStatus::Ok;
     }
-    // grab() fails at the end; a grab that works but retrieve() that fails is a damaged frame.
-    // Looping seeks back to the first frame (FFV1 and MJPEG frames are all key frames); the index goes on.
-    if (!video_.grab() && !(loop_ && !stream_ && next_index_ > 0 && video_.set(cv::CAP_PROP_POS_FRAMES, 0) && video_.grab()))
-        return ReadStatus::EndOfStream;
-    ++next_index_;
-    if (!video_.retrieve(frame.image) || frame.image.empty()) return ReadStatus::Corrupt;
-    if (frame.image.channels() == 1) cv::cvtColor(frame.image, frame.image, cv::COLOR_GRAY2BGR);
-    return ReadStatus::Ok;
+    AvVideo::Result r = video_.next(frame.image);
+    // Looping seeks back to the first frame; the index goes on.
+    if (r == AvVideo::Result::End && loop_ && !stream_ && next_index_ > 0 && video_.rewind()) r = video_.next(frame.image);
+    switch (r) {
+        case AvVideo::Result::Frame: ++next_index_; return ReadStatus::Ok;
+        // A damaged frame keeps its place in time: the frames after it keep their timestamps.
+        case AvVideo::Result::Damaged: ++next_index_; return ReadStatus::Corrupt;
+        case AvVideo::Result::End: return ReadStatus::EndOfStream;
+        case AvVideo::Result::Failed: break;
+    }
+    failure_ = "file:" + path_ + ": " + video_.failure();
+    return ReadStatus::Failed;
 }
 
 std::string FileSource::describe() const {

@@ -1,9 +1,10 @@
 // file: sources: a video file, or an image glob read in sorted order.
 #pragma once
 
-#include <opencv2/videoio.hpp>
+#include <opencv2/core.hpp>
 #include <vector>
 
+#include "capture/av_video.hpp"
 #include "capture/source.hpp"
 
 namespace ranged {
@@ -18,6 +19,7 @@ public:
     bool live() const override { return stream_; }
     double fps() const override { return fps_; }
     std::string describe() const override;
+    std::string failure() const override { return failure_; }
 
 private:
     // An image file, or an empty Mat when it cannot be decoded or is larger than max_image_px_.
@@ -29,7 +31,8 @@ private:
     bool loop_;
     double fps_ = 30.0;
     std::vector<std::string> images_;  // empty: a video
-    cv::VideoCapture video_;
+    AvVideo video_;
+    std::string failure_;
     int64_t next_index_ = 0;
     bool stream_ = false;
 };

@@ -51,6 +51,7 @@ ReadStatus PairSource::read(Frame& frame) {
     const ReadStatus b = right_->read(r);
     frame.index = l.index;
     frame.time_s = l.time_s;
+    if (a == ReadStatus::Failed || b == ReadStatus::Failed) return ReadStatus::Failed;
     if (a == ReadStatus::EndOfStream || b == ReadStatus::EndOfStream) return ReadStatus::EndOfStream;
     if (a != ReadStatus::Ok || b != ReadStatus::Ok) return ReadStatus::Corrupt;
     frame.image = l.image;

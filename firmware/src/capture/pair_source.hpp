@@ -23,6 +23,10 @@ public:
     double fps() const override { return left_->fps(); }
     std::string describe() const override { return "pair(" + left_->describe() + ", " + right_->describe() + ")"; }
     uint64_t driver_drops() const override { return left_->driver_drops() + right_->driver_drops() + unpaired_; }
+    std::string failure() const override {
+        const std::string l = left_->failure(), r = right_->failure();
+        return l.empty() ? r : r.empty() ? l : l + "; " + r;
+    }
 
 private:
     ReadStatus read_live(Frame& frame);

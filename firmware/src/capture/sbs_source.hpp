@@ -17,6 +17,7 @@ public:
     bool live() const override { return inner_->live(); }
     double fps() const override { return inner_->fps(); }
     std::string describe() const override { return "sbs:" + inner_->describe(); }
+    std::string failure() const override { return inner_->failure(); }
 
 private:
     std::unique_ptr<FrameSource> inner_;

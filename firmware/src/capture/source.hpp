@@ -15,6 +15,7 @@ enum class ReadStatus {
     Corrupt,      // this frame could not be decoded; the next may be fine
     Lost,         // the device is gone; the capture thread re-opens with backoff
     Timeout,      // a live camera had no frame within its poll interval; ask again
+    Failed,       // a file or stream cannot be read on (an I/O error): the daemon exits 1, systemd restarts it
 };
 
 class FrameSource {
@@ -33,6 +34,8 @@ public:
     virtual std::string describe() const = 0;
     // Frames a live camera had ready that were skipped for a newer one (the newest-frame policy).
     virtual uint64_t driver_drops() const { return 0; }
+    // Why the last read() returned Failed.
+    virtual std::string failure() const { return {}; }
 };
 
 struct SourceOptions {
