@@ -172,6 +172,20 @@ def test_calibration_for_another_image_size(recordings, tmp_path: Path) -> None:
     assert r.returncode == 0
     assert "calibrated for 1280x720 but the camera gives 640x480" in r.stderr
     assert all("no_calibration" in x["faults"] for x in read_jsonl(tmp_path / "o.jsonl"))
+    # The fault says why, in every record and on its log line.
+    why = f"camera.calibration: {tmp_path / 'c.yaml'}: calibrated for 1280x720 but the camera gives 640x480"
+    assert all(x["fault_causes"]["no_calibration"] == why for x in read_jsonl(tmp_path / "o.jsonl"))
+    assert f"fault raised: no_calibration (ranging needs a calibration that is missing or invalid) at frame 0: {why}" \
+        in r.stderr, r.stderr
+
+
+def test_a_record_without_faults_has_no_fault_causes(recordings, tmp_path: Path) -> None:
+    rec = recordings("approach", frames=10)
+    out = tmp_path / "o.jsonl"
+    assert run_ranged(["-c", str(mono_config(tmp_path, rec["source"], rec["calibration"])), "--fast", "--jsonl",
+                       str(out)]).returncode == 0
+    records = read_jsonl(out)
+    assert records and all(x["faults"] == [] and "fault_causes" not in x for x in records)
 
 
 def test_jsonl_path_unwritable_exits_2(recordings, tmp_path: Path) -> None:

@@ -13,15 +13,18 @@ import time
 from pathlib import Path
 
 import cv2
+from pymodbus.client import ModbusTcpClient
 
 from conftest import mono_config, read_truth
 from ranged_test import (
     RANGED,
+    free_port,
     press_sim_input,
     read_jsonl,
     read_jsonl_so_far,
     run_ranged,
     start_ranged,
+    wait_for,
     wait_for_frame,
     wait_for_record,
     wait_for_text,
@@ -324,3 +327,46 @@ def test_processing_over_budget_is_a_fault(tmp_path: Path) -> None:
             assert not any(level_by_frame(gpio_events(log), 22, len(recs))[3:]), "the fault output drops out"
         else:
             assert not any(over)
+
+
+def test_a_camera_not_there_at_start_is_a_fault_not_an_exit(tmp_path: Path) -> None:
+    """A USB camera that enumerates after the daemon starts: before, the daemon exited 2 (and systemd soon
+    stopped restarting it). Now it runs with camera_lost raised and every output off, re-opening with backoff
+    (the VM test plugs the camera in later and sees frames)."""
+    bit = {f["code"]: f["bit"] for f in json.loads(run_ranged(["--print-fault-table"]).stdout)}["camera_lost"]
+    port = free_port()
+    log = tmp_path / "gpio.jsonl"
+    device = tmp_path / "video-not-yet"
+    cfg = write_config(tmp_path / "c.toml", f'[camera]\nsource = "v4l2:{device}"\nfocal_px = 600\n'
+                                            f'[outputs.gpio]\nchip = "sim:{log}"\nfault_line = 22\n'
+                                            f'[outputs.modbus]\ntcp = "127.0.0.1:{port}"\n')
+    stderr = tmp_path / "stderr.txt"
+    proc = start_ranged(["-c", str(cfg)], stderr)
+    try:
+        client = ModbusTcpClient("127.0.0.1", port=port)
+
+        def camera_lost() -> bool:
+            if not client.connected and not client.connect():
+                return False
+            rr = client.read_input_registers(7, count=1, device_id=1)
+            return not rr.isError() and bool(rr.registers[0] >> bit & 1)
+
+        wait_for(camera_lost, 30, "the camera_lost fault bit over Modbus", proc=proc)
+        client.close()
+        wait_for_text(stderr, "re-open failed", proc=proc)  # it keeps trying
+        assert proc.poll() is None
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        rc = proc.wait(timeout=30)
+    assert rc == 0, stderr.read_text()
+    assert "the camera is not there at start (fault camera_lost)" in stderr.read_text()
+    fault = [e for e in gpio_events(log) if e["line"] == 22]
+    assert fault and not any(e["energized"] for e in fault), fault  # never energized without a frame
+
+
+def test_a_device_that_is_no_camera_is_still_refused_at_start(tmp_path: Path) -> None:
+    """Only a camera that is not there is waited for: a node that is there and is no camera is a config error."""
+    cfg = write_config(tmp_path / "c.toml", '[camera]\nsource = "v4l2:/dev/null"\nfocal_px = 600\n')
+    r = run_ranged(["-c", str(cfg), "--frames", "3"], timeout=60)
+    assert r.returncode == 2, r.stderr
+    assert "/dev/null: not a V4L2 device" in r.stderr

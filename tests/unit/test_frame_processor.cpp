@@ -368,3 +368,37 @@ TEST(FrameProcessor, AStateFolderThatRefusesASaveIsFaultStateUnwritable) {
     r = rig.run(scene(1, {320, 240}));
     EXPECT_TRUE(r.faults & bit(Fault::StateUnwritable)) << "stays until a save succeeds";
 }
+
+// Every active fault says why, in the report (the record's fault_causes, the log, the status line): a dark
+// image gives its grey level, a calibration for another size both sizes, a stale camera the time without a
+// frame and a lost one the error of its last re-open.
+TEST(FrameProcessor, EachActiveFaultCarriesItsCause) {
+    const std::string cal = write_stereo_calibration(::testing::TempDir() + "/stereo-cause.yaml", {640, 480});
+    Rig stereo(stereo_toml(cal));
+    Report r = stereo.run(pair(0, {320, 240}));
+    ASSERT_TRUE(r.faults & bit(Fault::NoCalibration));
+    const std::string why = cause_of(r.fault_causes, Fault::NoCalibration);
+    EXPECT_NE(why.find("calibrated for 640x480"), std::string::npos) << why;
+    EXPECT_NE(why.find("320x240"), std::string::npos) << why;
+    std::remove(cal.c_str());
+
+    Rig mono(kMono);
+    Frame dark = scene(0, {320, 240});
+    dark.image.setTo(cv::Scalar(2, 2, 2));
+    r = mono.run(dark);
+    ASSERT_TRUE(r.faults & bit(Fault::ImageDark));
+    EXPECT_NE(cause_of(r.fault_causes, Fault::ImageDark).find("mean grey level 2.0 is below dark_level"),
+              std::string::npos)
+        << cause_of(r.fault_causes, Fault::ImageDark);
+
+    FrameContext context;
+    context.since_frame_ms = 740;
+    context.camera_error = "/dev/video0: cannot open: No such file or directory";
+    const Report idle = mono.processor->idle(true, true, context);
+    EXPECT_EQ(cause_of(idle.fault_causes, Fault::StaleFrames).rfind("no frame for 740 ms (stale_ms ", 0), 0u)
+        << cause_of(idle.fault_causes, Fault::StaleFrames);
+    EXPECT_EQ(cause_of(idle.fault_causes, Fault::CameraLost),
+              "/dev/video0: cannot open: No such file or directory; re-opening with backoff");
+    // A fault with nothing more specific to say falls back to the fault table's meaning.
+    EXPECT_EQ(cause_of(FaultCauses{}, Fault::SinkFailed), kFaultTable[static_cast<size_t>(Fault::SinkFailed)].meaning);
+}

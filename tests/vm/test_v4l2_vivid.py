@@ -140,6 +140,44 @@ def test_unplugged_camera_raises_camera_lost_and_comes_back(tmp_path: Path) -> N
     assert read_jsonl(out)[-1]["faults"] == []
 
 
+def test_a_camera_plugged_in_after_the_start_is_waited_for(tmp_path: Path) -> None:
+    """A USB camera that enumerates after the daemon starts (vivid unplugged at the start, plugged in later): the
+    daemon runs with camera_lost, every output off, and takes frames once the camera is there. It exited 2."""
+    bits = fault_bits_by_code()
+    out = tmp_path / "r.jsonl"
+    cfg = counting_config(tmp_path, "v4l2:/dev/video1?fps=25",
+                          '[faults]\nstale_ms = 300\n[outputs.modbus]\ntcp = "127.0.0.1:15021"\n')
+    holder: int | None = os.open("/dev/video1", os.O_RDWR)
+    v4l2_ctl("-d", "/dev/video1", "-c", "disconnect=1")  # gone until the holder closes
+    log = (tmp_path / "stderr.log").open("w+")
+    p = subprocess.Popen([str(RANGED), "-c", str(cfg), "--jsonl", str(out)], stderr=log, text=True)
+    client = ModbusTcpClient("127.0.0.1", port=15021, timeout=2)
+
+    def fault_register() -> int:
+        if not client.connected and not client.connect():
+            return -1
+        rr = client.read_input_registers(7, count=1)
+        return -1 if rr.isError() else rr.registers[0]
+
+    try:
+        wait_for(lambda: "not there at start" in Path(log.name).read_text(), 30, "the start-up message")
+        wait_for(lambda: fault_register() > 0 and fault_register() & bits["camera_lost"], 30,
+                 "fault camera_lost on Modbus")
+        assert p.poll() is None and not read_jsonl_so_far(out)
+        os.close(holder)
+        holder = None
+        wait_for(lambda: "camera back" in Path(log.name).read_text(), 30, "the camera to be opened")
+        wait_for(lambda: len(read_jsonl_so_far(out)) > 20, 20, "frames from the camera")
+        wait_for(lambda: fault_register() == 0, 10, "the fault register to clear")
+    finally:
+        if holder is not None:
+            os.close(holder)
+        client.close()
+        p.send_signal(signal.SIGTERM)
+        rc = p.wait(10)
+    assert rc == 0, Path(log.name).read_text()
+
+
 def test_a_stable_by_path_name_opens_the_same_camera(tmp_path: Path) -> None:
     # udev names each node by where it is plugged (by-path) and, for USB cameras, by serial (by-id):
     # the names a config should use, since /dev/videoN numbers follow probe order.

@@ -42,17 +42,30 @@ bool FrameProcessor::save_counts(std::string& error) const {
     return store_.save_counts(motion_->counts(), error);
 }
 
-void FrameProcessor::refuse_saved_counts(bool kept_aside) {
+void FrameProcessor::refuse_saved_counts(bool kept_aside, std::string why) {
     counts_refused_ = true;
     counts_save_blocked_ = !kept_aside;
+    counts_refused_why_ = std::move(why);
 }
 
-void FrameProcessor::refuse_saved_settings() { settings_refused_ = true; }
+void FrameProcessor::refuse_saved_settings(std::string why) {
+    settings_refused_ = true;
+    settings_refused_why_ = std::move(why);
+}
 
-FaultBits FrameProcessor::state_faults() const {
+FaultBits FrameProcessor::state_faults(FaultCauses& causes) const {
     FaultBits f = 0;
-    if (counts_refused_ || settings_refused_) f |= fault_bit(Fault::StateInvalid);
-    if (save_failed_) f |= fault_bit(Fault::StateUnwritable);
+    if (counts_refused_ || settings_refused_) {
+        f |= fault_bit(Fault::StateInvalid);
+        std::string why = counts_refused_ ? counts_refused_why_ : std::string();
+        if (settings_refused_ && !settings_refused_why_.empty())
+            why += (why.empty() ? "" : "; ") + settings_refused_why_;
+        set_cause(causes, Fault::StateInvalid, why);
+    }
+    if (save_failed_) {
+        f |= fault_bit(Fault::StateUnwritable);
+        set_cause(causes, Fault::StateUnwritable, save_failed_why_);
+    }
     return f;
 }
 
@@ -60,6 +73,7 @@ void FrameProcessor::note_save(bool ok, const std::string& what, const std::stri
     if (!ok) log::rate_limited(log::Level::Error, "save", what + " not saved: " + error + " (fault state_unwritable)");
     else if (save_failed_) log::info(what + " saved again");
     save_failed_ = !ok;
+    save_failed_why_ = ok ? std::string() : what + " not saved: " + error;
 }
 
 int FrameProcessor::worst_case_confirm_frames() const {
@@ -107,16 +121,32 @@ Report FrameProcessor::process(const Frame& frame, const FrameContext& context) 
         ranging_->first_frame(frame);
     }
 
-    FaultBits faults = health_.check(frame.image);
+    FaultCauses& causes = r.fault_causes;
+    FaultBits faults = health_.check(frame.image, causes);
     const auto t1 = Clock::now();
-    if (ranging_->needed() && !ranging_->calibrated()) faults |= fault_bit(Fault::NoCalibration);
-    if (frame.corrupt_before > 0) faults |= fault_bit(Fault::CorruptFrame);
+    if (ranging_->needed() && !ranging_->calibrated()) {
+        faults |= fault_bit(Fault::NoCalibration);
+        set_cause(causes, Fault::NoCalibration, ranging_->calibration_problem());
+    }
+    if (frame.corrupt_before > 0) {
+        faults |= fault_bit(Fault::CorruptFrame);
+        set_cause(causes, Fault::CorruptFrame,
+                  std::to_string(frame.corrupt_before) + (frame.corrupt_before == 1 ? " frame" : " frames") +
+                      " before this one could not be decoded");
+    }
     // Set from the frames before this one: their processing ran over the budget.
-    if (overrun_run_ >= config_.faults.overrun_frames) faults |= fault_bit(Fault::ProcessingOverrun);
+    if (overrun_run_ >= config_.faults.overrun_frames) {
+        faults |= fault_bit(Fault::ProcessingOverrun);
+        set_cause(causes, Fault::ProcessingOverrun,
+                  "the last " + std::to_string(overrun_run_) + " frames each took over the budget of " +
+                      fixed(budget_ms_.value_or(0), 1) + " ms");
+    }
     RangingResult ranging = ranging_->process(frame);
-    if (const auto& why = ranging.misfit)
+    if (const auto& why = ranging.misfit) {
         log::rate_limited(log::Level::Warn, "misfit", "frame " + std::to_string(frame.index) + ": " + *why +
                                                           " (fault corrupt_frame, not measured)");
+        set_cause(causes, Fault::CorruptFrame, *why + ": not measured");
+    }
     faults |= ranging.faults;
     r.objects = std::move(ranging.objects);
     ranging.zone_depth_m.resize(zones_.size());
@@ -144,8 +174,11 @@ Report FrameProcessor::process(const Frame& frame, const FrameContext& context) 
         if (o.distance_m && (!r.nearest_m || *o.distance_m < *r.nearest_m)) r.nearest_m = o.distance_m;
     for (const auto& d : ranging.zone_depth_m)
         if (d && (!r.nearest_m || *d < *r.nearest_m)) r.nearest_m = d;
-    if (context.sink_failed) faults |= fault_bit(Fault::SinkFailed);
-    faults |= state_faults();
+    if (context.sink_failed) {
+        faults |= fault_bit(Fault::SinkFailed);
+        if (!context.failed_sinks.empty()) set_cause(causes, Fault::SinkFailed, "failed: " + context.failed_sinks);
+    }
+    faults |= state_faults(causes);
     r.faults = faults;
     if (faults == 0) ever_good_ = true;
     // Until the first good frame every output stays de-energized (start-up is not "all well").
@@ -175,8 +208,17 @@ Report FrameProcessor::idle(bool stale, bool lost, const FrameContext& context) 
     // No frame for stale_ms, or the camera is gone: every output goes to its safe state until frames return.
     Report idle = last_;
     idle.has_frame = false;
-    if (stale) idle.faults |= fault_bit(Fault::StaleFrames);
-    if (lost) idle.faults |= fault_bit(Fault::CameraLost);
+    if (stale) {
+        idle.faults |= fault_bit(Fault::StaleFrames);
+        set_cause(idle.fault_causes, Fault::StaleFrames,
+                  "no frame for " + fixed(context.since_frame_ms, 0) + " ms (stale_ms " +
+                      std::to_string(config_.faults.stale_ms) + ")");
+    }
+    if (lost) {
+        idle.faults |= fault_bit(Fault::CameraLost);
+        if (!context.camera_error.empty())
+            set_cause(idle.fault_causes, Fault::CameraLost, context.camera_error + "; re-opening with backoff");
+    }
     idle.dropped_frames = context.dropped_frames;
     for (auto& z : idle.zones) z.output_on = false;
     return idle;

@@ -23,7 +23,10 @@ namespace ranged {
 // What the loop knows of the world around this frame.
 struct FrameContext {
     bool sink_failed = false;     // an output reports failure: fault sink_failed
+    std::string failed_sinks;     // which ("serial, modbus"), for the fault's cause
     uint64_t dropped_frames = 0;  // skipped by the newest-frame policy since start
+    std::string camera_error;     // why the camera cannot be opened now (camera_lost's cause)
+    double since_frame_ms = 0;    // idle ticks: time since the last frame (stale_frames' cause)
 };
 
 class FrameProcessor {
@@ -46,8 +49,9 @@ public:
     // A saved file was refused at start (fault state_invalid until acknowledged: a count reset for the counts,
     // a zone write for the settings). `kept_aside`: the refused file was moved out of the way, so new state may
     // be saved; otherwise nothing overwrites it.
-    void refuse_saved_counts(bool kept_aside);
-    void refuse_saved_settings();
+    // `why`: the refusal, for the fault's cause.
+    void refuse_saved_counts(bool kept_aside, std::string why = {});
+    void refuse_saved_settings(std::string why = {});
     std::vector<LineReport> counts() const;
     // Saves the counts (at exit); false and the reason when the state folder refuses.
     bool save_counts(std::string& error) const;
@@ -60,7 +64,7 @@ public:
 private:
     void apply_commands();
     void note_save(bool ok, const std::string& what, const std::string& error);
-    FaultBits state_faults() const;
+    FaultBits state_faults(FaultCauses& causes) const;
 
     Config config_;
     std::unique_ptr<Ranging> ranging_;
@@ -78,6 +82,7 @@ private:
     bool counts_dirty_ = false;
     bool counts_refused_ = false, counts_save_blocked_ = false, settings_refused_ = false;
     bool save_failed_ = false;  // the last save was refused by the folder: fault state_unwritable
+    std::string counts_refused_why_, settings_refused_why_, save_failed_why_;
     double last_save_s_ = -1e9;
     std::vector<LineReport> last_counts_;
     Report last_;

@@ -85,7 +85,11 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
         if (st == TakeStatus::Timeout) {
             const bool stale = Clock::now() - last_frame_at >= std::chrono::milliseconds(config.faults.stale_ms);
             const bool lost = s.capture_stats().camera_lost;
-            if (stale || lost) s.publish_idle(s.processor().idle(stale, lost, s.context()));
+            if (stale || lost) {
+                FrameContext context = s.context();
+                context.since_frame_ms = ms_between(last_frame_at, Clock::now());
+                s.publish_idle(s.processor().idle(stale, lost, context));
+            }
             continue;
         }
         const auto t0 = Clock::now();

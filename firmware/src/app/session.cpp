@@ -29,7 +29,7 @@ Session::Session(const Config& config, const Options& options, Carry& carry) : s
     else if (source_->live()) budget_ms = 1000.0 / source_->fps();
     processor_ = std::make_unique<FrameProcessor>(config, make_ranging(config), *control_, store_, budget_ms);
     processor_->apply_zone_settings(saved);
-    if (settings_refused_) processor_->refuse_saved_settings();
+    if (settings_refused_) processor_->refuse_saved_settings(settings_refused_why_);
     restore_counts(config, carry);
     build_sinks(config, options, carry);
     lossless_ = !source_->live();
@@ -46,7 +46,13 @@ Session::~Session() {
 void Session::open_source(const Config& config, const Options& opt) {
     std::string error;
     source_ = make_configured_source(config, {opt.source, opt.left, opt.right, opt.loop}, error);
-    if (!source_ || !source_->open(error)) throw StartupError(error);
+    if (!source_) throw StartupError(error);
+    if (source_->open(error)) return;
+    // A camera that is not there yet (a USB camera that enumerates late) is what a camera lost while running
+    // is: a fault, outputs off, re-opened with backoff. Exiting would drive systemd into its restart limit.
+    if (!source_->live() || !source_->absent()) throw StartupError(error);
+    log::error(error + ": the camera is not there at start (fault camera_lost); waiting for it, re-opening with backoff");
+    start_error_ = error;  // the capture thread starts by re-opening
 }
 
 std::vector<ZoneSetting> Session::restore_settings(const Config& config, std::vector<ZoneSetting>& zones) {
@@ -71,6 +77,7 @@ std::vector<ZoneSetting> Session::restore_settings(const Config& config, std::ve
         log::error(err + "; the config's zone values apply (fault state_invalid" +
                    (moved ? ", the file is kept as " + kept : std::string()) + ")");
         settings_refused_ = true;
+        settings_refused_why_ = err + (moved ? "; kept as " + kept : std::string());
     }
     return applied;
 }
@@ -84,7 +91,7 @@ void Session::restore_counts(const Config& config, const Carry& carry) {
             const bool moved = store_.keep_aside("counts.json", kept);
             log::error(err + " (fault state_invalid until the counts are reset; " +
                        (moved ? "the file is kept as " + kept : "the file is left as it is and not overwritten") + ")");
-            processor_->refuse_saved_counts(moved);
+            processor_->refuse_saved_counts(moved, err + (moved ? "; kept as " + kept : std::string()));
         }
         if (processor_->counting() && !counts.empty()) {
             processor_->restore_counts(counts);
@@ -152,12 +159,17 @@ void Session::banner(const Config& config) const {
 
 void Session::start() {
     mailbox_ = std::make_unique<Mailbox<Frame>>(lossless_ ? MailboxPolicy::Lossless : MailboxPolicy::Newest);
-    capture_ = std::make_unique<CaptureThread>(*source_, *mailbox_, paced_, max_frames_);
+    capture_ = std::make_unique<CaptureThread>(*source_, *mailbox_, paced_, max_frames_, start_error_);
 }
 
 FrameContext Session::context() const {
     FrameContext c;
-    for (const auto* s : outputs_) c.sink_failed = c.sink_failed || s->stats().failed;
+    for (const auto* s : outputs_) {
+        if (!s->stats().failed) continue;
+        c.sink_failed = true;
+        c.failed_sinks += (c.failed_sinks.empty() ? "" : ", ") + s->name();
+    }
+    if (capture_) c.camera_error = capture_->last_error();
     c.dropped_frames = mailbox_ ? mailbox_->dropped() : 0;
     return c;
 }

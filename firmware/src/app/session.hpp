@@ -77,8 +77,10 @@ private:
     std::unique_ptr<CaptureThread> capture_;
     bool lossless_ = false, paced_ = false;
     long max_frames_ = 0;
+    std::string start_error_;  // the camera was not there at start: why (open_source)
     bool finished_ = false;
     bool settings_refused_ = false;  // settings.json was refused at start
+    std::string settings_refused_why_;
 };
 
 }  // namespace ranged

@@ -7,8 +7,15 @@
 
 namespace ranged {
 
-CaptureThread::CaptureThread(FrameSource& source, Mailbox<Frame>& mailbox, bool paced, long max_frames)
-    : source_(source), mailbox_(mailbox), paced_(paced), max_frames_(max_frames), thread_([this] { run(); }) {}
+CaptureThread::CaptureThread(FrameSource& source, Mailbox<Frame>& mailbox, bool paced, long max_frames,
+                             std::string start_error)
+    : source_(source),
+      mailbox_(mailbox),
+      paced_(paced),
+      max_frames_(max_frames),
+      start_lost_(!start_error.empty()),
+      last_error_(std::move(start_error)),
+      thread_([this] { run(); }) {}
 
 CaptureThread::~CaptureThread() { stop(); }
 
@@ -22,6 +29,7 @@ void CaptureThread::run() {
     const auto start = std::chrono::steady_clock::now();
     double first_time_s = -1;
     uint32_t corrupt_run = 0;
+    if (start_lost_) reopen();
     while (!stop_) {
         if (max_frames_ > 0 && static_cast<long>(stats_.frames) >= max_frames_) break;
         Frame f;
@@ -68,7 +76,8 @@ void CaptureThread::run() {
 // meanwhile raises camera_lost and stale_frames and keeps every output in its safe state.
 void CaptureThread::reopen() {
     stats_.camera_lost = true;
-    log::error(source_.describe() + ": camera lost (fault camera_lost); re-opening with backoff");
+    if (!start_lost_) log::error(source_.describe() + ": camera lost (fault camera_lost); re-opening with backoff");
+    start_lost_ = false;  // the session said so at start
     source_.close();
     auto backoff = std::chrono::milliseconds(250);
     std::string error, last_error;
@@ -78,12 +87,20 @@ void CaptureThread::reopen() {
             std::this_thread::sleep_for(std::chrono::milliseconds(50));
         if (stop_) return;
         if (source_.open(error)) {
+            {
+                std::lock_guard<std::mutex> lock(error_mutex_);
+                last_error_.clear();
+            }
             // camera_lost stays until the first good frame is delivered: an open camera is not yet
             // a working one.
             log::info(source_.describe() + ": camera back; re-opened");
             return;
         }
         if (error != last_error) log::warn("re-open failed: " + error);
+        {
+            std::lock_guard<std::mutex> lock(error_mutex_);
+            last_error_ = error;
+        }
         last_error = error;
         backoff = std::min(backoff * 2, std::chrono::milliseconds(4000));
     }

@@ -3,6 +3,8 @@
 
 #include <atomic>
 #include <memory>
+#include <mutex>
+#include <string>
 #include <thread>
 
 #include "capture/mailbox.hpp"
@@ -22,10 +24,18 @@ struct CaptureStats {
 class CaptureThread {
 public:
     // `paced`: a recording is released at its recorded rate (not for --fast or live cameras).
-    CaptureThread(FrameSource& source, Mailbox<Frame>& mailbox, bool paced, long max_frames);
+    // `start_error`: why the camera could not be opened at start (it is not there); the thread begins by
+    // re-opening it with backoff. Empty: the source is open.
+    CaptureThread(FrameSource& source, Mailbox<Frame>& mailbox, bool paced, long max_frames,
+                  std::string start_error = {});
     ~CaptureThread();
     void stop();
     const CaptureStats& stats() const { return stats_; }
+    // While the camera is lost: why the last re-open failed (empty when none failed yet or it is back).
+    std::string last_error() const {
+        std::lock_guard<std::mutex> lock(error_mutex_);
+        return last_error_;
+    }
 
 private:
     void run();
@@ -35,8 +45,11 @@ private:
     Mailbox<Frame>& mailbox_;
     bool paced_;
     long max_frames_;
+    bool start_lost_;
     std::atomic<bool> stop_{false};
     CaptureStats stats_;
+    mutable std::mutex error_mutex_;
+    std::string last_error_;
     std::thread thread_;
 };
 

@@ -6,8 +6,13 @@
 namespace ranged {
 
 bool PairSource::open(std::string& error) {
-    if (!left_->open(error)) return false;
+    absent_ = false;
+    if (!left_->open(error)) {
+        absent_ = left_->absent();
+        return false;
+    }
     if (!right_->open(error)) {
+        absent_ = right_->absent();
         left_->close();
         return false;
     }

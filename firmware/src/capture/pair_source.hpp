@@ -23,6 +23,7 @@ public:
     double fps() const override { return left_->fps(); }
     std::string describe() const override { return "pair(" + left_->describe() + ", " + right_->describe() + ")"; }
     uint64_t driver_drops() const override { return left_->driver_drops() + right_->driver_drops() + unpaired_; }
+    bool absent() const override { return absent_; }
     std::string failure() const override {
         const std::string l = left_->failure(), r = right_->failure();
         return l.empty() ? r : r.empty() ? l : l + "; " + r;
@@ -32,6 +33,7 @@ private:
     ReadStatus read_live(Frame& frame);
 
     std::unique_ptr<FrameSource> left_, right_;
+    bool absent_ = false;  // the side that failed to open is not there
     uint64_t unpaired_ = 0;
     int64_t index_ = 0;
 };

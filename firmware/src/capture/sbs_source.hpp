@@ -18,6 +18,7 @@ public:
     double fps() const override { return inner_->fps(); }
     std::string describe() const override { return "sbs:" + inner_->describe(); }
     std::string failure() const override { return inner_->failure(); }
+    bool absent() const override { return inner_->absent(); }
 
 private:
     std::unique_ptr<FrameSource> inner_;

@@ -34,6 +34,9 @@ public:
     virtual std::string describe() const = 0;
     // Frames a live camera had ready that were skipped for a newer one (the newest-frame policy).
     virtual uint64_t driver_drops() const { return 0; }
+    // The last open() failed because the camera is not there (no such device node, yet): start-up waits for it
+    // as for a camera lost while running (fault camera_lost, re-opened with backoff) instead of refusing.
+    virtual bool absent() const { return false; }
     // Why the last read() returned Failed.
     virtual std::string failure() const { return {}; }
 };

@@ -126,6 +126,9 @@ bool V4l2Source::set_control(uint32_t id, const char* name, int64_t value, std::
 bool V4l2Source::open(std::string& error) {
     close();
     fd_ = ::open(opt_.device.c_str(), O_RDWR | O_NONBLOCK | O_CLOEXEC);
+    // No node (a USB camera not enumerated yet, unplugged) or a node without its device: the camera is not
+    // there. Anything else (permission, not a V4L2 device, what it cannot do) is a refusal.
+    absent_ = fd_ < 0 && (errno == ENOENT || errno == ENODEV || errno == ENXIO);
     if (fd_ < 0) {
         error = opt_.device + ": cannot open: " + std::strerror(errno);
         return false;

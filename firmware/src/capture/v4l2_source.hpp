@@ -32,7 +32,8 @@ bool parse_v4l2_uri(const std::string& spec, V4l2Options& out, std::string& erro
 
 class V4l2Source : public FrameSource {
 public:
-    explicit V4l2Source(V4l2Options options) : opt_(std::move(options)) {}
+    // fps() is the asked rate until open() reads the driver's.
+    explicit V4l2Source(V4l2Options options) : opt_(std::move(options)), fps_(opt_.fps) {}
     ~V4l2Source() override;
     V4l2Source(const V4l2Source&) = delete;
     V4l2Source& operator=(const V4l2Source&) = delete;
@@ -44,6 +45,7 @@ public:
     double fps() const override { return fps_; }
     std::string describe() const override;
     uint64_t driver_drops() const override { return driver_drops_; }
+    bool absent() const override { return absent_; }
 
 private:
     bool set_control(uint32_t id, const char* name, int64_t value, std::string& error);
@@ -58,6 +60,7 @@ private:
     uint32_t pixelformat_ = 0;
     int width_ = 0, height_ = 0, stride_ = 0;
     double fps_ = 30.0;
+    bool absent_ = false;
     std::vector<Buffer> buffers_;
     int64_t next_index_ = 0;
     uint64_t driver_drops_ = 0;  // frames the driver had ready that we skipped for a newer one

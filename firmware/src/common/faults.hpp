@@ -52,6 +52,17 @@ using FaultBits = uint32_t;
 
 constexpr FaultBits fault_bit(Fault f) { return FaultBits{1} << static_cast<unsigned>(f); }
 
+// Why each active fault is raised, by fault (empty: nothing more specific than the table's meaning).
+using FaultCauses = std::array<std::string, kFaultTable.size()>;
+
+inline void set_cause(FaultCauses& causes, Fault f, std::string why) { causes[static_cast<size_t>(f)] = std::move(why); }
+
+// The cause of one fault: the specific one when known, else the table's meaning.
+inline std::string cause_of(const FaultCauses& causes, Fault f) {
+    const std::string& why = causes[static_cast<size_t>(f)];
+    return why.empty() ? std::string(kFaultTable[static_cast<size_t>(f)].meaning) : why;
+}
+
 inline std::vector<std::string> fault_codes(FaultBits bits) {
     std::vector<std::string> out;
     for (const auto& info : kFaultTable) {

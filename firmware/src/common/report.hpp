@@ -52,6 +52,7 @@ struct Report {
     std::vector<LineReport> lines;
     std::vector<ZoneReport> zones;
     FaultBits faults = 0;
+    FaultCauses fault_causes;  // for the active faults: why (the record's "fault_causes", the log, the status line)
     bool calibration_loaded = false;
     uint64_t frames_processed = 0;
     uint64_t dropped_frames = 0;  // frames the newest-frame policy skipped since start (the mailbox's count)

@@ -8,9 +8,11 @@ void FaultLogSink::log_changes(const Report& r) {
     if (r.faults == logged_) return;
     for (const auto& info : kFaultTable) {
         const FaultBits b = fault_bit(info.fault);
-        if ((r.faults & b) && !(logged_ & b))
+        if ((r.faults & b) && !(logged_ & b)) {
+            const std::string why = cause_of(r.fault_causes, info.fault);
             log::warn("fault raised: " + std::string(info.code) + " (" + info.meaning + ") at frame " +
-                      std::to_string(r.frame));
+                      std::to_string(r.frame) + (why != info.meaning ? ": " + why : std::string()));
+        }
         if (!(r.faults & b) && (logged_ & b))
             log::info("fault cleared: " + std::string(info.code) + " at frame " + std::to_string(r.frame));
     }

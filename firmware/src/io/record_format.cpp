@@ -43,6 +43,12 @@ std::string format_json_record(const Report& r) {
             {{"name", z.name}, {"alarm", z.alarm}, {"distance_m", opt_m(z.distance_m)}, {"output", z.output_on ? "on" : "off"}});
     }
     j["faults"] = fault_codes(r.faults);
+    // Only while a fault is active, so that a record of a sensor that is well stays as it was.
+    if (r.faults) {
+        auto& causes = j["fault_causes"] = nlohmann::ordered_json::object();
+        for (const auto& info : kFaultTable)
+            if (r.faults & fault_bit(info.fault)) causes[info.code] = cause_of(r.fault_causes, info.fault);
+    }
     return j.dump();
 }
 

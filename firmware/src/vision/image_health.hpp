@@ -11,8 +11,8 @@ namespace ranged {
 class ImageHealth {
 public:
     explicit ImageHealth(FaultConfig config) : config_(config) {}
-    // Checks one frame; returns the image faults it shows (dark, saturated, frozen).
-    FaultBits check(const cv::Mat& bgr);
+    // Checks one frame; returns the image faults it shows (dark, saturated, frozen), with their causes.
+    FaultBits check(const cv::Mat& bgr, FaultCauses& causes);
 
 private:
     FaultConfig config_;
