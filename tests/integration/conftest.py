@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import json
 import os
 import shutil
 import subprocess
@@ -9,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+import cv2
 import pytest
 
 from rangecfg import synth
@@ -41,24 +45,102 @@ def ranged_bin() -> Path:
     return RANGED
 
 
+# Scenes up to this length are rendered whole once, and shorter lengths cut from them.
+WHOLE_RENDER_FRAMES = 400
+
+
+def _shared_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A folder all workers of this run share (pytest-xdist gives each worker its own basetemp under the
+    run's folder), so that a scene is rendered once per run, not once per worker."""
+    base = tmp_path_factory.getbasetemp()
+    root = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "recordings"
+    root.mkdir(parents=True, exist_ok=True)
+    return root
+
+
+@contextlib.contextmanager
+def _locked(path: Path):
+    with open(path, "a+") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def _first_frames(full: dict, out: Path, frames: int, fmt: str) -> dict:
+    """The first `frames` frames of a rendered scene, as if rendered with that length: a scene's motion is
+    in seconds and its noise drawn frame by frame, so a shorter render is exactly a prefix of a longer one
+    (pixel for pixel, truth line for truth line). Saves rendering the same frames again for each length."""
+    src = Path(full["dir"])
+    tmp = out.with_name(out.name + ".part")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    shutil.copy(src / "calib.yaml", tmp / "calib.yaml")
+    lines = (src / "truth.jsonl").read_text(encoding="utf-8").splitlines(keepends=True)
+    (tmp / "truth.jsonl").write_text("".join(lines[:frames]), encoding="utf-8")
+    meta = json.loads((src / "scene.json").read_text(encoding="utf-8"))
+    meta["frames"] = frames
+    (tmp / "scene.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+    if fmt == "video":
+        # Re-encoded in the lossless FFV1 of synth: the copy has the same pixels.
+        cap = cv2.VideoCapture(str(src / "video.mkv"))
+        writer = None
+        for _ in range(frames):
+            ok, img = cap.read()
+            assert ok, f"{src / 'video.mkv'} has fewer than {frames} frames"
+            if writer is None:
+                writer = cv2.VideoWriter(str(tmp / "video.mkv"), cv2.VideoWriter_fourcc(*"FFV1"), meta["fps"],
+                                         (img.shape[1], img.shape[0]))
+            writer.write(img)
+        assert writer is not None
+        writer.release()
+    else:
+        (tmp / "frames").mkdir()
+        for i in range(frames):
+            name = f"frame_{i:06d}.png"
+            os.link(src / "frames" / name, tmp / "frames" / name)
+    tmp.rename(out)
+    replaced = str(src)
+    return {k: (v.replace(replaced, str(out)) if isinstance(v, str) else v) for k, v in full.items()} | {
+        "frames": frames, "dir": out}
+
+
 @pytest.fixture(scope="session")
 def recordings(tmp_path_factory: pytest.TempPathFactory):
-    """Renders a scene on first use and keeps it for the session: recordings("approach", frames=90)."""
-    root = tmp_path_factory.mktemp("rec")
+    """Renders a scene on first use and keeps it for the run, shared by the workers: recordings("approach",
+    frames=90). A length under the scene's own is cut from the scene's whole render."""
+    root = _shared_root(tmp_path_factory)
     cache: dict[tuple, dict] = {}
+
+    def render(preset: str, frames: int | None, exposure: float | None, fmt: str) -> dict:
+        out = root / f"{preset}-{frames}-{exposure}-{fmt}"
+        info_file = out / "info.json"
+        with _locked(root / f"{out.name}.lock"):
+            if info_file.exists():
+                info = json.loads(info_file.read_text(encoding="utf-8"))
+                info["dir"] = Path(info["dir"])
+                return info
+            scene = synth.load_scene(preset)
+            whole = scene.frames
+            # Cut from the whole render where it is short (or the cut is most of it); a few PNG frames of a
+            # long scene are rendered alone.
+            if frames and frames < whole and fmt == "video" and (whole <= WHOLE_RENDER_FRAMES or 4 * frames >= whole):
+                info = _first_frames(render(preset, None, exposure, fmt), out, frames, fmt)
+            else:
+                if frames:
+                    scene.frames = frames
+                if exposure:
+                    scene.camera.exposure_gain = exposure
+                info = synth.render_scene(scene, out, fmt=fmt)
+                info["dir"] = out
+            info_file.write_text(json.dumps({**info, "dir": str(out)}), encoding="utf-8")
+            return info
 
     def get(preset: str, frames: int | None = None, exposure: float | None = None, fmt: str = "video") -> dict:
         key = (preset, frames, exposure, fmt)
         if key not in cache:
-            scene = synth.load_scene(preset)
-            if frames:
-                scene.frames = frames
-            if exposure:
-                scene.camera.exposure_gain = exposure
-            out = root / f"{preset}-{frames}-{exposure}-{fmt}"
-            info = synth.render_scene(scene, out, fmt=fmt)
-            info["dir"] = out
-            cache[key] = info
+            cache[key] = render(preset, frames, exposure, fmt)
         return cache[key]
 
     return get
