@@ -196,6 +196,12 @@ class Checker:
             if not v:
                 self.add(line, key, "expected a non-empty string")
                 return False
+            # A source URI names its kind (the daemon refuses any other at start): "/dev/video0" is not one.
+            schemes = spec.get("schemes")
+            if schemes and not any(v.startswith(x) for x in schemes):
+                hint = ", ".join(schemes[:-1]) + " or " + schemes[-1] if len(schemes) > 1 else schemes[0]
+                self.add(line, key, f'"{v}": expected a URI starting with {hint}')
+                return False
             if spec.get("identifier") and not re.fullmatch(r"[A-Za-z][A-Za-z0-9_\-]*", v):
                 self.add(line, key, f"\"{v}\" must be letters, digits, '_' or '-', starting with a letter")
                 return False

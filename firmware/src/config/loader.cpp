@@ -52,6 +52,14 @@ public:
     std::vector<ConfigProblem>& problems() { return problems_; }
     const fs::path& dir() const { return dir_; }
 
+    // "v4l2:, file: or sbs:" from the schema's list.
+    static std::string schemes_hint(const json& schemes) {
+        std::string out;
+        for (size_t i = 0; i < schemes.size(); ++i)
+            out += (i == 0 ? "" : i + 1 == schemes.size() ? " or " : ", ") + schemes[i].get<std::string>();
+        return out;
+    }
+
     // Checks one value against its schema entry; true when it may be used.
     bool check_value(const toml::node& v, const json& spec, const std::string& key) {
         const std::string type = spec.at("type");
@@ -72,6 +80,16 @@ public:
             if ((type == "string" || type == "path") && s.empty()) {
                 problem(line, key, "expected a non-empty string");
                 return false;
+            }
+            // A source URI names its kind (the daemon refuses any other at start): "/dev/video0" is not one.
+            if (spec.contains("schemes")) {
+                bool known = false;
+                for (const auto& scheme : spec.at("schemes"))
+                    known = known || s.rfind(scheme.get<std::string>(), 0) == 0;
+                if (!known) {
+                    problem(line, key, "\"" + s + "\": expected a URI starting with " + schemes_hint(spec.at("schemes")));
+                    return false;
+                }
             }
             if (spec.value("identifier", false) && !is_identifier(s)) {
                 problem(line, key, "\"" + s + "\" must be letters, digits, '_' or '-', starting with a letter");
