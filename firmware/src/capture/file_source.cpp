@@ -67,16 +67,12 @@ bool FileSource::open(std::string& error) {
         return false;
     }
     stream_ = !fs::is_regular_file(path_, ec);
-    // A still image (known by its content) is a one-frame sequence; FFmpeg would open it as a video and
-    // decode it without the size check.
-    if (!stream_ && image_header_size(path_)) {
-        images_.push_back(path_);
-        fps_ = default_fps_;
-        return true;
-    }
+    // A still image (known by its content, or else decoded) is a one-frame sequence; FFmpeg would open one it
+    // knows by content as a video and decode it without the size check.
+    const bool still = !stream_ && image_header_size(path_);
     std::string why;
-    if (!video_.open(path_, stream_, max_image_px_, why)) {
-        if (!stream_ && !read_image(path_).empty()) {  // an image format whose header we do not parse
+    if (still || !video_.open(path_, stream_, max_image_px_, why)) {
+        if (still || (!stream_ && !read_image(path_).empty())) {
             images_.push_back(path_);
             fps_ = default_fps_;
             return true;
