@@ -68,7 +68,7 @@ def _locked(path: Path):
             fcntl.flock(f, fcntl.LOCK_UN)
 
 
-def _first_frames(full: dict, out: Path, frames: int, fmt: str) -> dict:
+def _first_frames(full: dict, out: Path, frames: int) -> dict:
     """The first `frames` frames of a rendered scene, as if rendered with that length: a scene's motion is
     in seconds and its noise drawn frame by frame, so a shorter render is exactly a prefix of a longer one
     (pixel for pixel, truth line for truth line). Saves rendering the same frames again for each length."""
@@ -82,24 +82,18 @@ def _first_frames(full: dict, out: Path, frames: int, fmt: str) -> dict:
     meta = json.loads((src / "scene.json").read_text(encoding="utf-8"))
     meta["frames"] = frames
     (tmp / "scene.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
-    if fmt == "video":
-        # Re-encoded in the lossless FFV1 of synth: the copy has the same pixels.
-        cap = cv2.VideoCapture(str(src / "video.mkv"))
-        writer = None
-        for _ in range(frames):
-            ok, img = cap.read()
-            assert ok, f"{src / 'video.mkv'} has fewer than {frames} frames"
-            if writer is None:
-                writer = cv2.VideoWriter(str(tmp / "video.mkv"), cv2.VideoWriter_fourcc(*"FFV1"), meta["fps"],
-                                         (img.shape[1], img.shape[0]))
-            writer.write(img)
-        assert writer is not None
-        writer.release()
-    else:
-        (tmp / "frames").mkdir()
-        for i in range(frames):
-            name = f"frame_{i:06d}.png"
-            os.link(src / "frames" / name, tmp / "frames" / name)
+    # Re-encoded in the lossless FFV1 of synth: the copy has the same pixels.
+    cap = cv2.VideoCapture(str(src / "video.mkv"))
+    writer = None
+    for _ in range(frames):
+        ok, img = cap.read()
+        assert ok, f"{src / 'video.mkv'} has fewer than {frames} frames"
+        if writer is None:
+            writer = cv2.VideoWriter(str(tmp / "video.mkv"), cv2.VideoWriter_fourcc(*"FFV1"), meta["fps"],
+                                     (img.shape[1], img.shape[0]))
+        writer.write(img)
+    assert writer is not None
+    writer.release()
     tmp.rename(out)
     replaced = str(src)
     return {k: (v.replace(replaced, str(out)) if isinstance(v, str) else v) for k, v in full.items()} | {
@@ -126,7 +120,7 @@ def recordings(tmp_path_factory: pytest.TempPathFactory):
             # Cut from the whole render where it is short (or the cut is most of it); a few PNG frames of a
             # long scene are rendered alone.
             if frames and frames < whole and fmt == "video" and (whole <= WHOLE_RENDER_FRAMES or 4 * frames >= whole):
-                info = _first_frames(render(preset, None, exposure, fmt), out, frames, fmt)
+                info = _first_frames(render(preset, None, exposure, fmt), out, frames)
             else:
                 if frames:
                     scene.frames = frames
