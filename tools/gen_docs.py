@@ -41,7 +41,9 @@ def config_md(schema: dict) -> str:
            "`[stereo]`;",
            "- every GPIO line is used once; `gpio_line` needs `[outputs.gpio]`;",
            "- a `[[line]]` needs two different points, and counting lines need `[motion] enabled = true`;",
-           "- `min_area_px` is not above `max_area_px`.", "",
+           "- `min_area_px` is not above `max_area_px`;",
+           "- a warning, not a refusal: a `kind = \"warn\"` zone at or nearer than a `kind = \"stop\"` zone that "
+           "watches the same source, region and classes (it would never warn first).", "",
            "Those that are data are the schema's `rules`, listed below. " + schema["rules_doc"], "",
            "| rule | message |", "| --- | --- |"]
     out += [f"| `{json.dumps({k: v for k, v in r.items() if k != 'message'})}` | {r['message']} |"
@@ -72,6 +74,22 @@ def config_md(schema: dict) -> str:
             default = "required" if spec.get("required") else json.dumps(spec["default"]) if "default" in spec else ""
             out.append(f"| `{key}` | {spec['type']} | {default} | {'; '.join(rng)} | {spec['doc']} |")
         out.append("")
+    uris = schema["source_uris"]
+    out += ["## Source URI options", "", uris["doc"], ""]
+    for scheme, t in uris.items():
+        if scheme == "doc":
+            continue
+        out += [f"`{scheme}:NAME?key=value&...` (without a NAME: {t['no_head']})", "", "| option | expected |",
+                "| --- | --- |"]
+        out += [f"| `{o['key']}` | {o['expected']} |" for o in t["options"]]
+        out.append("")
+    out += ["What both checkers and start-up also check of the files and devices a config names: a `file:` "
+            "recording must be there (refused otherwise); a camera not there now is a warning (start-up waits for "
+            "it with fault `camera_lost`); a calibration file not made yet is a warning (start-up runs with fault "
+            "`no_calibration`); a calibration file that is there must be readable (rangecfg's OpenCV YAML, or ROS "
+            "camera_info for a mono camera) and hold for the size a URI asks for; a stereo zone must be beyond the "
+            "matcher's minimum range; an `[outputs.gpio] chip` named by path or as gpiochipN must be there. Warnings "
+            "print as `FILE:LINE: key: warning: message` and leave the exit status 0.", ""]
     return "\n".join(out)
 
 

@@ -48,28 +48,18 @@ int main(int argc, char** argv) {
         return 0;
     }
 
-    LoadResult loaded = load_config(opt.config_path);
-    if (loaded.ok()) {
-        for (auto& p : check_referenced_files(loaded.config)) {
-            p.file = opt.config_path;
-            loaded.problems.push_back(p);
-        }
-    }
+    // One verdict: --check-config, start-up and SIGHUP make the same checks (check_config_file).
+    const LoadResult loaded = check_config_file(opt.config_path, opt);
     if (opt.check_config) {
         for (const auto& p : loaded.problems) std::printf("%s\n", p.format().c_str());
         if (!loaded.ok()) return 2;
         std::printf("%s: ok\n", opt.config_path.c_str());
         return 0;
     }
-    // Config errors are found at start-up: refuse to run with a config that has any.
-    bool fatal = false;
-    for (const auto& p : loaded.problems) {
-        // A bad calibration file is not fatal: the daemon runs with fault no_calibration (outputs off).
-        if (p.in_referenced_file && (p.key == "camera.calibration" || p.key == "stereo.calibration")) continue;
-        std::fprintf(stderr, "%s\n", p.format().c_str());
-        fatal = true;
-    }
-    if (fatal) return 2;
+    // Config errors are found at start-up: refuse to run with a config that has any. Warnings are what the
+    // daemon runs with as a fault (a calibration not made yet, a camera not there now) or likely mistakes.
+    for (const auto& p : loaded.problems) std::fprintf(stderr, "%s\n", p.format().c_str());
+    if (!loaded.ok()) return 2;
 
     std::signal(SIGTERM, on_stop_signal);
     std::signal(SIGINT, on_stop_signal);

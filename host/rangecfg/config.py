@@ -30,11 +30,14 @@ class Problem:
     line: int
     key: str
     message: str
+    # A warning does not refuse the config: what start-up runs with as a fault (a calibration not made yet, a
+    # camera not there now) or a setting that is allowed but likely a mistake (a warn zone inside its stop zone).
+    warning: bool = False
 
     def format(self) -> str:
         # A key can be as long as the file (a careless paste): its start names it well enough.
         key = self.key if len(self.key) <= 80 else f"{self.key[:60]}... ({len(self.key)} characters)"
-        return f"{self.file}:{self.line}: {key}: {self.message}"
+        return f"{self.file}:{self.line}: {key}: {'warning: ' if self.warning else ''}{self.message}"
 
 
 class Lines:
@@ -173,6 +176,9 @@ class Checker:
         self.pixel_max = schema()["limits"]["pixel_max"]
         self.file, self.lines = file, lines
         self.problems: list[Problem] = []
+
+    def warn(self, line: int, key: str, message: str) -> None:
+        self.problems.append(Problem(self.file, line, key, message, True))
 
     def add(self, line: int, key: str, message: str) -> None:
         self.problems.append(Problem(self.file, line, key, message))
@@ -477,6 +483,25 @@ def _rules(root: dict, chk: Checker, sch: dict) -> None:
         for key in ("fault_line", "heartbeat_line", "reset_line", "count_reset_line"):
             if _is_num(gpio.get(key)):
                 claim(gpio.get(key), f"outputs.gpio.{key}", L.key("outputs.gpio", -1, key))
+    # A warn zone at or inside a stop zone that watches the same things never warns first: allowed, but said.
+    def watched(z: dict) -> tuple[Any, Any, Any]:
+        return _get(z, T["zone"], "source"), z.get("region_px"), z.get("objects")
+
+    for i, w in enumerate(zones):
+        if _get(w, T["zone"], "kind") != "warn" or not _is_num(w.get("distance_m")):
+            continue
+        for s in zones:
+            if _get(s, T["zone"], "kind") != "stop" or not _is_num(s.get("distance_m")):
+                continue
+            (ws, wr, wo), (ss, sr, so) = watched(w), watched(s)
+            shared = not wo or not so or bool(set(wo) & set(so))
+            if ws != ss or (wr or []) != (sr or []) or not shared or w["distance_m"] > s["distance_m"]:
+                continue
+            chk.warn(L.key("zone", i, "distance_m"), f"zone.{znames[i]}.distance_m",
+                     f"the warn zone ({w['distance_m']:.3f} m) is not beyond stop zone \"{s.get('name')}\" "
+                     f"({s['distance_m']:.3f} m): the stop alarm comes first and this zone never warns; set "
+                     f"distance_m above {s['distance_m']:.3f}")
+            break
     lnames = names(lines)
     for i, ln in enumerate(lines):
         a, b = _get(ln, T["line"], "from_px"), _get(ln, T["line"], "to_px")
@@ -576,8 +601,68 @@ def check_text(text: str, file: str) -> list[Problem]:
     return sorted(chk.problems, key=lambda p: p.line)
 
 
+_STOL = re.compile(r"[ \t\n\v\f\r]*[+-]?[0-9]+")  # what std::stol reads whole (the daemon's parse_int)
+
+
+def source_problem(uri: str) -> tuple[str | None, str | None, tuple[int, int] | None]:
+    """What the daemon's check_source_uri says of a source URI without opening it: (error, not present now, the
+    size of one view the URI asks for)."""
+    if uri.startswith("file:"):
+        path = uri[5:]
+        if any(c in path for c in "*?["):
+            import glob
+            return (None if glob.glob(path) else f"file:{path}: no image matches the pattern"), None, None
+        try:
+            mode = os.stat(path).st_mode
+        except OSError:
+            return f"file:{path}: no such file", None, None
+        if not (stat.S_ISREG(mode) or stat.S_ISFIFO(mode) or stat.S_ISCHR(mode)):
+            return f"file:{path}: not a file, a FIFO or a device", None, None
+        return None, None, None
+    if uri.startswith("sbs:"):
+        err, absent, size = source_problem(uri[4:])
+        return err, absent, (size[0] // 2, size[1]) if size else None
+    scheme = next((s for s in ("v4l2", "libcamera") if uri.startswith(s + ":")), None)
+    if scheme is None:
+        return f'"{uri}": unknown source; expected file:PATH, sbs:URI, v4l2:DEVICE or libcamera:INDEX', None, None
+    spec = uri[len(scheme) + 1:]
+    table = schema()["source_uris"][scheme]
+    options = table["options"]
+    head, q, query = spec.partition("?")
+    values: dict[str, int] = {}
+    if q:
+        for item in query.split("&"):
+            key, _, value = item.partition("=")
+            opt = next((o for o in options if o["key"] == key), None)
+            if opt is None:
+                keys = [o["key"] for o in options]
+                return (f'{uri}: unknown option "{key}"; expected {", ".join(keys[:-1])} or {keys[-1]}', None, None)
+            if opt["type"] == "integer":
+                ok = bool(_STOL.fullmatch(value)) and opt["min"] <= int(value) <= opt["max"]
+                if ok:
+                    values[key] = int(value)
+            else:
+                ok = value in opt["values"]
+            if not ok:
+                return f"{uri}: option {key}={value}: expected {opt['expected']}", None, None
+    if not head:
+        return f"{scheme}:{spec}: {table['no_head']}", None, None
+    size = (values.get("width", 640), values.get("height", 480)) if "width" in values or "height" in values else None
+    if scheme == "libcamera":
+        return None, None, size
+    device = "/dev/video" + head if head.isdigit() and head.isascii() else head
+    try:
+        mode = os.stat(device).st_mode
+    except OSError:
+        return None, f"{device}: no such device now", size
+    if not stat.S_ISCHR(mode):
+        return f"{uri}: {device} is not a device", None, size
+    return None, None, size
+
+
 def check_files(text: str, file: str) -> list[Problem]:
-    """What --check-config also checks: the calibration files the config names, the state folder."""
+    """What --check-config also checks (check_referenced_files in the daemon): the source URIs, the calibration
+    files the config names, the stereo minimum range, the state folder."""
     import cv2
 
     root = tomllib.loads(text)
@@ -589,18 +674,72 @@ def check_files(text: str, file: str) -> list[Problem]:
         p = Path(v)
         return p if p.is_absolute() else base / p
 
-    cam = root.get("camera", {})
-    if isinstance(cam, dict) and isinstance(cam.get("calibration"), str):
-        p = path_of(cam["calibration"])
-        err = mono_calibration_problem(p, cv2)
+    def add(table: str, key: str, message: str, warning: bool = False, idx: int = -1, name: str = "") -> None:
+        out.append(Problem(file, lines.key(table, idx, key), f"{table}.{name + '.' if name else ''}{key}", message,
+                           warning))
+
+    def source(table: str, key: str, t: dict) -> tuple[int, int] | None:
+        if not isinstance(t.get(key), str) or not t[key]:
+            return None
+        err, absent, size = source_problem(t[key])
         if err:
-            out.append(Problem(file, lines.key("camera", -1, "calibration"), "camera.calibration", err))
+            add(table, key, err)
+        elif absent:
+            add(table, key, f"{absent}; the daemon starts with fault camera_lost (outputs off) and opens it when it "
+                            "appears; check the cable, and name it by /dev/v4l/by-id/ (ls -l /dev/v4l/by-id)", True)
+        return size
+
+    def missing(table: str, p: Path, next_step: str) -> bool:
+        if p.exists():
+            return False
+        add(table, "calibration", f"{p}: calibration file not made yet; the daemon starts with fault no_calibration "
+                                  f"(outputs off) until it exists: {next_step}", True)
+        return True
+
+    def size_matches(table: str, p: Path, calibrated: tuple[int, int], source_key: str,
+                     asked: tuple[int, int] | None) -> None:
+        if asked and asked != calibrated:
+            add(table, "calibration", f"{p}: calibrated for {calibrated[0]}x{calibrated[1]} but {source_key} asks for "
+                                      f"{asked[0]}x{asked[1]}; calibrate at that size or change the URI's width and "
+                                      "height")
+
+    cam = root.get("camera", {})
+    if isinstance(cam, dict) and cam:
+        asked = source("camera", "source", cam)
+        if isinstance(cam.get("calibration"), str):
+            p = path_of(cam["calibration"])
+            if not missing("camera", p, "run `rangecfg calibrate mono` or `rangecfg focal`"):
+                cal = read_mono_calibration(p, cv2)
+                if isinstance(cal, str):
+                    add("camera", "calibration", cal)
+                else:
+                    size_matches("camera", p, cal, "camera.source", asked)
     st = root.get("stereo", {})
-    if isinstance(st, dict) and isinstance(st.get("calibration"), str):
-        p = path_of(st["calibration"])
-        if not p.is_file():
-            out.append(Problem(file, lines.key("stereo", -1, "calibration"), "stereo.calibration",
-                               f"{p}: calibration file not found"))
+    if isinstance(st, dict) and st:
+        asked = source("stereo", "source", st)
+        left, right = source("stereo", "left", st), source("stereo", "right", st)
+        asked = asked or left or right
+        if isinstance(st.get("calibration"), str):
+            p = path_of(st["calibration"])
+            if not missing("stereo", p, "run `rangecfg calibrate stereo`"):
+                sc = read_stereo_calibration(p, cv2)
+                if isinstance(sc, str):
+                    add("stereo", "calibration", sc)
+                else:
+                    size, focal_px, baseline_m = sc
+                    size_matches("stereo", p, size, "stereo.left" if not st.get("source") else "stereo.source", asked)
+                    stereo_min_range(root, focal_px, baseline_m, add)
+    outputs = root.get("outputs", {})
+    gpio = outputs.get("gpio") if isinstance(outputs, dict) else None
+    if isinstance(gpio, dict):
+        # A chip named by path or as gpiochipN must be there (a label is looked up by libgpiod at start).
+        chip = gpio.get("chip", schema()["tables"]["outputs.gpio"]["keys"]["chip"].get("default", "gpiochip0"))
+        if isinstance(chip, str):
+            numbered = re.fullmatch(r"gpiochip[0-9]+", chip) is not None
+            node = chip if chip.startswith("/") else f"/dev/{chip}" if numbered else ""
+            if node and not os.path.exists(node):
+                out.append(Problem(file, lines.key("outputs.gpio", -1, "chip"), "outputs.gpio.chip",
+                                   f'"{chip}": no such GPIO chip on this machine ({node}); gpiodetect lists the chips'))
     state = root.get("state", {})
     if isinstance(state, dict) and isinstance(state.get("path"), str):
         p = path_of(state["path"])
@@ -609,11 +748,38 @@ def check_files(text: str, file: str) -> list[Problem]:
     return out
 
 
-def mono_calibration_problem(p: Path, cv2: Any) -> str | None:
-    if not p.is_file():
-        return f"{p}: calibration file not found"
+def stereo_min_range(root: dict, focal_px: float, baseline_m: float, add: Any) -> None:
+    """Nothing nearer than f * B / (min_disparity + num_disparities) can be matched: such a zone would never see
+    what it guards."""
+    T = schema()["tables"]
+    st = root["stereo"]
+    d = _get(st, T["stereo"], "min_disparity") + _get(st, T["stereo"], "num_disparities")
+    min_m = focal_px * abs(baseline_m) / max(1, d)
+    zones = root.get("zone") if isinstance(root.get("zone"), list) else []
+    for i, z in enumerate(zones):
+        if _get(z, T["zone"], "source") != "stereo" or _get(z, T["zone"], "distance_m") >= min_m:
+            continue
+        add("zone", "distance_m", f"{z['distance_m']:.3f} m is nearer than the matcher's minimum range {min_m:.3f} m "
+                                  "(f*B / (min_disparity + num_disparities)); raise num_disparities or the distance",
+            idx=i, name=z.get("name", str(i)))
+
+
+def _open_calibration(p: Path, cv2: Any) -> Any:
+    """The calibration file opened as the daemon opens it (open_calibration_file), or why not: OpenCV
+    FileStorage (YAML, XML, JSON), or a ROS camera_info YAML, which has no "%YAML" line."""
+    limit = 1 << 20
     try:
-        fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
+        size = p.stat().st_size
+        if size > limit:
+            return f"{p}: {size} bytes; a calibration file is at most {limit} bytes"
+        text = p.read_bytes().decode("utf-8", errors="replace")
+    except OSError as e:
+        return f"{p}: cannot be read ({e.strerror})"
+    # A ROS camera_info file is YAML with camera_matrix as a top-level key; anything else is parsed as it is.
+    if not text.startswith("%YAML") and re.search(r"^camera_matrix:", text, re.MULTILINE):
+        text = "%YAML:1.0\n---\n" + text
+    try:
+        fs = cv2.FileStorage(text, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)
     except (cv2.error, SystemError) as e:
         # OpenCV's parser error (the daemon prints the same words); the Python binding wraps it in SystemError.
         err = e if isinstance(e, cv2.error) else e.__cause__ or e.__context__
@@ -621,16 +787,54 @@ def mono_calibration_problem(p: Path, cv2: Any) -> str | None:
         return f"{p}: not a readable calibration file ({why})"
     if not fs.isOpened():
         return f"{p}: not an OpenCV FileStorage file"
-    k = fs.getNode("camera_matrix").mat()
+    return fs
+
+
+def _is_ros(fs: Any) -> bool:
+    k = fs.getNode("camera_matrix")
+    return k.isMap() and not k.getNode("data").empty() and k.getNode("dt").empty()
+
+
+def _matrix(node: Any) -> Any:
+    """A matrix as OpenCV writes it (!!opencv-matrix) or as ROS does ({rows, cols, data: [...]}); a str: why not."""
+    import numpy as np
+
+    if node.empty():
+        return None
+    if not node.isMap() or node.getNode("data").empty() or not node.getNode("dt").empty():
+        return node.mat()
+    rows, cols, data = int(node.getNode("rows").real()), int(node.getNode("cols").real()), node.getNode("data")
+    values = []
+    for i in range(data.size()):
+        v = data.at(i)
+        if not (v.isReal() or v.isInt()):
+            return "data: a value is not a number"
+        values.append(v.real())
+    if rows <= 0 or cols <= 0 or rows * cols != len(values):
+        return f"rows x cols ({rows}x{cols}) does not match the {len(values)} data values"
+    return np.array(values, dtype=np.float64).reshape(rows, cols)
+
+
+def read_mono_calibration(p: Path, cv2: Any) -> tuple[int, int] | str:
+    """The image size a mono calibration holds for, or why the daemon cannot use it (load_mono_calibration)."""
+    import numpy as np
+
+    fs = _open_calibration(p, cv2)
+    if isinstance(fs, str):
+        return fs
+    k, d = _matrix(fs.getNode("camera_matrix")), _matrix(fs.getNode("distortion_coefficients"))
+    for m in (k, d):
+        if isinstance(m, str):
+            return f"{p}: malformed calibration ({m})"
+    model = fs.getNode("distortion_model").string() if not fs.getNode("distortion_model").empty() else ""
+    if model and model not in ("plumb_bob", "rational_polynomial"):
+        return f'{p}: distortion_model: "{model}" is not supported; expected plumb_bob or rational_polynomial'
     if k is None:
         return f"{p}: camera_matrix: missing"
     if k.shape != (3, 3):
         return f"{p}: camera_matrix: expected a 3x3 matrix, found {k.shape[0]}x{k.shape[1]}"
-    import numpy as np
-
     if not np.all(np.isfinite(k)) or k[0, 0] <= 0 or k[1, 1] <= 0:
         return f"{p}: camera_matrix: fx and fy must be finite and positive"
-    d = fs.getNode("distortion_coefficients").mat()
     if d is not None:
         if d.size not in (4, 5, 8, 12, 14):
             return f"{p}: distortion_coefficients: expected 4, 5, 8, 12 or 14 values, found {d.size}"
@@ -639,7 +843,45 @@ def mono_calibration_problem(p: Path, cv2: Any) -> str | None:
     w, h = fs.getNode("image_width").real(), fs.getNode("image_height").real()
     if not (w > 0 and h > 0):
         return f"{p}: image_width, image_height: missing or not positive"
-    return None
+    return int(w), int(h)
+
+
+def read_stereo_calibration(p: Path, cv2: Any) -> tuple[tuple[int, int], float, float] | str:
+    """(image size, rectified focal length in px, baseline in m) of a stereo calibration, or why the daemon
+    cannot use it (load_stereo_calibration)."""
+    import numpy as np
+
+    fs = _open_calibration(p, cv2)
+    if isinstance(fs, str):
+        return fs
+    if _is_ros(fs):
+        return (f"{p}: a ROS camera_info file holds one camera; a stereo calibration is one file with M1, D1, M2, D2, "
+                "R, T, R1, R2, P1, P2 and Q (rangecfg calibrate stereo writes it)")
+    m: dict[str, Any] = {}
+    for key, rows, cols in (("M1", 3, 3), ("D1", 1, 0), ("M2", 3, 3), ("D2", 1, 0), ("R", 3, 3), ("T", 3, 1),
+                            ("R1", 3, 3), ("R2", 3, 3), ("P1", 3, 4), ("P2", 3, 4), ("Q", 4, 4)):
+        x = fs.getNode(key).mat() if not fs.getNode(key).empty() else None
+        if x is None or x.size == 0:
+            return f"{p}: {key}: missing"
+        if cols == 0:
+            if x.size not in (4, 5, 8, 12, 14):
+                return f"{p}: {key}: expected 4, 5, 8, 12 or 14 values, found {x.size}"
+        elif x.ndim != 2 or x.shape != (rows, cols):
+            shape = x.shape if x.ndim == 2 else (x.size, 1)
+            return f"{p}: {key}: expected a {rows}x{cols} matrix, found {shape[0]}x{shape[1]}"
+        if not np.all(np.isfinite(x)) or np.any(np.abs(x) > 1e12):
+            return f"{p}: {key}: values must be finite"
+        m[key] = x.astype(np.float64)
+    w, h = fs.getNode("image_width").real(), fs.getNode("image_height").real()
+    if not (w > 0 and h > 0):
+        return f"{p}: image_width, image_height: missing or not positive"
+    focal = m["P1"][0, 0]
+    if not focal > 0:
+        return f"{p}: P1: the rectified focal length must be positive"
+    baseline = -m["P2"][0, 3] / m["P2"][0, 0] if m["P2"][0, 0] != 0 else float("nan")
+    if not abs(baseline) > 1e-4:
+        return f"{p}: P2: the baseline is zero (the two cameras are at one place)"
+    return (int(w), int(h)), float(focal), float(baseline)
 
 
 def _file_kind(mode: int) -> str:
@@ -688,6 +930,7 @@ def check_file(path: str) -> list[Problem]:
         line = data.count(b"\n", 0, e.start) + 1
         return [Problem(path, line, "(syntax)", f"not UTF-8 text (byte {e.start + 1})")]
     problems = check_text(text, path)
-    if not problems:
-        problems = check_files(text, path)
-    return problems
+    if not any(not p.warning for p in problems):
+        problems += check_files(text, path)
+    # Sorted by line as the daemon's check_config_file sorts them.
+    return sorted(problems, key=lambda p: p.line)

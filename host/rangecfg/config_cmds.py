@@ -120,8 +120,11 @@ def cmd_init(args) -> int:
 
 def cmd_check(args) -> int:
     problems = cfgcheck.check_file(args.file)
-    if problems:
-        return _print_problems(problems)
+    for p in problems:
+        print(p.format())
+    if any(not p.warning for p in problems):
+        return 2
+    # Warnings only: what the daemon runs with as a fault, or likely mistakes; the config is valid.
     print(f"{args.file}: ok")
     return 0
 

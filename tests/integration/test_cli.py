@@ -43,10 +43,12 @@ def test_check_config_ok(tmp_path: Path) -> None:
     cal = tmp_path / "c.yaml"
     cal.write_text("%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n"
                    "   rows: 3\n   cols: 3\n   dt: d\n   data: [600., 0., 320., 0., 600., 240., 0., 0., 1.]\n")
-    cfg = mono_config(tmp_path, "file:/nonexistent.mkv", str(cal))
+    video = tmp_path / "v.mkv"
+    video.write_bytes(b"")  # a recording is there (what it holds is read at start)
+    cfg = mono_config(tmp_path, f"file:{video}", str(cal))
     r = run_ranged(["--check-config", "-c", str(cfg)])
     assert r.returncode == 0, r.stdout + r.stderr
-    assert r.stdout.strip().endswith(": ok")
+    assert r.stdout.strip() == f"{cfg}: ok"
 
 
 def test_check_config_lists_every_problem_as_file_line_key(tmp_path: Path) -> None:
@@ -71,10 +73,19 @@ distanse_m = 0.8
 
 
 def test_check_config_opens_the_calibration(tmp_path: Path) -> None:
-    cfg = mono_config(tmp_path, "file:/x.mkv", str(tmp_path / "missing.yaml"))
+    # Not made yet: a warning with the next step (start-up runs with fault no_calibration), not a refusal.
+    cfg = mono_config(tmp_path, "v4l2:/dev/video0", str(tmp_path / "missing.yaml"))
     r = run_ranged(["--check-config", "-c", str(cfg)])
-    assert r.returncode == 2
-    assert f"{cfg}:4: camera.calibration:" in r.stdout and "not found" in r.stdout
+    assert r.returncode == 0, r.stdout
+    missing = tmp_path / "missing.yaml"
+    assert f"{cfg}:4: camera.calibration: warning: {missing}: calibration file not made yet" in r.stdout
+    assert "rangecfg calibrate mono" in r.stdout
+    # There but not a calibration: refused by both, and at start.
+    (tmp_path / "missing.yaml").write_text("%YAML:1.0\n---\nimage_width: 640\n")
+    r = run_ranged(["--check-config", "-c", str(cfg)])
+    assert r.returncode == 2 and f"{cfg}:4: camera.calibration: {tmp_path / 'missing.yaml'}: camera_matrix: missing" \
+        in r.stdout, r.stdout
+    assert run_ranged(["-c", str(cfg)]).returncode == 2
 
 
 def test_missing_config_file() -> None:

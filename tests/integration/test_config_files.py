@@ -74,6 +74,8 @@ def verdicts(out: str) -> tuple[set[tuple[int, str]], list[str]]:
         # FILE:LINE: KEY: message (the key may hold ": " only if a user wrote one; these do not)
         _, ln, rest = line.split(":", 2)
         key, _, message = rest.strip().partition(": ")
+        if message.startswith("warning: "):
+            continue  # not a refusal: what start-up runs with as a fault (these name a camera not here)
         found.add((int(ln), key))
         messages.append(message)
     return found, messages

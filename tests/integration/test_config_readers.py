@@ -47,7 +47,7 @@ def test_both_readers_agree(path: Path, tmp_path: Path, recordings) -> None:
         assert {ln for ln, _ in d} == {ln for ln, _ in t} == {3}
     # The messages are the same words too (the schema's hints), apart from the syntax error.
     if path.name != "bad-syntax.toml":
-        assert sorted(daemon.stdout.splitlines()) == sorted(
+        assert sorted(line for line in daemon.stdout.splitlines() if LINE.match(line)) == sorted(
             line for line in tool.stdout.splitlines() if LINE.match(line)) or d == set()
 
 

@@ -30,10 +30,16 @@ def test_config_init_writes_a_commented_config(tmp_path: Path, use: str) -> None
     assert r.returncode == 0, r.stderr
     text = out.read_text()
     assert "#" in text and "v4l2:/dev/video4" in text
-    # Valid by the schema's structure (files it names, such as calib/mono.yaml, come later).
+    # Valid for both checkers. What it names and a board has later (the camera, calib/mono.yaml) are warnings
+    # with the next step: start-up runs without them as a fault.
     r = rangecfg("config", "check", str(out))
-    problems = [x for x in r.stdout.splitlines() if x.startswith(f"{out}:") and not x.endswith(": ok")]
-    assert all("calibration" in p and "not found" in p for p in problems), r.stdout
+    d = run_ranged(["--check-config", "-c", str(out)])
+    assert r.returncode == d.returncode == 0, (r.stdout, d.stdout)
+    assert r.stdout == d.stdout
+    problems = [x for x in r.stdout.splitlines() if not x.endswith(": ok")]
+    assert all(": warning: " in p for p in problems), r.stdout
+    assert all("calibration file not made yet" in p and "rangecfg calibrate" in p or ": no such device now" in p
+               for p in problems), r.stdout
     assert rangecfg("config", "init", "--use", use, "-o", str(out)).returncode == 2  # no overwrite
 
 

@@ -124,12 +124,23 @@ def _broken(src: Path, dst: Path, edit) -> Path:
 def test_broken_calibration_files(stereo_rec, tmp_path: Path, name: str, edit, message: str) -> None:
     bad = _broken(Path(stereo_rec["calibration"]), tmp_path / f"{name}.yaml", edit)
     cfg = stereo_config(tmp_path, stereo_rec["source"], str(bad))
-    r = run_ranged(["--check-config", "-c", str(cfg)])
-    assert r.returncode == 2 and message in r.stdout, r.stdout
-    # Started anyway: no stereo ranging, the fault, outputs off; it does not crash.
+    check = run_ranged(["--check-config", "-c", str(cfg)])
+    assert check.returncode == 2 and message in check.stdout, check.stdout
+    # One verdict: rangecfg and start-up refuse it with the same line (a calibration not made yet is what it runs
+    # with as the fault no_calibration: test_a_missing_stereo_calibration_is_a_fault); nothing crashes.
+    tool = subprocess.run([sys.executable, "-m", "rangecfg.cli", "config", "check", str(cfg)], capture_output=True,
+                          text=True, check=False)
+    assert tool.returncode == 2 and tool.stdout == check.stdout, (tool.stdout, tool.stderr, check.stdout)
+    r = run_ranged(["-c", str(cfg), "--fast", "--frames", "5"])
+    assert r.returncode == 2 and check.stdout.strip() in r.stderr, r.stderr
+
+
+def test_a_missing_stereo_calibration_is_a_fault(stereo_rec, tmp_path: Path) -> None:
+    cfg = stereo_config(tmp_path, stereo_rec["source"], str(tmp_path / "not-made.yaml"))
     out = tmp_path / "o.jsonl"
     r = run_ranged(["-c", str(cfg), "--fast", "--frames", "5", "--jsonl", str(out)])
     assert r.returncode == 0, r.stderr
+    assert "stereo.calibration: warning:" in r.stderr and "calibration file not made yet" in r.stderr
     assert all("no_calibration" in x["faults"] and x["zones"][0]["output"] == "off" for x in read_jsonl(out))
 
 

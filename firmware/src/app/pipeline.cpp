@@ -26,15 +26,14 @@ std::atomic<bool> g_reload{false};
 // SIGHUP: the new config must pass every check before the old one is given up. Runs on a thread of its own
 // while the frame loop goes on: reading (a regular file of bounded size, never a FIFO) and checking the
 // calibration files it names take what they take, and the outputs keep following the frames meanwhile.
-std::optional<Config> check_new_config(const std::string& file) {
-    LoadResult next = load_config(file);
-    if (next.ok())
-        for (auto& p : check_referenced_files(next.config)) next.problems.push_back(p);
+std::optional<Config> check_new_config(const std::string& file, const Options& opt) {
+    LoadResult next = check_config_file(file, opt);
     if (!next.ok()) {
         log::error("SIGHUP: the new config is refused; the running one stays in force:");
         for (const auto& p : next.problems) log::error("  " + p.format());
         return std::nullopt;
     }
+    for (const auto& p : next.problems) log::warn("SIGHUP: " + p.format());
     log::info("SIGHUP: " + file + " is valid; restarting with it");
     return next.config;
 }
@@ -71,7 +70,7 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
         notify::loop_alive();
         // One check at a time; a SIGHUP during one is answered after it.
         if (!pending.valid() && g_reload.exchange(false))
-            pending = std::async(std::launch::async, check_new_config, config.file);
+            pending = std::async(std::launch::async, check_new_config, config.file, std::cref(opt));
         if (pending.valid() && pending.wait_for(std::chrono::seconds(0)) == std::future_status::ready) {
             if (auto next = pending.get()) {
                 reloaded = std::move(*next);

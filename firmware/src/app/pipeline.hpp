@@ -8,8 +8,12 @@
 
 namespace ranged {
 
-// Checks the files a config names (calibration, state folder) without opening any device.
-std::vector<ConfigProblem> check_referenced_files(const Config& config);
+// Checks what a config names (source URIs, calibration files, the state folder) without opening any device;
+// `options` are the command line's, whose --source, --left and --right stand in for the config's.
+std::vector<ConfigProblem> check_referenced_files(const Config& config, const Options& options);
+
+// Every check of FILE that start-up makes: the config's own (load_config), then what it names. Problems name FILE.
+LoadResult check_config_file(const std::string& file, const Options& options);
 
 constexpr int kExitSourceFailed = 1;  // the source ended with an error (not at the end of a recording)
 constexpr int kExitReload = -1;  // run_daemon's return: SIGHUP brought a valid new config; run again with it

@@ -173,14 +173,21 @@ struct ConfigProblem {
     std::string key;
     std::string message;
     bool in_referenced_file = false;  // the problem is in a file the config names (a calibration), not the config
+    // A warning does not refuse the config: what start-up runs with as a fault (a calibration not made yet, a
+    // camera not there now) or a setting that is allowed but likely a mistake (a warn zone inside its stop zone).
+    bool warning = false;
 
     std::string format() const;
 };
 
 struct LoadResult {
     Config config;
-    std::vector<ConfigProblem> problems;  // empty: the config is valid
-    bool ok() const { return problems.empty(); }
+    std::vector<ConfigProblem> problems;  // errors and warnings; no error: the config is valid
+    bool ok() const {
+        for (const auto& p : problems)
+            if (!p.warning) return false;
+        return true;
+    }
 };
 
 // Parses and validates FILE against the schema; collects every problem rather than stopping at the first.

@@ -17,6 +17,7 @@
 #include <nlohmann/json.hpp>
 #include <toml++/toml.h>
 
+#include "common/text.hpp"
 #include "config/config.hpp"
 #include "net/endpoint.hpp"
 
@@ -48,6 +49,9 @@ public:
 
     void problem(int line, const std::string& key, const std::string& message) {
         problems_.push_back({file_, line, key, message});
+    }
+    void warning(int line, const std::string& key, const std::string& message) {
+        problems_.push_back({file_, line, key, message, false, true});
     }
     std::vector<ConfigProblem>& problems() { return problems_; }
     const fs::path& dir() const { return dir_; }
@@ -587,6 +591,36 @@ void check_rules(const toml::table& root, Config& c, Checker& chk) {
         const std::string k = "zone." + (z.name.empty() ? std::to_string(i) : z.name);
         claim(*z.gpio_line, k + ".gpio_line", v.line("gpio_line"));
     }
+    // A warn zone at or inside a stop zone that watches the same things never warns first: allowed (a site may
+    // want it), but said.
+    auto same_region = [](const ZoneConfig& a, const ZoneConfig& b) {
+        if (a.region_px.size() != b.region_px.size()) return false;
+        for (size_t i = 0; i < a.region_px.size(); ++i)
+            if (a.region_px[i].x != b.region_px[i].x || a.region_px[i].y != b.region_px[i].y) return false;
+        return true;
+    };
+    auto share_objects = [](const ZoneConfig& a, const ZoneConfig& b) {
+        if (a.objects.empty() || b.objects.empty()) return true;
+        for (const auto& o : a.objects)
+            if (std::find(b.objects.begin(), b.objects.end(), o) != b.objects.end()) return true;
+        return false;
+    };
+    for (size_t i = 0; i < c.zones.size(); ++i) {
+        const auto& w = c.zones[i];
+        if (w.kind != ZoneKind::Warn) continue;
+        for (const auto& s : c.zones) {
+            if (s.kind != ZoneKind::Stop || s.source != w.source || !same_region(w, s) || !share_objects(w, s) ||
+                w.distance_m > s.distance_m)
+                continue;
+            const auto* t = zarr ? zarr->get(i)->as_table() : nullptr;
+            const int l = t ? View(t, schema()["tables"]["zone"]).line("distance_m") : 0;
+            chk.warning(l, "zone." + w.name + ".distance_m",
+                        "the warn zone (" + fixed(w.distance_m, 3) + " m) is not beyond stop zone \"" + s.name + "\" (" +
+                            fixed(s.distance_m, 3) + " m): the stop alarm comes first and this zone never warns; set "
+                            "distance_m above " + fixed(s.distance_m, 3));
+            break;
+        }
+    }
     if (c.gpio) {
         const View v(root.at_path("outputs.gpio").as_table(), schema()["tables"]["outputs.gpio"]);
         if (c.gpio->fault_line) claim(*c.gpio->fault_line, "outputs.gpio.fault_line", v.line("fault_line"));
@@ -841,7 +875,7 @@ LoadResult load_from(const std::string& text, const std::string& file) {
 std::string ConfigProblem::format() const {
     // A key can be as long as the file (a careless paste): its start names it well enough.
     const std::string shown = key.size() > 80 ? key.substr(0, 60) + "... (" + std::to_string(key.size()) + " characters)" : key;
-    return file + ":" + std::to_string(line) + ": " + shown + ": " + message;
+    return file + ":" + std::to_string(line) + ": " + shown + ": " + (warning ? "warning: " : "") + message;
 }
 
 namespace {

@@ -3,6 +3,9 @@
 
 #include <cmath>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <vector>
 
 namespace ranged {
 
@@ -16,8 +19,26 @@ bool open_calibration_file(const std::string& path, cv::FileStorage& fs, std::st
         error = path + ": calibration file not found";
         return false;
     }
+    // Read whole and parsed from memory: OpenCV refuses a YAML file without its "%YAML" line, which a ROS
+    // camera_info file (camera_calibration's output) does not have.
+    const auto size = std::filesystem::file_size(path, ec);
+    if (ec || size > kMaxCalibrationBytes) {
+        error = path + ": " + (ec ? "cannot be read (" + ec.message() + ")" : std::to_string(size) + " bytes; a calibration file is at most " +
+                                                                     std::to_string(kMaxCalibrationBytes) + " bytes");
+        return false;
+    }
+    std::ifstream in(path, std::ios::binary);
+    std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    if (!in.good() && !in.eof()) {
+        error = path + ": cannot be read";
+        return false;
+    }
+    // A ROS camera_info file is YAML with camera_matrix as a top-level key; anything else is parsed as it is.
+    const bool ros = text.compare(0, 5, "%YAML") != 0 &&
+                     (text.rfind("camera_matrix:", 0) == 0 || text.find("\ncamera_matrix:") != std::string::npos);
+    if (ros) text = "%YAML:1.0\n---\n" + text;
     try {
-        if (!fs.open(path, cv::FileStorage::READ)) {
+        if (!fs.open(text, cv::FileStorage::READ | cv::FileStorage::MEMORY)) {
             error = path + ": not an OpenCV FileStorage file";
             return false;
         }
@@ -28,14 +49,53 @@ bool open_calibration_file(const std::string& path, cv::FileStorage& fs, std::st
     return true;
 }
 
+bool is_ros_camera_info(const cv::FileStorage& fs) {
+    const cv::FileNode k = fs["camera_matrix"];
+    return k.isMap() && !k["data"].empty() && k["dt"].empty();
+}
+
+namespace {
+
+// A matrix as OpenCV writes it (!!opencv-matrix) or as ROS does ({rows, cols, data: [...]}).
+void read_matrix(const cv::FileNode& node, cv::Mat& out) {
+    if (!node.isMap() || node["data"].empty() || !node["dt"].empty()) {
+        node >> out;
+        return;
+    }
+    int rows = 0, cols = 0;
+    node["rows"] >> rows;
+    node["cols"] >> cols;
+    const cv::FileNode data = node["data"];
+    std::vector<double> values;
+    for (const auto& v : data) {
+        if (!v.isReal() && !v.isInt()) throw cv::Exception(cv::Error::StsParseError, "data: a value is not a number", "", "", 0);
+        values.push_back(static_cast<double>(v));
+    }
+    if (rows <= 0 || cols <= 0 || static_cast<size_t>(rows) * static_cast<size_t>(cols) != values.size())
+        throw cv::Exception(cv::Error::StsParseError,
+                            "rows x cols (" + std::to_string(rows) + "x" + std::to_string(cols) + ") does not match the " +
+                                std::to_string(values.size()) + " data values",
+                            "", "", 0);
+    out = cv::Mat(values, true).reshape(1, rows);
+}
+
+}  // namespace
+
 bool load_mono_calibration(const std::string& path, MonoCalibration& out, std::string& error) {
     cv::FileStorage fs;
     if (!open_calibration_file(path, fs, error)) return false;
     MonoCalibration c;
     c.file = path;
     try {
-        fs["camera_matrix"] >> c.camera_matrix;
-        fs["distortion_coefficients"] >> c.distortion_coefficients;
+        read_matrix(fs["camera_matrix"], c.camera_matrix);
+        read_matrix(fs["distortion_coefficients"], c.distortion_coefficients);
+        // ROS's fisheye model is not the pinhole-plus-polynomial model the daemon undistorts with.
+        std::string model;
+        if (!fs["distortion_model"].empty()) fs["distortion_model"] >> model;
+        if (!model.empty() && model != "plumb_bob" && model != "rational_polynomial") {
+            error = path + ": distortion_model: \"" + model + "\" is not supported; expected plumb_bob or rational_polynomial";
+            return false;
+        }
         int w = 0, h = 0;
         fs["image_width"] >> w;
         fs["image_height"] >> h;

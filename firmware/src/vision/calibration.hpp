@@ -1,6 +1,7 @@
 // Mono camera calibration as the daemon uses it: intrinsics, distortion and the image size they hold for.
 #pragma once
 
+#include <cstdint>
 #include <string>
 
 #include <opencv2/core.hpp>
@@ -21,9 +22,15 @@ struct MonoCalibration {
 };
 
 // Opens a calibration file for reading; false and a message naming the file when it is missing or unreadable.
+// OpenCV FileStorage (YAML, XML, JSON) or a ROS camera_info YAML (no "%YAML" line).
+constexpr uintmax_t kMaxCalibrationBytes = 1 << 20;
 bool open_calibration_file(const std::string& path, cv::FileStorage& fs, std::string& error);
 
-// Reads and checks an OpenCV FileStorage calibration; false and a message naming the file and key otherwise.
+// A ROS camera_info file: one camera's intrinsics as {rows, cols, data}.
+bool is_ros_camera_info(const cv::FileStorage& fs);
+
+// Reads and checks a calibration (rangecfg calibrate's, or ROS camera_calibration's camera_info); false and a
+// message naming the file and key otherwise.
 bool load_mono_calibration(const std::string& path, MonoCalibration& out, std::string& error);
 
 // A focal-length-only calibration: principal point at the image centre, no distortion.

@@ -10,6 +10,11 @@ namespace ranged {
 bool load_stereo_calibration(const std::string& path, StereoCalibration& c, std::string& error) {
     cv::FileStorage fs;
     if (!open_calibration_file(path, fs, error)) return false;
+    if (is_ros_camera_info(fs)) {
+        error = path + ": a ROS camera_info file holds one camera; a stereo calibration is one file with M1, D1, M2, D2, R, T, "
+                       "R1, R2, P1, P2 and Q (rangecfg calibrate stereo writes it)";
+        return false;
+    }
     struct Want {
         const char* key;
         cv::Mat* m;
