@@ -129,8 +129,11 @@ def modbus_md(regmap: dict) -> str:
            "23 (read/write), the answer is exception 01. A value outside its limits is refused with exception 03 "
            "and nothing is written (a multiple write is all or nothing); an address of an unconfigured zone or line "
            "or outside the map, exception 02; a frame of the wrong length, exception 03. Accepted zone settings "
-           "take effect at the next frame, persist in the `[state]` folder (`settings.json`) and are applied over "
-           "the config at start.", ""]
+           "take effect at the next frame and are overrides of the config: kept with their origin, time and the "
+           "config's values they replace in the `[state]` folder (`settings.json`), applied over the config at "
+           "start and named in its log, except where the config was edited since (the file is the newer intent). "
+           "`rangecfg config overrides FILE` lists them, `--clear` drops them, `--apply` writes them into the "
+           "config; the coil `clear_overrides` (98) sets every zone back to the config's values at once.", ""]
     tables = [("input", "Input registers (function 04)"), ("holding", "Holding registers (functions 03, 06, 16)"),
               ("coil", "Coils (functions 01, 05, 15)"), ("discrete", "Discrete inputs (function 02)")]
     for key, title in tables:

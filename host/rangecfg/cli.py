@@ -149,7 +149,7 @@ def cmd_config(args: argparse.Namespace) -> int:
     from rangecfg import config_cmds
 
     return {"init": config_cmds.cmd_init, "check": config_cmds.cmd_check, "show": config_cmds.cmd_show,
-            "set": config_cmds.cmd_set}[args.action](args)
+            "set": config_cmds.cmd_set, "overrides": config_cmds.cmd_overrides}[args.action](args)
 
 
 def _board_options(p: argparse.ArgumentParser) -> None:
@@ -231,7 +231,7 @@ def _parser() -> argparse.ArgumentParser:
     default_cfg = os.environ.get("RANGECFG_CONFIG")
     cf = sub.add_parser("config", help="write, check, show and edit a ranged config",
                         description="The same schema as the daemon's --check-config (firmware/schema/config.json).")
-    csub2 = cf.add_subparsers(dest="action", metavar="init|check|show|set", required=True)
+    csub2 = cf.add_subparsers(dest="action", metavar="init|check|show|set|overrides", required=True)
     ci = csub2.add_parser("init", help="write a commented starting config",
                           epilog="example: rangecfg config init --use count --camera v4l2:/dev/video0 -o ranged.toml")
     ci.add_argument("--use", choices=["mono", "stereo", "count"], required=True)
@@ -241,8 +241,11 @@ def _parser() -> argparse.ArgumentParser:
     for name, helptext, example in (
             ("check", "check a config: FILE:LINE: key: message per problem, exit 2 if any",
              "example: rangecfg config check /etc/ranged/ranged.toml"),
-            ("show", "print a config (--effective: with the settings written over Modbus applied)",
+            ("show", "print a config (--effective: with the overrides changed at run time applied)",
              "example: rangecfg config show --effective /etc/ranged/ranged.toml"),
+            ("overrides", "list the values changed at run time (over Modbus) that the daemon applies over the config, "
+             "with origin and time; --clear drops them, --apply writes them into the config",
+             "example: rangecfg config overrides /etc/ranged/ranged.toml --apply"),
             ("set", "set one key, keeping comments and layout; refused when the result is invalid",
              "example: rangecfg config set ranged.toml zone.stop.distance_m 0.7")):
         c2 = csub2.add_parser(name, help=helptext, epilog=example)
@@ -250,6 +253,14 @@ def _parser() -> argparse.ArgumentParser:
                         help="config file (default $RANGECFG_CONFIG)")
         if name == "show":
             c2.add_argument("--effective", action="store_true")
+        if name == "overrides":
+            g = c2.add_mutually_exclusive_group()
+            g.add_argument("--clear", action="store_true", help="remove the overrides file (the config's values apply "
+                                                                "at the next start; the Modbus coil clear_overrides "
+                                                                "clears them at once)")
+            g.add_argument("--apply", nargs="?", const="", metavar="FILE",
+                           help="write the overrides into FILE (default: the config itself), comments kept, then "
+                                "remove them")
         if name == "set":
             c2.add_argument("key", help="zone.NAME.KEY, object.NAME.KEY, line.NAME.KEY, TABLE.KEY, outputs.T.KEY")
             c2.add_argument("value", help="a TOML value (0.7, [320, 0], \"text\") or a bare word")

@@ -138,35 +138,119 @@ def _load(path: str) -> tomlkit.TOMLDocument:
         raise UsageError(f"{path}: not valid TOML: {e}") from e
 
 
-def effective(path: str) -> tuple[str, list[str]]:
-    """The config with the settings written over Modbus (the [state] folder's settings.json) applied."""
-    doc = _load(path)
-    notes: list[str] = []
+def _write_atomic(target: Path, text: str) -> None:
+    """A config half-written at a power cut would stop the sensor from starting: temporary file, fsync, rename."""
+    with tempfile.NamedTemporaryFile("w", dir=target.parent, delete=False, encoding="utf-8") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(f.name, target)
+
+
+def _overrides_file(path: str, doc: tomlkit.TOMLDocument) -> Path | None:
+    """The state folder's settings.json, where the daemon keeps values changed at run time; None: no [state]."""
     state = doc.get("state")
     if not state or "path" not in state:
-        return tomlkit.dumps(doc), ["no [state] path: nothing written over Modbus is kept"]
+        return None
     folder = Path(str(state["path"]))
     if not folder.is_absolute():
         folder = Path(path).resolve().parent / folder
-    settings = folder / "settings.json"
-    if not settings.is_file():
-        return tomlkit.dumps(doc), [f"{settings}: none written yet"]
+    return folder / "settings.json"
+
+
+def _read_overrides(settings: Path) -> list[dict]:
     try:
-        data = json.loads(settings.read_text())
-    except json.JSONDecodeError as e:
-        raise UsageError(f"{settings}: damaged ({e}); the daemon ignores it") from e
+        data = json.loads(settings.read_text(encoding="utf-8"))
+        zones = data["zones"]
+        if not isinstance(zones, list) or not all(isinstance(z, dict) and isinstance(z.get("name"), str)
+                                                  for z in zones):
+            raise ValueError("zones: expected a list of {name, distance_m, hysteresis_m}")
+        return zones
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
+        raise UsageError(f"{settings}: damaged ({e}); the daemon refuses it (fault state_invalid)") from e
+
+
+def overrides(path: str, doc: tomlkit.TOMLDocument) -> tuple[Path | None, list[dict], list[str]]:
+    """The overrides the daemon applies at its next start, as (file, [{key, value, config, origin, time}], notes),
+    with the daemon's rules (Session::restore_settings): an override of a zone no longer in the config is
+    ignored; one the config was edited under since (its values are no longer those it replaced) is dropped."""
+    settings = _overrides_file(path, doc)
+    if settings is None:
+        return None, [], ["no [state] path: nothing changed at run time is kept"]
+    if not settings.is_file():
+        return settings, [], [f"{settings}: no overrides"]
     zones = {str(z.get("name")): z for z in doc.get("zone", [])}
-    for z in data.get("zones", []):
-        target = zones.get(z.get("name"))
+    found: list[dict] = []
+    notes: list[str] = []
+    for o in _read_overrides(settings):
+        name = o["name"]
+        target = zones.get(name)
         if target is None:
-            notes.append(f"zone {z.get('name')}: in {settings} but not in the config (ignored)")
+            notes.append(f"zone {name}: in {settings} but not in the config (ignored)")
+            continue
+        cfg = {"distance_m": target.get("distance_m"), "hysteresis_m": target.get("hysteresis_m", 0.05)}
+        was = o.get("config", {}) if isinstance(o.get("config"), dict) else {}
+        if any(k in was and was[k] != cfg[k] for k in cfg):
+            notes.append(f"zone {name}: the override from {o.get('origin', 'modbus')} at {o.get('time', '?')} is "
+                         "dropped at the next start: the config was changed since")
             continue
         for key in ("distance_m", "hysteresis_m"):
-            if key in z and target.get(key) != z[key]:
-                target[key] = z[key]
-                target[key].comment(f"written over Modbus (was {target.get(key)}); from {settings}")
-                notes.append(f"zone.{z['name']}.{key} = {z[key]} (written over Modbus)")
+            if key in o and o[key] != cfg[key]:
+                found.append({"key": f"zone.{name}.{key}", "value": o[key], "config": cfg[key],
+                              "origin": o.get("origin", "modbus"), "time": o.get("time", "unknown")})
+    return settings, found, notes
+
+
+def effective(path: str) -> tuple[str, list[str]]:
+    """The config with the overrides (values changed at run time, kept in the state folder) applied."""
+    doc = _load(path)
+    settings, found, notes = overrides(path, doc)
+    zones = {str(z.get("name")): z for z in doc.get("zone", [])}
+    for o in found:
+        _, name, key = o["key"].split(".")
+        zones[name][key] = o["value"]
+        zones[name][key].comment(f"override from {o['origin']} at {o['time']} (the config has {o['config']}); "
+                                 f"in {settings}")
+        notes.append(f"{o['key']} = {o['value']} (override from {o['origin']} at {o['time']}; the config has "
+                     f"{o['config']})")
     return tomlkit.dumps(doc), notes
+
+
+def cmd_overrides(args) -> int:
+    """Lists the overrides; --clear drops them; --apply writes them into a config file (comments kept)."""
+    doc = _load(args.file)
+    settings, found, notes = overrides(args.file, doc)
+    for n in notes:
+        print(f"# {n}")
+    if not args.clear and args.apply is None:
+        for o in found:
+            print(f"{o['key']} = {o['value']}  # from {o['origin']} at {o['time']}; the config has {o['config']}")
+        return 0
+    if args.apply is not None:
+        target = args.apply or args.file
+        out = _load(target)
+        zones = {str(z.get("name")): z for z in out.get("zone", [])}
+        for o in found:
+            _, name, key = o["key"].split(".")
+            if name not in zones:
+                raise UsageError(f"{target}: no [[zone]] named '{name}' to apply {o['key']} to")
+            zones[name][key] = o["value"]
+        text = tomlkit.dumps(out)
+        problems = [p for p in cfgcheck.check_text(text, target) if not p.warning]
+        if problems:
+            print(f"rangecfg: {target} not changed: the overrides would make it invalid:", file=sys.stderr)
+            _print_problems(problems)
+            return 2
+        _write_atomic(Path(target), text)
+        print(f"wrote {len(found)} override(s) into {target}")
+    if settings is not None and settings.exists():
+        try:
+            settings.unlink()
+        except OSError as e:
+            raise UsageError(f"{settings}: cannot remove: {e.strerror} (run as the daemon's user or root)") from e
+        print(f"removed {settings}: a running daemon keeps its values until it restarts or the Modbus coil "
+              "clear_overrides is written")
+    return 0
 
 
 def cmd_show(args) -> int:
@@ -216,12 +300,6 @@ def cmd_set(args) -> int:
         print(f"rangecfg: not changed: {args.key} = {args.value} would make {args.file} invalid:", file=sys.stderr)
         _print_problems(problems)
         return 2
-    # Written atomically: a config half-written at a power cut would stop the sensor from starting.
-    target = Path(args.file)
-    with tempfile.NamedTemporaryFile("w", dir=target.parent, delete=False, encoding="utf-8") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(f.name, target)
+    _write_atomic(Path(args.file), text)
     print(f"{args.file}: {args.key} = {args.value}")
     return 0

@@ -8,7 +8,9 @@ import shutil
 import socket
 import struct
 import subprocess
+import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -17,7 +19,7 @@ from pymodbus.exceptions import ModbusIOException
 from pymodbus.pdu.mei_message import ReadDeviceInformationRequest
 
 from conftest import mono_config
-from ranged_test import RANGED, free_port, read_jsonl, wait_for_frame
+from ranged_test import DEADLINE_S, RANGED, free_port, read_jsonl, start_ranged, wait_for, wait_for_frame
 
 
 class Daemon:
@@ -271,7 +273,10 @@ def test_writes_are_checked_applied_and_persist(approach, tmp_path: Path) -> Non
     finally:
         d.stop()
     saved = json.loads((state / "settings.json").read_text())
-    assert saved["zones"] == [{"name": "stop", "distance_m": 1.2, "hysteresis_m": 0.1}]
+    # An override says who wrote it, when, and the config's values it replaced.
+    assert len(saved["zones"]) == 1 and re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ", saved["zones"][0].pop("time"))
+    assert saved["zones"] == [{"name": "stop", "distance_m": 1.2, "hysteresis_m": 0.1, "origin": "modbus",
+                               "config": {"distance_m": 0.8, "hysteresis_m": 0.05}}]
     # The zone used the new threshold: alarm from 1.2 m on.
     records = read_jsonl(d.jsonl)
     late = [r for r in records if r["frame"] > 100 and r["nearest_m"] is not None]
@@ -287,7 +292,103 @@ def test_writes_are_checked_applied_and_persist(approach, tmp_path: Path) -> Non
         c.close()
     finally:
         assert d2.stop() == 0, d2.stderr
-    assert "zone stop: distance_m 1.200, hysteresis_m 0.100 (written over Modbus, from" in d2.stderr
+    assert "zone stop: distance_m 1.200, hysteresis_m 0.100 override (modbus at " in d2.stderr, d2.stderr
+
+
+class _Run:
+    """The daemon on a recording played in a loop, its stderr in a file (a pipe would fill while it runs)."""
+
+    def __init__(self, cfg: Path, port: int) -> None:
+        self.log = cfg.with_name(f"stderr-{time.monotonic_ns()}.txt")
+        self.proc = start_ranged(["-c", str(cfg), "--loop"], self.log)
+        wait_for(lambda: _listening(port), DEADLINE_S, "Modbus TCP listening", self.proc)
+
+    def stop(self) -> str:
+        self.proc.terminate()
+        assert self.proc.wait(timeout=20) == 0
+        return self.log.read_text()
+
+
+def _listening(port: int) -> bool:
+    with socket.socket() as s:
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+def _registers(port: int) -> list[int]:
+    c = ModbusTcpClient("127.0.0.1", port=port)
+    assert c.connect()
+    try:
+        return c.read_holding_registers(80, count=2, device_id=1).registers
+    finally:
+        c.close()
+
+
+def _saved(state: Path, want: Callable[[list], bool]) -> list:
+    """The overrides file once it says what `want` waits for (the frame loop writes it at a frame boundary)."""
+    def read() -> tuple[list] | None:
+        try:
+            zones = json.loads((state / "settings.json").read_text())["zones"]
+        except (OSError, ValueError, KeyError):
+            return None
+        return (zones,) if want(zones) else None
+    return wait_for(read, DEADLINE_S, "the overrides file")[0]
+
+
+def rangecfg(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "rangecfg.cli", *args], capture_output=True, text=True, timeout=120,
+                          check=False)
+
+
+def test_overrides_have_one_place_and_the_config_edited_since_wins(approach, tmp_path: Path) -> None:
+    """Values written over Modbus are overrides of the config: listed with origin and time, cleared by a coil or
+    by rangecfg, applied into the config by rangecfg; a config edited under one since is the newer intent."""
+    port = free_port()
+    state = tmp_path / "state"
+    cfg = mono_config(tmp_path, approach["source"], approach["calibration"],
+                      extra=f'[outputs.modbus]\ntcp = "127.0.0.1:{port}"\nwrite_enable = true\n'
+                            f'[state]\npath = "{state}"')
+    d = _Run(cfg, port)
+    c = ModbusTcpClient("127.0.0.1", port=port)
+    assert c.connect()
+    assert not c.write_register(80, 700, device_id=1).isError()
+    _saved(state, lambda z: z and z[0]["distance_m"] == 0.7)
+    # The coil clears it at once: the config's 0.80 is back on the registers and in the file.
+    assert not c.write_coil(98, True, device_id=1).isError()
+    _saved(state, lambda z: z == [])
+    assert _registers(port) == [800, 50]
+    assert not c.write_register(80, 700, device_id=1).isError()
+    _saved(state, lambda z: z and z[0]["distance_m"] == 0.7)
+    c.close()
+    err = d.stop()
+    assert "overrides cleared (modbus): 1 zone(s) back to the config's values" in err, err
+    assert "zone stop: distance_m 0.700, hysteresis_m 0.050 (written by modbus; the config has 0.800, 0.050)" in err
+    listed = rangecfg("config", "overrides", str(cfg))
+    assert listed.returncode == 0 and re.search(r"^zone\.stop\.distance_m = 0\.7  # from modbus at \d{4}-\S+Z; "
+                                                r"the config has 0\.8$", listed.stdout, re.M), listed.stdout
+    shown = rangecfg("config", "show", "--effective", str(cfg)).stdout
+    assert "distance_m = 0.7 # override from modbus at " in shown, shown
+    # The config edited after the write: the file is the newer intent, the override is dropped at start.
+    assert rangecfg("config", "set", str(cfg), "zone.stop.distance_m", "0.9").returncode == 0
+    assert "dropped at the next start: the config was changed since" in rangecfg("config", "overrides",
+                                                                                str(cfg)).stdout
+    d = _Run(cfg, port)
+    assert _registers(port) == [900, 50]
+    err = d.stop()
+    assert "is dropped: the config was changed since (it has 0.900, 0.050)" in err, err
+    assert json.loads((state / "settings.json").read_text())["zones"] == []
+    # Written into the config by rangecfg, comments kept; the overrides file is then removed.
+    d = _Run(cfg, port)
+    c = ModbusTcpClient("127.0.0.1", port=port)
+    assert c.connect() and not c.write_register(81, 120, device_id=1).isError()
+    c.close()
+    _saved(state, lambda z: z and z[0]["hysteresis_m"] == 0.12)
+    d.stop()
+    comments = cfg.read_text().count("#")
+    r = rangecfg("config", "overrides", str(cfg), "--apply")
+    assert r.returncode == 0 and "wrote 1 override(s) into" in r.stdout, r.stdout + r.stderr
+    assert "hysteresis_m = 0.12" in cfg.read_text() and cfg.read_text().count("#") == comments
+    assert not (state / "settings.json").exists()
+    assert rangecfg("config", "overrides", str(cfg), "--clear").returncode == 0
 
 
 def test_port_in_use_exits_2(approach, tmp_path: Path) -> None:

@@ -79,7 +79,7 @@ def test_config_show_effective_applies_modbus_written_settings(tmp_path: Path) -
                                                                 "hysteresis_m": 0.05}]}))
     r = rangecfg("config", "show", "--effective", str(cfg))
     assert r.returncode == 0, r.stderr
-    assert "zone.stop.distance_m = 1.2 (written over Modbus)" in r.stdout
+    assert "zone.stop.distance_m = 1.2 (override from modbus at unknown; the config has 0.8)" in r.stdout, r.stdout
     assert "distance_m = 1.2" in r.stdout
     plain = rangecfg("config", "show", str(cfg)).stdout
     assert "distance_m = 0.80" in plain

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <ctime>
 
 #include "common/clock.hpp"
 #include "common/log.hpp"
@@ -26,6 +27,29 @@ void FrameProcessor::apply_zone_settings(const std::vector<ZoneSetting>& saved) 
     for (const auto& s : saved)
         for (auto& z : zones_)
             if (z.config().name == s.name) z.set_thresholds(s.distance_m, s.hysteresis_m);
+    overrides_ = saved;
+}
+
+namespace {
+
+std::string utc_now() {
+    const std::time_t t = std::time(nullptr);
+    std::tm tm{};
+    gmtime_r(&t, &tm);
+    char buf[32];
+    std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
+    return buf;
+}
+
+}  // namespace
+
+void FrameProcessor::save_overrides() {
+    if (!store_.enabled()) return;
+    std::string err;
+    const bool ok = store_.save_settings(overrides_, err);
+    note_save(ok, "overrides", err);
+    // The written values replace the refused file: the operator has set them.
+    if (ok) settings_refused_ = false;
 }
 
 void FrameProcessor::restore_counts(const std::vector<LineReport>& counts) {
@@ -83,21 +107,48 @@ int FrameProcessor::worst_case_confirm_frames() const {
 }
 
 void FrameProcessor::apply_commands() {
+    // Clearing the overrides (a Modbus coil): every zone back to the config's values, at this frame boundary.
+    if (const std::string who = control_.take_clear_overrides(); !who.empty()) {
+        std::vector<ZoneSetting> from_config;
+        for (size_t k = 0; k < zones_.size(); ++k) {
+            const auto& c = config_.zones[k];
+            from_config.push_back({c.name, c.distance_m, c.hysteresis_m});
+            zones_[k].set_thresholds(c.distance_m, c.hysteresis_m);
+        }
+        control_.reset_zones(from_config);
+        log::info("overrides cleared (" + who + "): " + std::to_string(overrides_.size()) +
+                  " zone(s) back to the config's values");
+        overrides_.clear();
+        save_overrides();
+    }
+    // Values changed at run time go one way: checked by the write rules where they arrive, applied here at a
+    // frame boundary, logged with their origin, kept as overrides of the config in the state folder.
     if (control_.version() != applied_version_) {
         applied_version_ = control_.version();
         const auto now = control_.zones();
+        std::vector<ZoneSetting> overrides;
         for (size_t k = 0; k < zones_.size() && k < now.size(); ++k) {
-            zones_[k].set_thresholds(now[k].distance_m, now[k].hysteresis_m);
-            log::info("zone " + now[k].name + ": distance_m " + fixed(now[k].distance_m, 3) + ", hysteresis_m " +
-                      fixed(now[k].hysteresis_m, 3) + " (written over Modbus)");
+            const ZoneConfig before = zones_[k].config();
+            const ZoneConfig& file = config_.zones[k];
+            const bool changed = before.distance_m != now[k].distance_m || before.hysteresis_m != now[k].hysteresis_m;
+            if (changed) {
+                zones_[k].set_thresholds(now[k].distance_m, now[k].hysteresis_m);
+                log::info("zone " + now[k].name + ": distance_m " + fixed(now[k].distance_m, 3) + ", hysteresis_m " +
+                          fixed(now[k].hysteresis_m, 3) + " (written by " + now[k].origin + "; the config has " +
+                          fixed(file.distance_m, 3) + ", " + fixed(file.hysteresis_m, 3) + ")");
+            }
+            if (now[k].distance_m == file.distance_m && now[k].hysteresis_m == file.hysteresis_m) continue;
+            ZoneSetting o = now[k];
+            o.config_distance_m = file.distance_m;
+            o.config_hysteresis_m = file.hysteresis_m;
+            o.time_utc = utc_now();
+            if (!changed)  // an override kept as it was keeps its origin and time
+                for (const auto& old : overrides_)
+                    if (old.name == o.name) o.origin = old.origin, o.time_utc = old.time_utc;
+            overrides.push_back(o);
         }
-        if (store_.enabled()) {
-            std::string err;
-            const bool ok = store_.save_settings(now, err);
-            note_save(ok, "settings", err);
-            // The written values replace the refused file: the operator has set them.
-            if (ok) settings_refused_ = false;
-        }
+        overrides_ = std::move(overrides);
+        save_overrides();
     }
     for (int line : control_.take_count_resets()) {
         if (motion_) motion_->reset(line);

@@ -44,6 +44,7 @@ public:
     void account(double total_ms);
 
     // Zone thresholds read from the state folder at start (already checked); applied before the first frame.
+    // The overrides restored from the state folder (values changed at run time, over the config's).
     void apply_zone_settings(const std::vector<ZoneSetting>& saved);
     void restore_counts(const std::vector<LineReport>& counts);
     // A saved file was refused at start (fault state_invalid until acknowledged: a count reset for the counts,
@@ -62,6 +63,8 @@ public:
     uint64_t frames_with_objects() const { return measured_frames_; }
 
 private:
+    void save_overrides();
+    std::vector<ZoneSetting> overrides_;  // zones whose values differ from the config's, with origin and time
     void apply_commands();
     void note_save(bool ok, const std::string& what, const std::string& error);
     FaultBits state_faults(FaultCauses& causes) const;

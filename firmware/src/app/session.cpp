@@ -56,19 +56,45 @@ void Session::open_source(const Config& config, const Options& opt) {
 }
 
 std::vector<ZoneSetting> Session::restore_settings(const Config& config, std::vector<ZoneSetting>& zones) {
-    // Settings written over Modbus persist in the state folder and apply over the config at start.
+    // Values changed at run time (over Modbus) are overrides kept in the state folder, applied over the config at
+    // start, each named in the log with its origin and time. One the config has been edited under since (its
+    // values are no longer those the override replaced) is dropped: the file is the newer intent.
     std::vector<ZoneSetting> applied;
     if (!store_.enabled()) return applied;
     std::string err;
     if (!store_.prepare(err)) throw StartupError(err);
+    bool dropped = false;
     for (const auto& s : store_.load_settings(err)) {
         for (auto& z : zones) {
             if (z.name != s.name) continue;
-            z = s;
-            applied.push_back(s);
+            const std::string from = " (" + (s.origin.empty() ? std::string("modbus") : s.origin) +
+                                     (s.time_utc.empty() ? "" : " at " + s.time_utc) + ", " + config.state.path +
+                                     "/settings.json)";
+            if ((s.config_distance_m && *s.config_distance_m != z.distance_m) ||
+                (s.config_hysteresis_m && *s.config_hysteresis_m != z.hysteresis_m)) {
+                log::info("zone " + s.name + ": the override distance_m " + fixed(s.distance_m, 3) + ", hysteresis_m " +
+                          fixed(s.hysteresis_m, 3) + from + " is dropped: the config was changed since (it has " +
+                          fixed(z.distance_m, 3) + ", " + fixed(z.hysteresis_m, 3) + ")");
+                dropped = true;
+                continue;
+            }
+            if (s.distance_m == z.distance_m && s.hysteresis_m == z.hysteresis_m) {
+                dropped = true;  // the config's own values (older files kept every zone): no override
+                continue;
+            }
+            ZoneSetting o = s;
+            if (!o.config_distance_m) o.config_distance_m = z.distance_m;  // a file from before they were kept
+            if (!o.config_hysteresis_m) o.config_hysteresis_m = z.hysteresis_m;
+            if (o.origin.empty()) o.origin = "modbus";
+            z = o;
+            applied.push_back(o);
             log::info("zone " + s.name + ": distance_m " + fixed(s.distance_m, 3) + ", hysteresis_m " +
-                      fixed(s.hysteresis_m, 3) + " (written over Modbus, from " + config.state.path + ")");
+                      fixed(s.hysteresis_m, 3) + " override" + from);
         }
+    }
+    if (dropped && err.empty()) {
+        std::string why;
+        if (!store_.save_settings(applied, why)) log::error("overrides not saved: " + why);
     }
     if (!err.empty()) {
         // Refused whole: the config's values stay in force, and the fault says the saved ones were not applied.

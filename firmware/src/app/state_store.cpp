@@ -143,8 +143,16 @@ std::vector<ZoneSetting> StateStore::parse_settings(const std::string& text, con
     try {
         const auto j = nlohmann::json::parse(text);
         for (const auto& z : j.at("zones")) {
-            const ZoneSetting s{z.at("name").get<std::string>(), z.at("distance_m").get<double>(),
-                                z.at("hysteresis_m").get<double>()};
+            ZoneSetting s{z.at("name").get<std::string>(), z.at("distance_m").get<double>(),
+                          z.at("hysteresis_m").get<double>()};
+            // What an override says of itself (files written before these were kept have none).
+            if (z.contains("origin")) s.origin = z.at("origin").get<std::string>();
+            if (z.contains("time")) s.time_utc = z.at("time").get<std::string>();
+            if (z.contains("config")) {
+                const auto& c = z.at("config");
+                if (c.contains("distance_m")) s.config_distance_m = c.at("distance_m").get<double>();
+                if (c.contains("hysteresis_m")) s.config_hysteresis_m = c.at("hysteresis_m").get<double>();
+            }
             // The same rules as a write over Modbus: a saved value is applied only if it could have been written.
             if (auto why = zone_setting_problem(s)) throw std::runtime_error("zone " + s.name + ": " + *why);
             out.push_back(s);
@@ -159,8 +167,17 @@ std::vector<ZoneSetting> StateStore::parse_settings(const std::string& text, con
 bool StateStore::save_settings(const std::vector<ZoneSetting>& zones, std::string& error) const {
     nlohmann::ordered_json j;
     j["zones"] = nlohmann::ordered_json::array();
-    for (const auto& z : zones)
-        j["zones"].push_back({{"name", z.name}, {"distance_m", z.distance_m}, {"hysteresis_m", z.hysteresis_m}});
+    for (const auto& z : zones) {
+        nlohmann::ordered_json e = {{"name", z.name}, {"distance_m", z.distance_m}, {"hysteresis_m", z.hysteresis_m}};
+        if (!z.origin.empty()) e["origin"] = z.origin;
+        if (!z.time_utc.empty()) e["time"] = z.time_utc;
+        if (z.config_distance_m || z.config_hysteresis_m) {
+            e["config"] = nlohmann::ordered_json::object();
+            if (z.config_distance_m) e["config"]["distance_m"] = *z.config_distance_m;
+            if (z.config_hysteresis_m) e["config"]["hysteresis_m"] = *z.config_hysteresis_m;
+        }
+        j["zones"].push_back(e);
+    }
     return write_atomic("settings.json", j.dump(2) + "\n", error);
 }
 

@@ -5,14 +5,23 @@
 #include <mutex>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace ranged {
 
 struct ZoneSetting {
+    ZoneSetting(std::string name_ = {}, double distance = 0, double hysteresis = 0)
+        : name(std::move(name_)), distance_m(distance), hysteresis_m(hysteresis) {}
     std::string name;
     double distance_m = 0;
     double hysteresis_m = 0;
+    // As an override (a value changed at run time, kept in the state folder's settings.json): who changed it,
+    // when (UTC, ISO 8601), and the config's values it replaced. A config edited since is newer intent: at start
+    // the override is dropped when the config's values are no longer those.
+    std::string origin;
+    std::string time_utc;
+    std::optional<double> config_distance_m, config_hysteresis_m;
 };
 
 // The write rules of a zone setting changed at run time (the Modbus holding registers take exactly these, in
@@ -35,12 +44,31 @@ public:
         std::lock_guard<std::mutex> lock(mutex_);
         return version_;
     }
-    void set_zone(size_t k, std::optional<double> distance_m, std::optional<double> hysteresis_m) {
+    // `origin` says who wrote it, for the log and the overrides file ("modbus").
+    void set_zone(size_t k, std::optional<double> distance_m, std::optional<double> hysteresis_m,
+                  const std::string& origin = "modbus") {
         std::lock_guard<std::mutex> lock(mutex_);
         if (k >= zones_.size()) return;
         if (distance_m) zones_[k].distance_m = *distance_m;
         if (hysteresis_m) zones_[k].hysteresis_m = *hysteresis_m;
+        zones_[k].origin = origin;
         ++version_;
+    }
+    // Every zone back to these values (the config's), as one change; not counted as a write.
+    void reset_zones(const std::vector<ZoneSetting>& zones) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        zones_ = zones;
+    }
+    void request_clear_overrides(const std::string& origin) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        clear_overrides_ = origin;
+    }
+    // Who asked for the overrides to be cleared, once; empty when nobody did.
+    std::string take_clear_overrides() {
+        std::lock_guard<std::mutex> lock(mutex_);
+        std::string r;
+        r.swap(clear_overrides_);
+        return r;
     }
     // Count resets: line index, or -1 for every line.
     void request_count_reset(int line) {
@@ -70,6 +98,7 @@ private:
     uint64_t version_ = 0;
     std::vector<int> count_resets_;
     bool latch_reset_ = false;
+    std::string clear_overrides_;
 };
 
 }  // namespace ranged

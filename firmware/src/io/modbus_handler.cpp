@@ -69,6 +69,7 @@ int ModbusHandler::validate_write(const uint8_t* pdu, size_t pdu_len, bool apply
         if (line < kMaxLines && static_cast<size_t>(line) >= line_count_) return MODBUS_EXCEPTION_ILLEGAL_DATA_ADDRESS;
         if (apply && on) {
             if (a == kCoilResetLatches) control_.request_latch_reset();
+            else if (a == kCoilClearOverrides) control_.request_clear_overrides("modbus");
             else control_.request_count_reset(a == kCoilResetAll ? -1 : line);
         }
         return 0;

@@ -85,6 +85,9 @@ std::vector<RegisterDef> register_map() {
     }
     m.push_back({T::Coil, kCoilResetAll, 1, "reset_all_lines", "", "write 1: reset every line's counts", true, 0, 1});
     m.push_back({T::Coil, kCoilResetLatches, 1, "reset_latches", "", "write 1: release latched zones", true, 0, 1});
+    m.push_back({T::Coil, kCoilClearOverrides, 1, "clear_overrides", "",
+                 "write 1: every zone back to the config's distance and hysteresis (the overrides written at run time, "
+                 "kept in the state folder, are dropped)", true, 0, 1});
     for (int k = 0; k < kMaxZones; ++k)
         m.push_back({T::Discrete, kExtStart + k, 1, "zone" + std::to_string(k) + "_alarm", "", "zone alarms"});
     for (int k = 0; k < kMaxZones; ++k)

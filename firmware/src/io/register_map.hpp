@@ -33,10 +33,11 @@ constexpr int kNearestObjects = 8;
 constexpr int kInputCount = 138;        // input registers 0..137
 constexpr int kExtStart = 80;           // the extensions in every table start here
 constexpr int kHoldingCount = 2 * kMaxZones;  // 80..111
-constexpr int kCoilCount = kMaxLines + 2;     // 80..97
+constexpr int kCoilCount = kMaxLines + 3;     // 80..98
 constexpr int kDiscreteCount = 35;            // 80..114
 constexpr int kCoilResetAll = kExtStart + kMaxLines;      // 96
 constexpr int kCoilResetLatches = kExtStart + kMaxLines + 1;  // 97
+constexpr int kCoilClearOverrides = kExtStart + kMaxLines + 2;  // 98
 // The zone write rules of common/control.hpp, in the registers' millimetres.
 constexpr int kZoneDistanceMinMm = static_cast<int>(kZoneSettingDistanceMinM * 1000 + 0.5);
 constexpr int kZoneDistanceMaxMm = static_cast<int>(kZoneSettingDistanceMaxM * 1000 + 0.5);
