@@ -42,6 +42,11 @@ def slots(table: str, name: str) -> int:
     return k
 
 
+def fault_meanings(codes: list[str]) -> dict[str, str]:
+    table = {f["code"]: f["meaning"] for f in register_map()["fault_bits"]}
+    return {c: table.get(c, "") for c in codes}
+
+
 def fault_names(bits: int) -> list[str]:
     table = {f["bit"]: f["code"] for f in register_map()["fault_bits"]}
     return [table.get(b, f"bit{b}") for b in range(16) if bits >> b & 1]
@@ -56,13 +61,16 @@ class Sample:
     zones: list[dict] = field(default_factory=list)
     lines: list[dict] = field(default_factory=list)
     faults: list[str] = field(default_factory=list)
+    # Why each fault is raised: the record's fault_causes over a JSON serial line; over Modbus and the ASCII
+    # line, which carry the bits only, the fault table's meaning of each code.
+    fault_causes: dict[str, str] = field(default_factory=dict)
     fps: float | None = None
     status: int | None = None
 
     def record(self) -> dict[str, Any]:
         return {"wall_s": round(self.wall_s, 3), "frame": self.frame, "nearest_m": self.nearest_m,
                 "objects": self.objects, "zones": self.zones, "lines": self.lines, "faults": self.faults,
-                "fps": self.fps}
+                "fault_causes": self.fault_causes, "fps": self.fps}
 
 
 def _mm(v: int) -> float | None:
@@ -84,6 +92,7 @@ def from_registers(a: list[int], b: list[int], t: float) -> Sample:
     frames = value("frames_processed")
     s = Sample(t, frames - 1 if frames else None, _mm(value("nearest_mm")), status=value("status"))
     s.faults = fault_names(value("fault_bits"))
+    s.fault_causes = fault_meanings(s.faults)
     for k in range(slots("input", "object{k}_flags")):
         if value(f"object{k}_flags") & 1:
             s.objects.append({"id": value(f"object{k}_id"), "class": value(f"object{k}_class"),
@@ -116,6 +125,7 @@ def parse_serial_line(line: str, t: float) -> Sample | None:
         s.zones = [{"index": k, "alarm": True} for k in range(32) if zone_bits >> k & 1]
         s.lines = [{"index": "total", "in": int(f[4]), "out": int(f[5])}]
         s.faults = fault_names(int(f[6]))
+        s.fault_causes = fault_meanings(s.faults)
         return s
     if line.startswith("{"):
         try:
@@ -124,6 +134,8 @@ def parse_serial_line(line: str, t: float) -> Sample | None:
             return None
         s = Sample(t, r.get("frame"), r.get("nearest_m"), r.get("objects", []), r.get("zones", []),
                    r.get("lines", []), r.get("faults", []))
+        causes = r.get("fault_causes") if isinstance(r.get("fault_causes"), dict) else {}
+        s.fault_causes = {**fault_meanings(s.faults), **{str(k): str(v) for k, v in causes.items()}}
         return s
     return None
 
@@ -193,7 +205,8 @@ def _view(s: Sample | None, fps: float | None):
                                  f"{'/' + z['output'] if 'output' in z else ''}" for z in s.zones) or "-")
     t.add_row("counts", "  ".join(f"{ln.get('name', ln.get('index'))}: in {ln['in']} out {ln['out']}"
                                   for ln in s.lines) or "-")
-    t.add_row("faults", ", ".join(s.faults) or "none")
+    t.add_row("faults", "\n".join(f"{f}: {s.fault_causes[f]}" if s.fault_causes.get(f) else f for f in s.faults)
+              or "none")
     t.add_row("fps", "--" if fps is None else f"{fps:.1f}")
     return t
 

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import cv2
+import numpy as np
 import pytest
 
 from conftest import mono_config
@@ -146,6 +147,30 @@ def test_monitor_over_modbus_tcp(recordings, tmp_path: Path) -> None:
         # The live view (rich) also runs, for a person.
         r = rangecfg("monitor", "--seconds", "1", env={"RANGECFG_MODBUS": f"127.0.0.1:{port}"})
         assert r.returncode == 0 and "nearest" in r.stdout
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+
+
+def test_monitor_shows_why_each_fault_is_raised(recordings, tmp_path: Path, pty_pair) -> None:
+    """Over a JSON serial line the record's causes; the calibration here is for another size than the frames."""
+    rec = recordings("approach", frames=150)
+    fs = cv2.FileStorage(str(tmp_path / "c.yaml"), cv2.FILE_STORAGE_WRITE)
+    fs.write("image_width", 1280)
+    fs.write("image_height", 720)
+    fs.write("camera_matrix", np.array([[900.0, 0, 640], [0, 900, 360], [0, 0, 1]]))
+    fs.release()
+    cfg = mono_config(tmp_path, rec["source"], str(tmp_path / "c.yaml"),
+                      extra=f'[outputs.serial]\ndevice = "{pty_pair.a}"\nformat = "jsonl"')
+    proc = subprocess.Popen([str(RANGED), "-c", str(cfg)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        r = rangecfg("monitor", "--serial", str(pty_pair.b), "--json", "--count", "3", "--seconds", "60")
+        assert r.returncode == 0, r.stderr
+        why = "calibrated for 1280x720 but the camera gives 640x480"
+        assert all(why in json.loads(x)["fault_causes"]["no_calibration"] for x in r.stdout.splitlines())
+        # And on the person's view.
+        r = rangecfg("monitor", "--serial", str(pty_pair.b), "--count", "3", "--seconds", "60")
+        assert r.returncode == 0 and "no_calibration: camera.calibration:" in r.stdout.replace("\n", " "), r.stdout
     finally:
         proc.terminate()
         proc.wait(timeout=20)
