@@ -88,8 +88,9 @@ def config_md(schema: dict) -> str:
             "it with fault `camera_lost`); a calibration file not made yet is a warning (start-up runs with fault "
             "`no_calibration`); a calibration file that is there must be readable (rangecfg's OpenCV YAML, or ROS "
             "camera_info for a mono camera) and hold for the size a URI asks for; a stereo zone must be beyond the "
-            "matcher's minimum range; an `[outputs.gpio] chip` named by path or as gpiochipN must be there. Warnings "
-            "print as `FILE:LINE: key: warning: message` and leave the exit status 0.", ""]
+            "matcher's minimum range; an `[outputs.gpio] chip` named by path or as gpiochipN and the "
+            "`[outputs.serial] device` must be there. Warnings print as `FILE:LINE: key: warning: message` and "
+            "leave the exit status 0.", ""]
     return "\n".join(out)
 
 

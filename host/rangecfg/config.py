@@ -740,6 +740,11 @@ def check_files(text: str, file: str) -> list[Problem]:
             if node and not os.path.exists(node):
                 out.append(Problem(file, lines.key("outputs.gpio", -1, "chip"), "outputs.gpio.chip",
                                    f'"{chip}": no such GPIO chip on this machine ({node}); gpiodetect lists the chips'))
+    ser = outputs.get("serial") if isinstance(outputs, dict) else None
+    if isinstance(ser, dict) and isinstance(ser.get("device"), str) and not os.path.exists(ser["device"]):
+        out.append(Problem(file, lines.key("outputs.serial", -1, "device"), "outputs.serial.device",
+                           f"{ser['device']}: no such serial device on this machine (ls -l /dev/serial/by-id lists "
+                           "USB adapters by name)"))
     state = root.get("state", {})
     if isinstance(state, dict) and isinstance(state.get("path"), str):
         p = path_of(state["path"])

@@ -156,6 +156,9 @@ CASES: dict[str, tuple[Callable[[Path, dict], Path], str]] = {
         lambda t, r: write_config(t / "ranged.toml", f'[stereo]\nsource = "sbs:{r["source"]}"\n'
                                                      f'calibration = "{ros_info(t / "ros.yaml")}"\n'), "refused"),
     "a GPIO chip that is not there": (with_gpio, "refused"),
+    "a serial device that is not there": (
+        lambda t, r: mono_config(t, r["source"], r["calibration"], '[outputs.serial]\ndevice = "/dev/ttyNONE9"\n'),
+        "refused"),
     "what config init writes": (config_init, "warned"),
 }
 

@@ -7,10 +7,8 @@ import subprocess
 import threading
 from pathlib import Path
 
-import serial
-
 from conftest import mono_config
-from ranged_test import RANGED, read_jsonl
+from ranged_test import RANGED, read_all, read_jsonl
 
 
 def checksum(body: str) -> int:
@@ -18,15 +16,6 @@ def checksum(body: str) -> int:
     for ch in body.encode():
         cs ^= ch
     return cs
-
-
-def read_all(port: str, stop: threading.Event, sink: list[bytes]) -> None:
-    with serial.Serial(port, 115200, timeout=0.2) as s:
-        while not stop.is_set():
-            data = s.read(4096)
-            if data:
-                sink.append(data)
-        sink.append(s.read(65536))
 
 
 def run_with_serial(tmp_path: Path, rec: dict, pty_pair, fmt: str,
@@ -88,4 +77,4 @@ def test_serial_device_missing_exits_2(recordings, tmp_path: Path) -> None:
 device = "/dev/nonexistent-tty"
 """)
     r = subprocess.run([str(RANGED), "-c", str(cfg), "--fast"], capture_output=True, text=True, timeout=60)
-    assert r.returncode == 2 and "/dev/nonexistent-tty: cannot open" in r.stderr
+    assert r.returncode == 2 and "outputs.serial.device: /dev/nonexistent-tty: no such serial device on this machine" in r.stderr

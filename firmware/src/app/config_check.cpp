@@ -119,6 +119,12 @@ std::vector<ConfigProblem> check_referenced_files(const Config& config, const Op
             k.error("outputs.gpio.chip", "\"" + chip + "\": no such GPIO chip on this machine (" + node +
                                              "); gpiodetect lists the chips");
     }
+    if (c.serial) {
+        std::error_code ec;
+        if (!std::filesystem::exists(c.serial->device, ec))
+            k.error("outputs.serial.device", c.serial->device + ": no such serial device on this machine (ls -l "
+                                                                "/dev/serial/by-id lists USB adapters by name)");
+    }
     if (!c.state.path.empty()) {
         std::error_code ec;
         if (std::filesystem::exists(c.state.path, ec) && !std::filesystem::is_directory(c.state.path, ec))
