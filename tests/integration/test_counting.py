@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import signal
 import subprocess
+import threading
 from pathlib import Path
 
 import pytest
@@ -13,7 +14,9 @@ from pymodbus.client import ModbusTcpClient
 from conftest import read_truth
 from ranged_test import (
     RANGED,
+    free_port,
     press_sim_input,
+    read_all,
     read_jsonl,
     read_jsonl_so_far,
     run_ranged,
@@ -52,6 +55,75 @@ def test_every_crossing_counted_in_its_direction(recordings, tmp_path: Path, pre
     print(f"{preset}: truth in {t_in} out {t_out}; counted in {final['in']} out {final['out']}")
     assert t_in + t_out >= 3
     assert (final["in"], final["out"]) == (t_in, t_out)
+
+
+@pytest.mark.parametrize("preset", ["crossing", "crowd"])
+def test_each_crossing_is_an_event_on_the_record_where_its_count_rises(recordings, tmp_path: Path,
+                                                                      preset: str) -> None:
+    rec = recordings(preset)
+    out = tmp_path / "o.jsonl"
+    r = run_ranged(["-c", str(counting_config(tmp_path, rec)), "--fast", "--jsonl", str(out)])
+    assert r.returncode == 0, r.stderr
+    records = read_jsonl(out)
+    events = []
+    before = {ln["name"]: (0, 0) for ln in records[0]["lines"]}
+    for x in records:
+        rose = {ln["name"]: (ln["in"] - before[ln["name"]][0], ln["out"] - before[ln["name"]][1]) for ln in x["lines"]}
+        got = {name: (sum(e["line"] == name and e["dir"] == "in" for e in x.get("events", [])),
+                      sum(e["line"] == name and e["dir"] == "out" for e in x.get("events", []))) for name in rose}
+        assert got == rose, x
+        assert all(e["frame"] == x["frame"] and isinstance(e["track"], int) for e in x.get("events", [])), x
+        assert "events" not in x or x["events"], x  # no empty list: the key is there only with crossings
+        events += x.get("events", [])
+        before = {ln["name"]: (ln["in"], ln["out"]) for ln in x["lines"]}
+    # Each event is a true crossing: its direction, within a few frames of the truth's, one truth crossing each.
+    truth = [(t["frame"], c["direction"]) for t in read_truth(rec) for c in t["crossings"]]
+    unmatched = list(truth)
+    for e in events:
+        match = next((t for t in unmatched if t[1] == e["dir"] and abs(t[0] - e["frame"]) <= 5), None)
+        assert match is not None, (e, unmatched)
+        unmatched.remove(match)
+    assert not unmatched and len(events) == len(truth) >= 3
+
+
+def test_crossing_events_on_the_serial_line_and_modbus(recordings, tmp_path: Path, pty_pair) -> None:
+    rec = recordings("crossing")
+    port = free_port()
+    out = tmp_path / "o.jsonl"
+    cfg = counting_config(tmp_path, rec, extra=f'[outputs.serial]\ndevice = "{pty_pair.a}"\n'
+                                               f'[outputs.modbus]\ntcp = "127.0.0.1:{port}"\n')
+    got: list[bytes] = []
+    stop = threading.Event()
+    reader = threading.Thread(target=read_all, args=(str(pty_pair.b), stop, got))
+    reader.start()
+    proc = start_ranged(["-c", str(cfg), "--jsonl", str(out)], tmp_path / "stderr.txt")
+    try:
+        wait_for_frame(out, PAST_TWO_CROSSINGS, proc=proc)
+        c = ModbusTcpClient("127.0.0.1", port=port)
+        assert c.connect()
+        regs = c.read_input_registers(8, count=7, device_id=1).registers
+        c.close()
+        records = read_jsonl_so_far(out)
+        seen = [e for x in records for e in x.get("events", [])]
+        # The event counter and the last crossing: what the records up to now say (more may come meanwhile).
+        assert regs[0] << 16 | regs[1] >= len(seen) >= 2
+        assert regs[2] == 0 and regs[3] in (1, 2) and (regs[5] << 16 | regs[6]) >= seen[-1]["frame"]
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+        stop.set()
+        reader.join(timeout=20)
+    lines = b"".join(got).decode("ascii", errors="replace").splitlines()
+    sentences = [x for x in lines if x.startswith("$RNGEV,")]
+    events = [e for x in read_jsonl(out) for e in x.get("events", [])]
+    assert len(sentences) == len(events) >= 2
+    for line, e in zip(sentences, events, strict=True):
+        body, cs = line[1:].split("*")
+        x = 0
+        for ch in body.encode():
+            x ^= ch
+        assert f"{x:02X}" == cs.strip()
+        assert body.split(",")[1:] == [str(e["frame"]), "0", e["dir"], str(e["track"])]
 
 
 def test_static_scene_with_flicker_counts_nothing(recordings, tmp_path: Path) -> None:

@@ -14,6 +14,7 @@ import json
 import os
 import socket
 import subprocess
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -125,3 +126,15 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def read_all(port: str, stop: threading.Event, sink: list[bytes]) -> None:
+    """Reads a serial port (a pty's end) into sink until stop is set, then what is left."""
+    import serial
+
+    with serial.Serial(port, 115200, timeout=0.2) as s:
+        while not stop.is_set():
+            data = s.read(4096)
+            if data:
+                sink.append(data)
+        sink.append(s.read(65536))

@@ -204,6 +204,12 @@ Report FrameProcessor::process(const Frame& frame, const FrameContext& context) 
     const auto t2 = Clock::now();
     if (motion_) {
         r.lines = motion_->process(frame.image);
+        for (auto& e : motion_->take_events()) {
+            e.frame = frame.index;
+            r.events.push_back(e);
+            ++events_total_;
+            last_event_ = e;
+        }
         for (size_t k = 0; k < r.lines.size(); ++k)
             if (k >= last_counts_.size() || r.lines[k].in != last_counts_[k].in || r.lines[k].out != last_counts_[k].out)
                 counts_dirty_ = true;
@@ -243,6 +249,8 @@ Report FrameProcessor::process(const Frame& frame, const FrameContext& context) 
     const auto t4 = Clock::now();
     r.calibration_loaded = ranging_->calibrated();
     r.frames_processed = ++processed_;
+    r.events_total = events_total_;
+    r.last_event = last_event_;
     r.dropped_frames = context.dropped_frames;
     if (!r.objects.empty()) ++measured_frames_;
     r.stages = {{"health", ms_between(t0, t1)}};
@@ -259,6 +267,7 @@ Report FrameProcessor::idle(bool stale, bool lost, const FrameContext& context) 
     // No frame for stale_ms, or the camera is gone: every output goes to its safe state until frames return.
     Report idle = last_;
     idle.has_frame = false;
+    idle.events.clear();  // counted once, on the record of their frame
     if (stale) {
         idle.faults |= fault_bit(Fault::StaleFrames);
         set_cause(idle.fault_causes, Fault::StaleFrames,

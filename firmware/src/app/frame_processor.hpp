@@ -64,7 +64,9 @@ public:
 
 private:
     void save_overrides();
-    std::vector<ZoneSetting> overrides_;  // zones whose values differ from the config's, with origin and time
+    std::vector<ZoneSetting> overrides_;
+    uint32_t events_total_ = 0;  // crossings since start (Modbus event counter)
+    std::optional<CrossingEvent> last_event_;  // zones whose values differ from the config's, with origin and time
     void apply_commands();
     void note_save(bool ok, const std::string& what, const std::string& error);
     FaultBits state_faults(FaultCauses& causes) const;

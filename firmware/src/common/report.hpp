@@ -41,6 +41,14 @@ struct StageTiming {
     double ms;
 };
 
+// One crossing of a counting line: the line's count rises on the record that carries it.
+struct CrossingEvent {
+    int line = 0;      // index in config order
+    bool in = true;    // the line's "in" direction (else "out")
+    int track = 0;     // the moving object's track id
+    int64_t frame = 0;  // the frame on which it crossed
+};
+
 struct Report {
     bool has_frame = true;  // false: an idle tick (no frame for a while); only state sinks (GPIO, Modbus) use it
     int64_t frame = 0;
@@ -50,6 +58,9 @@ struct Report {
     std::optional<double> nearest_m;
     std::vector<ObjectReport> objects;  // nearest first
     std::vector<LineReport> lines;
+    std::vector<CrossingEvent> events;  // the crossings counted on this record
+    uint32_t events_total = 0;          // crossings counted since start (wraps at 2^32)
+    std::optional<CrossingEvent> last_event;
     std::vector<ZoneReport> zones;
     FaultBits faults = 0;
     FaultCauses fault_causes;  // for the active faults: why (the record's "fault_causes", the log, the status line)

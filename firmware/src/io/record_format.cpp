@@ -37,6 +37,15 @@ std::string format_json_record(const Report& r) {
     }
     auto& lines = j["lines"] = nlohmann::ordered_json::array();
     for (const auto& l : r.lines) lines.push_back({{"name", l.name}, {"in", l.in}, {"out", l.out}});
+    // Only on a record with crossings, so that the others stay as they were; each line's count rises on it.
+    if (!r.events.empty()) {
+        auto& events = j["events"] = nlohmann::ordered_json::array();
+        for (const auto& e : r.events) {
+            const std::string line = e.line >= 0 && static_cast<size_t>(e.line) < r.lines.size()
+                                         ? r.lines[static_cast<size_t>(e.line)].name : std::to_string(e.line);
+            events.push_back({{"line", line}, {"dir", e.in ? "in" : "out"}, {"track", e.track}, {"frame", e.frame}});
+        }
+    }
     auto& zones = j["zones"] = nlohmann::ordered_json::array();
     for (const auto& z : r.zones) {
         zones.push_back(
@@ -68,9 +77,17 @@ std::string format_ascii_sentence(const Report& r) {
     if (r.nearest_m) nearest = std::to_string(static_cast<long>(std::lround(*r.nearest_m * 1000.0)));
     std::string body = "RNG," + std::to_string(r.frame) + "," + nearest + "," + std::to_string(zone_bits) + "," +
                        std::to_string(in_total) + "," + std::to_string(out_total) + "," + std::to_string(r.faults);
-    char cs[4];
-    std::snprintf(cs, sizeof cs, "%02X", nmea_checksum(body));
-    return "$" + body + "*" + cs + "\r\n";
+    auto sentence = [](const std::string& b) {
+        char cs[4];
+        std::snprintf(cs, sizeof cs, "%02X", nmea_checksum(b));
+        return "$" + b + "*" + cs + "\r\n";
+    };
+    std::string out = sentence(body);
+    // A crossing: one $RNGEV sentence each after the frame's $RNG (readers that know only $RNG skip them).
+    for (const auto& e : r.events)
+        out += sentence("RNGEV," + std::to_string(e.frame) + "," + std::to_string(e.line) + "," + (e.in ? "in" : "out") +
+                        "," + std::to_string(e.track));
+    return out;
 }
 
 }  // namespace ranged

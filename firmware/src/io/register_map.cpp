@@ -43,6 +43,11 @@ std::vector<RegisterDef> register_map() {
         {T::Input, 4, 2, "frames_processed", "", "frames processed (32 bits, high word first)"},
         {T::Input, 6, 1, "objects", "", "objects measured in this frame"},
         {T::Input, 7, 1, "fault_bits", "bits", "fault bits, one per code of the fault table (docs/faults.md)"},
+        {T::Input, 8, 2, "events_total", "", "line crossings counted since start (32 bits): a change says a new one"},
+        {T::Input, 10, 1, "last_event_line", "", "the last crossing: its line index (65535 = none yet)"},
+        {T::Input, 11, 1, "last_event_dir", "", "its direction: 1 in, 2 out (0 = none yet)"},
+        {T::Input, 12, 1, "last_event_track", "", "its track id (low 16 bits)"},
+        {T::Input, 13, 2, "last_event_frame", "", "the frame on which it crossed (32 bits)"},
     };
     for (int k = 0; k < kMaxLines; ++k) {
         const std::string n = std::to_string(k);
@@ -140,6 +145,11 @@ RegisterImage build_register_image(const Report& r, const ImageContext& ctx) {
     put32(in, 4, r.frames_processed);
     in[6] = static_cast<uint16_t>(ranged_objects);
     in[7] = static_cast<uint16_t>(r.faults & 0xffff);
+    put32(in, 8, r.events_total);
+    in[10] = r.last_event ? static_cast<uint16_t>(r.last_event->line) : 65535;
+    in[11] = r.last_event ? (r.last_event->in ? 1 : 2) : 0;
+    in[12] = r.last_event ? static_cast<uint16_t>(r.last_event->track & 0xffff) : 0;
+    put32(in, 13, r.last_event ? static_cast<uint64_t>(r.last_event->frame) : 0);
     for (size_t k = 0; k < r.lines.size() && k < kMaxLines; ++k) {
         put32(in, 16 + 4 * static_cast<int>(k), r.lines[k].in);
         put32(in, 18 + 4 * static_cast<int>(k), r.lines[k].out);

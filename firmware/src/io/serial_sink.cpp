@@ -17,7 +17,9 @@ SerialSink::SerialSink(const SerialConfig& config, bool lossless) : config_(conf
 }
 
 void SerialSink::publish(const Report& r) {
-    if (config_.interval_ms > 0 && (r.time_s - last_sent_s_) * 1000.0 < config_.interval_ms - 1e-6) return;
+    // A record with a crossing is always sent: its event would be lost with the skipped line.
+    if (config_.interval_ms > 0 && r.events.empty() && (r.time_s - last_sent_s_) * 1000.0 < config_.interval_ms - 1e-6)
+        return;
     last_sent_s_ = r.time_s;
     writer_->push(config_.format == "jsonl" ? format_json_record(r) + "\r\n" : format_ascii_sentence(r));
 }

@@ -105,6 +105,7 @@ void MotionCounter::observe(Track& t, cv::Point2d p) {
             if (segments_intersect(t.last_outside[k], p, a - dir * (band + 1), b + dir * (band + 1))) {
                 if (side > 0) ++counts_[k].in;
                 else ++counts_[k].out;
+                events_.push_back({static_cast<int>(k), side > 0, t.id, 0});
             }
         }
         // An unconfirmed track keeps its first side and where it had it, so that a crossing made while it was

@@ -1,6 +1,7 @@
 // Moving objects (MOG2 with shadow detection), a tracker with stable ids, and line-crossing counts.
 #pragma once
 
+#include <utility>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -28,6 +29,8 @@ public:
     void set_counts(const std::vector<LineReport>& counts);  // restored state, matched by line name
     void reset(int line);                                     // one line's counts, or every line's with -1
     std::vector<MotionTrack> tracks() const;
+    // The crossings counted since the last call (their frame is the caller's to set).
+    std::vector<CrossingEvent> take_events() { return std::exchange(events_, {}); }
 
 private:
     struct Blob {
@@ -51,6 +54,7 @@ private:
     std::vector<LineConfig> lines_;
     MotionConfig config_;
     std::vector<LineReport> counts_;
+    std::vector<CrossingEvent> events_;
     cv::Ptr<cv::BackgroundSubtractorMOG2> mog2_;
     std::vector<Track> tracks_;
     int next_id_ = 1;
