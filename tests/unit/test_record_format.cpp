@@ -64,3 +64,20 @@ TEST(Record, NullWhenNothingMeasured) {
     EXPECT_TRUE(j["nearest_m"].is_null());
     EXPECT_TRUE(j["objects"].empty());
 }
+
+TEST(Events, OnTheRecordAndAsOneSentenceEachAfterTheFramesOwn) {
+    Report r = sample();
+    EXPECT_FALSE(nlohmann::json::parse(format_json_record(r)).contains("events"));  // none: the record as it was
+    r.events.push_back({1, false, 17, 42});
+    r.events.push_back({0, true, 18, 42});
+    const auto j = nlohmann::json::parse(format_json_record(r));
+    ASSERT_EQ(j.at("events").size(), 2u);
+    EXPECT_EQ(j["events"][0], nlohmann::json({{"line", "gate"}, {"dir", "out"}, {"track", 17}, {"frame", 42}}));
+    EXPECT_EQ(j["events"][1]["line"], "door");
+    const std::string s = format_ascii_sentence(r);
+    const std::string ev = "RNGEV,42,1,out,17";
+    char cs[3];
+    std::snprintf(cs, sizeof cs, "%02X", nmea_checksum(ev));
+    EXPECT_NE(s.find("\r\n$" + ev + "*" + cs + "\r\n"), std::string::npos) << s;
+    EXPECT_EQ(s.rfind("$RNG,42,", 0), 0u);
+}
