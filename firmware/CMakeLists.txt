@@ -128,7 +128,16 @@ install(FILES ${SYSTEMD_DIR}/ranged.service DESTINATION ${SYSTEMD_UNITDIR})
 install(FILES ${SYSTEMD_DIR}/ranged.sysusers DESTINATION ${SYSTEMD_SYSUSERSDIR} RENAME ranged.conf)
 install(FILES ${SYSTEMD_DIR}/ranged.tmpfiles DESTINATION ${SYSTEMD_TMPFILESDIR} RENAME ranged.conf)
 install(FILES ${SYSTEMD_DIR}/60-ranged.rules DESTINATION ${UDEV_DIR}/rules.d)
-install(FILES ${SYSTEMD_DIR}/ranged.toml DESTINATION /etc/ranged)
+# `make install` on a running system keeps an edited config: the new default goes beside it as
+# ranged.toml.dist. Into a DESTDIR (a package's staging root) it is always installed: there it is the conffile.
+install(CODE "
+  if(NOT \"\$ENV{DESTDIR}\" STREQUAL \"\" OR NOT EXISTS \"/etc/ranged/ranged.toml\")
+    file(INSTALL DESTINATION \"/etc/ranged\" TYPE FILE FILES \"${SYSTEMD_DIR}/ranged.toml\")
+  else()
+    file(INSTALL DESTINATION \"/etc/ranged\" TYPE FILE RENAME \"ranged.toml.dist\" FILES \"${SYSTEMD_DIR}/ranged.toml\")
+    message(STATUS \"Kept /etc/ranged/ranged.toml as it was; the new default config is /etc/ranged/ranged.toml.dist\")
+  endif()
+")
 install(DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/../docs/ DESTINATION ${CMAKE_INSTALL_DOCDIR})
 
 # make fuzz: libFuzzer on the Modbus request handler (needs clang: CXX=clang++-14).

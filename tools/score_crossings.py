@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """Scores a counter per crossing event against a hand-made truth file (tests/data/crossings/*/truth.csv).
 
-The daemon's records carry cumulative counts per line; an event is a rise of a line's `in` or `out` count, at
-the record's frame. Each truth crossing (frame, direction) is matched to at most one event of the same
+An event is one of the record's `events` (the frame on which the object crossed); records without that key (a
+peer's, or an older daemon's) give one per rise of a line's `in` or `out` count, at the record's frame.
+Each truth crossing (frame, direction) is matched to at most one event of the same
 direction within the tolerance (nearest first); unmatched events are false counts, unmatched truth crossings
 misses. Prints precision, recall, F1 and the totals.
 
@@ -41,11 +42,13 @@ def counted_events(records: Path, line: str) -> list[Event]:
         if not text.strip():
             continue
         r = json.loads(text)
+        events += [Event(e["frame"], e["dir"]) for e in r.get("events", []) if e["line"] == line]
         for ln in r["lines"]:
             if ln["name"] != line:
                 continue
             for d in ("in", "out"):
-                events += [Event(r["frame"], d)] * max(0, ln[d] - last[d])
+                if "events" not in r:
+                    events += [Event(r["frame"], d)] * max(0, ln[d] - last[d])
                 last[d] = ln[d]
     return events
 
