@@ -272,6 +272,8 @@ def _parser() -> argparse.ArgumentParser:
     mo.add_argument("--modbus", default=os.environ.get("RANGECFG_MODBUS"),
                     help="HOST[:PORT] (default $RANGECFG_MODBUS; port 502)")
     mo.add_argument("--serial", help="serial device carrying the $RNG or JSON lines")
+    mo.add_argument("-c", "--config", default=os.environ.get("RANGECFG_CONFIG"),
+                    help="the sensor's config, for zone, class and line names (default $RANGECFG_CONFIG)")
     mo.add_argument("--baud", type=int, default=115200, help="serial baud rate (default 115200)")
     mo.add_argument("--json", action="store_true", help="print one JSON record per update, for scripts")
     mo.add_argument("--plot", help="save distance against time as a PNG at the end")

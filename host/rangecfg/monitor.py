@@ -141,24 +141,47 @@ def parse_serial_line(line: str, t: float) -> Sample | None:
 
 
 class ModbusSource:
+    """The input table over Modbus TCP. A connection lost (the daemon stopped, restarted, reloaded) is
+    re-made with backoff; meanwhile `lost` says since when."""
+
     def __init__(self, target: str) -> None:
         from pymodbus.client import ModbusTcpClient
 
         host, _, port = target.partition(":")
         if not host or (port and not port.isdigit()):
             raise UsageError(f"--modbus: expected HOST[:PORT], found '{target}'")
+        self.where = f"{host}:{port or 502}"
         self.client = ModbusTcpClient(host, port=int(port or 502), timeout=1)
         if not self.client.connect():
-            raise Failure(f"--modbus: cannot connect to {host}:{port or 502}")
+            raise Failure(f"--modbus: cannot connect to {self.where}")
+        self.lost: float | None = None
+        self.next_try = 0.0
+        self.backoff_s = 0.5
 
     def read(self) -> Sample | None:
+        from pymodbus.exceptions import ModbusException
+
         t = time.time()
+        if self.lost is not None:
+            if time.monotonic() < self.next_try:
+                return None
+            if not self.client.connect():
+                self.next_try = time.monotonic() + self.backoff_s
+                self.backoff_s = min(5.0, self.backoff_s * 2)
+                return None
+            self.lost, self.backoff_s = None, 0.5
         # The whole input table, in two reads (a request takes 125 registers at most): to the objects' block,
         # then from it to the end.
         split = register("input", "object0_distance_mm")["address"]
         end = max(r["address"] + r["words"] for r in register_map()["registers"] if r["table"] == "input")
-        a = self.client.read_input_registers(0, count=split, device_id=1)
-        b = self.client.read_input_registers(split, count=end - split, device_id=1)
+        try:
+            a = self.client.read_input_registers(0, count=split, device_id=1)
+            b = self.client.read_input_registers(split, count=end - split, device_id=1)
+        except (ModbusException, OSError):
+            self.client.close()
+            self.lost = self.lost or t
+            self.next_try = time.monotonic() + self.backoff_s
+            return None
         if a.isError() or b.isError():
             return None
         return from_registers(a.registers, b.registers, t)
@@ -168,17 +191,36 @@ class ModbusSource:
 
 
 class SerialSource:
+    """The $RNG or JSON lines on a serial port. A port that goes away (a USB adapter pulled) is re-opened."""
+
     def __init__(self, device: str, baud: int) -> None:
         import serial
 
+        self.device, self.baud = device, baud
         try:
             self.port = serial.Serial(device, baud, timeout=0.2)
         except (serial.SerialException, OSError) as e:
             raise UsageError(f"--serial: cannot open {device}: {e}") from e
         self.buf = b""
+        self.lost: float | None = None
+        self.where = device
 
     def read(self) -> Sample | None:
-        self.buf += self.port.read(4096)
+        import serial
+
+        if self.lost is not None:
+            try:
+                self.port = serial.Serial(self.device, self.baud, timeout=0.2)
+                self.lost = None
+            except (serial.SerialException, OSError):
+                time.sleep(0.5)
+                return None
+        try:
+            self.buf += self.port.read(4096)
+        except (serial.SerialException, OSError):
+            self.port.close()
+            self.lost = time.time()
+            return None
         last = None
         while b"\n" in self.buf:
             line, self.buf = self.buf.split(b"\n", 1)
@@ -191,10 +233,41 @@ class SerialSource:
         self.port.close()
 
 
-def _view(s: Sample | None, fps: float | None):
+def config_names(path: str) -> dict[str, list[str]]:
+    """Zone, class and line names by index, from the sensor's config: Modbus and the ASCII line carry indices."""
+    import tomllib
+
+    try:
+        root = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+        raise UsageError(f"-c {path}: cannot read the config: {e}") from e
+
+    def names(table: str) -> list[str]:
+        items = root.get(table) if isinstance(root.get(table), list) else []
+        return [str(x.get("name", k)) if isinstance(x, dict) else str(k) for k, x in enumerate(items)]
+
+    return {"zone": names("zone"), "object": names("object"), "line": names("line")}
+
+
+def name_things(s: Sample, names: dict[str, list[str]]) -> None:
+    def at(kind: str, k: Any) -> str | None:
+        return names[kind][k] if isinstance(k, int) and 0 <= k < len(names[kind]) else None
+
+    for z in s.zones:
+        z.setdefault("name", at("zone", z.get("index")) or z.get("index"))
+    for ln in s.lines:
+        ln.setdefault("name", at("line", ln.get("index")) or ln.get("index"))
+    for o in s.objects:
+        if isinstance(o.get("class"), int):
+            o["class"] = at("object", o["class"]) or o["class"]
+
+
+def _view(s: Sample | None, fps: float | None, lost: str | None = None):
     from rich.table import Table
 
     t = Table(title="ranged monitor", show_header=False)
+    if lost:
+        t.add_row("[bold red]reconnecting[/]", lost)
     if s is None:
         t.add_row("waiting", "no data yet")
         return t
@@ -252,9 +325,25 @@ def run(args) -> int:
 
         live = Live(_view(None, None), console=Console(stderr=False), refresh_per_second=10)
         live.start()
+    names = config_names(args.config) if getattr(args, "config", None) else None
+    said_lost = False
     try:
         while True:
             s = src.read()
+            lost = None
+            if src.lost is not None:
+                lost = f"{src.where}: connection lost at {time.strftime('%H:%M:%S', time.localtime(src.lost))}; " \
+                       "retrying"
+                if not said_lost:
+                    print(f"rangecfg: {lost}", file=sys.stderr, flush=True)
+                said_lost = True
+                if live:
+                    live.update(_view(samples[-1] if samples else None, None, lost))
+            elif said_lost:
+                print(f"rangecfg: {src.where}: connected again", file=sys.stderr, flush=True)
+                said_lost = False
+            if s is not None and names:
+                name_things(s, names)
             if s is not None:
                 if s.frame is not None:
                     if last_frame and s.frame > last_frame[1] and s.wall_s > last_frame[0]:
@@ -274,6 +363,8 @@ def run(args) -> int:
                 break
             if args.modbus:
                 time.sleep(0.1)  # 10 Hz: above the 5 Hz a person needs, far below what the server takes
+            elif lost:
+                time.sleep(0.1)
     except KeyboardInterrupt:
         pass
     finally:

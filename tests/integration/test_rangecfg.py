@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -14,7 +15,7 @@ import numpy as np
 import pytest
 
 from conftest import mono_config
-from ranged_test import RANGED, run_ranged, wait_for_frame
+from ranged_test import RANGED, run_ranged, wait_for, wait_for_frame
 
 
 def rangecfg(*args: str, env: dict | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
@@ -150,6 +151,37 @@ def test_monitor_over_modbus_tcp(recordings, tmp_path: Path) -> None:
     finally:
         proc.terminate()
         proc.wait(timeout=20)
+
+
+def test_monitor_reconnects_when_the_daemon_restarts_and_names_what_it_shows(recordings, tmp_path: Path) -> None:
+    rec = recordings("approach", frames=300)
+    port = _port()
+    cfg = mono_config(tmp_path, rec["source"], rec["calibration"], extra=f'[outputs.modbus]\ntcp = "127.0.0.1:{port}"')
+    daemon = [str(RANGED), "-c", str(cfg), "--loop"]
+    d = subprocess.Popen(daemon, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    out, err = tmp_path / "monitor.out", tmp_path / "monitor.err"
+    with out.open("w") as fo, err.open("w") as fe:
+        m = subprocess.Popen([sys.executable, "-m", "rangecfg.cli", "monitor", "--modbus", f"127.0.0.1:{port}",
+                              "--json", "-c", str(cfg), "--seconds", "300"], stdout=fo, stderr=fe)
+    try:
+        def records() -> list[dict]:
+            return [json.loads(x) for x in out.read_text().splitlines() if x.strip()]
+
+        wait_for(lambda: len(records()) >= 3, 120, "monitor records", m)
+        assert records()[-1]["zones"][0]["name"] == "stop"  # from the config, not an index
+        d.terminate()
+        d.wait(timeout=20)
+        wait_for(lambda: "connection lost" in err.read_text(), 120, "the monitor saying the connection is lost", m)
+        seen = len(records())
+        d = subprocess.Popen(daemon, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        wait_for(lambda: "connected again" in err.read_text() and len(records()) > seen + 2, 120,
+                 "the monitor reading the restarted daemon", m)
+    finally:
+        m.send_signal(signal.SIGINT)
+        rc = m.wait(timeout=20)
+        d.terminate()
+        d.wait(timeout=20)
+    assert rc == 0 and "Traceback" not in err.read_text(), err.read_text()
 
 
 def test_monitor_shows_why_each_fault_is_raised(recordings, tmp_path: Path, pty_pair) -> None:

@@ -77,4 +77,5 @@ def test_serial_device_missing_exits_2(recordings, tmp_path: Path) -> None:
 device = "/dev/nonexistent-tty"
 """)
     r = subprocess.run([str(RANGED), "-c", str(cfg), "--fast"], capture_output=True, text=True, timeout=60)
-    assert r.returncode == 2 and "outputs.serial.device: /dev/nonexistent-tty: no such serial device on this machine" in r.stderr
+    assert r.returncode == 2
+    assert "outputs.serial.device: /dev/nonexistent-tty: no such serial device on this machine" in r.stderr
