@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import cv2
+import pytest
 from pymodbus.client import ModbusTcpClient
 
 from conftest import mono_config, read_truth
@@ -329,17 +330,20 @@ def test_processing_over_budget_is_a_fault(tmp_path: Path) -> None:
             assert not any(over)
 
 
-def test_a_camera_not_there_at_start_is_a_fault_not_an_exit(tmp_path: Path) -> None:
-    """A USB camera that enumerates after the daemon starts: before, the daemon exited 2 (and systemd soon
-    stopped restarting it). Now it runs with camera_lost raised and every output off, re-opening with backoff
-    (the VM test plugs the camera in later and sees frames)."""
+@pytest.mark.parametrize("kind", ["v4l2", "libcamera"])
+def test_a_camera_not_there_at_start_is_a_fault_not_an_exit(tmp_path: Path, kind: str) -> None:
+    """A USB camera that enumerates after the daemon starts (or a CSI camera libcamera does not see): before,
+    the daemon exited 2 (and systemd soon stopped restarting it). Now it runs with camera_lost raised and every
+    output off, re-opening with backoff (the VM test plugs the camera in later and sees frames)."""
     bit = {f["code"]: f["bit"] for f in json.loads(run_ranged(["--print-fault-table"]).stdout)}["camera_lost"]
     port = free_port()
     log = tmp_path / "gpio.jsonl"
-    device = tmp_path / "video-not-yet"
-    cfg = write_config(tmp_path / "c.toml", f'[camera]\nsource = "v4l2:{device}"\nfocal_px = 600\n'
+    source = f"v4l2:{tmp_path / 'video-not-yet'}" if kind == "v4l2" else "libcamera:7"  # this machine has none
+    cfg = write_config(tmp_path / "c.toml", f'[camera]\nsource = "{source}"\nfocal_px = 600\n'
                                             f'[outputs.gpio]\nchip = "sim:{log}"\nfault_line = 22\n'
                                             f'[outputs.modbus]\ntcp = "127.0.0.1:{port}"\n')
+    if "this build has no libcamera" in run_ranged(["--check-config", "-c", str(cfg)]).stdout:
+        pytest.skip("this build has no libcamera (libcamera-dev was not found at build time)")
     stderr = tmp_path / "stderr.txt"
     proc = start_ranged(["-c", str(cfg)], stderr)
     try:

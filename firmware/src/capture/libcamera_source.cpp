@@ -70,7 +70,8 @@ bool LibcameraSource::open(std::string& error) {
         std::string ids;
         for (const auto& c : cameras) ids += (ids.empty() ? "" : ", ") + c->id();
         if (opt_.camera.find_first_not_of("0123456789") == std::string::npos) {
-            const size_t k = std::stoul(opt_.camera);
+            // Digits only, but perhaps more than fit: an index past every camera either way.
+            const size_t k = opt_.camera.size() > 9 ? cameras.size() : std::stoul(opt_.camera);
             if (k < cameras.size()) camera_ = cameras[k];
             else
                 why = "no camera " + opt_.camera + "; libcamera sees " + std::to_string(cameras.size()) + " camera(s)" +
@@ -80,6 +81,7 @@ bool LibcameraSource::open(std::string& error) {
             if (!camera_) why = "no camera with this id; libcamera sees: " + (ids.empty() ? "none" : ids);
         }
     }
+    absent_ = !camera_;
     if (!camera_) return fail(why);
     id_ = camera_->id();
     if (camera_->acquire() != 0) {

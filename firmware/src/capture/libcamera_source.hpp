@@ -50,6 +50,8 @@ public:
     void close() override;
     ReadStatus read(Frame& frame) override;
     bool live() const override { return true; }
+    // libcamera does not see the camera (not plugged in yet, or another index): start-up waits for it.
+    bool absent() const override { return absent_; }
     double fps() const override { return opt_.fps; }
     std::string describe() const override;
     uint64_t driver_drops() const override { return drops_; }
@@ -69,6 +71,7 @@ private:
     uint32_t pixel_format_ = 0;  // DRM fourcc of the configured stream
     int width_ = 0, height_ = 0, stride_ = 0;
     std::string id_;
+    bool absent_ = false;
 
     std::mutex mutex_;
     std::condition_variable cv_;
