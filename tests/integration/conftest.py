@@ -155,6 +155,19 @@ distance_m = 0.80
 """)
 
 
+def calibration_1280x720(path: Path) -> Path:
+    """A mono calibration made for 1280x720: the synthesized recordings are 640x480."""
+    import cv2
+    import numpy as np
+
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    fs.write("image_width", 1280)
+    fs.write("image_height", 720)
+    fs.write("camera_matrix", np.array([[900.0, 0, 640], [0, 900, 360], [0, 0, 1]]))
+    fs.release()
+    return path
+
+
 def read_truth(info: dict) -> list[dict]:
     return read_jsonl(Path(info["truth"]))
 

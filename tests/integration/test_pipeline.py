@@ -9,7 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from conftest import mono_config, read_truth
+from conftest import calibration_1280x720, mono_config, read_truth
 from ranged_test import read_jsonl, run_ranged, write_config
 
 VOLATILE = ("latency_ms",)
@@ -162,11 +162,7 @@ def test_no_calibration_is_a_fault_not_a_crash(recordings, tmp_path: Path) -> No
 
 def test_calibration_for_another_image_size(recordings, tmp_path: Path) -> None:
     rec = recordings("approach", frames=10)
-    fs = cv2.FileStorage(str(tmp_path / "c.yaml"), cv2.FILE_STORAGE_WRITE)
-    fs.write("image_width", 1280)
-    fs.write("image_height", 720)
-    fs.write("camera_matrix", np.array([[900.0, 0, 640], [0, 900, 360], [0, 0, 1]]))
-    fs.release()
+    calibration_1280x720(tmp_path / "c.yaml")
     cfg = mono_config(tmp_path, rec["source"], str(tmp_path / "c.yaml"))
     r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(tmp_path / "o.jsonl")])
     assert r.returncode == 0

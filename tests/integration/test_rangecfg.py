@@ -11,10 +11,9 @@ import sys
 from pathlib import Path
 
 import cv2
-import numpy as np
 import pytest
 
-from conftest import mono_config
+from conftest import calibration_1280x720, mono_config
 from ranged_test import RANGED, run_ranged, wait_for, wait_for_frame
 
 
@@ -187,11 +186,7 @@ def test_monitor_reconnects_when_the_daemon_restarts_and_names_what_it_shows(rec
 def test_monitor_shows_why_each_fault_is_raised(recordings, tmp_path: Path, pty_pair) -> None:
     """Over a JSON serial line the record's causes; the calibration here is for another size than the frames."""
     rec = recordings("approach", frames=150)
-    fs = cv2.FileStorage(str(tmp_path / "c.yaml"), cv2.FILE_STORAGE_WRITE)
-    fs.write("image_width", 1280)
-    fs.write("image_height", 720)
-    fs.write("camera_matrix", np.array([[900.0, 0, 640], [0, 900, 360], [0, 0, 1]]))
-    fs.release()
+    calibration_1280x720(tmp_path / "c.yaml")
     cfg = mono_config(tmp_path, rec["source"], str(tmp_path / "c.yaml"),
                       extra=f'[outputs.serial]\ndevice = "{pty_pair.a}"\nformat = "jsonl"')
     proc = subprocess.Popen([str(RANGED), "-c", str(cfg)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
