@@ -159,7 +159,8 @@ def _board_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dictionary", default="DICT_5X5_100", help="ChArUco ArUco dictionary (default DICT_5X5_100)")
 
 
-def _parser() -> argparse.ArgumentParser:
+def build_parser() -> argparse.ArgumentParser:
+    """The whole command tree; tools/gen_man.py builds the man page and the completions from it."""
     p = argparse.ArgumentParser(prog="rangecfg", description="Host tool for the ranged camera proximity sensor.",
                                 epilog="example: rangecfg synth approach -o /tmp/approach")
     p.add_argument("--version", action="version", version=f"rangecfg {__version__}")
@@ -183,7 +184,9 @@ def _parser() -> argparse.ArgumentParser:
     c = sub.add_parser("calibrate", help="calibrate a camera or a stereo pair from a checkerboard or ChArUco",
                        description="Calibrate from image files or a live camera. Views whose reprojection error "
                                    "stands far above the rest are rejected and named; the result with every view is "
-                                   "reported too.")
+                                   "reported too.",
+                       epilog="example: rangecfg calibrate mono --images 'calib/left*.jpg' --board chess:9x6 "
+                              "--square-m 0.025 -o calib/mono.yaml")
     csub = c.add_subparsers(dest="kind", metavar="mono|stereo", required=True)
     for kind in ("mono", "stereo"):
         k = csub.add_parser(kind, help=f"{kind} calibration",
@@ -230,7 +233,8 @@ def _parser() -> argparse.ArgumentParser:
 
     default_cfg = os.environ.get("RANGECFG_CONFIG")
     cf = sub.add_parser("config", help="write, check, show and edit a ranged config",
-                        description="The same schema as the daemon's --check-config (firmware/schema/config.json).")
+                        description="The same schema as the daemon's --check-config (firmware/schema/config.json).",
+                        epilog="example: rangecfg config check /etc/ranged/ranged.toml")
     csub2 = cf.add_subparsers(dest="action", metavar="init|check|show|set|overrides", required=True)
     ci = csub2.add_parser("init", help="write a commented starting config",
                           epilog="example: rangecfg config init --use count --camera v4l2:/dev/video0 -o ranged.toml")
@@ -298,7 +302,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = _parser()
+    parser = build_parser()
     args = parser.parse_args(argv)
     handler: Handler | None = getattr(args, "handler", None)
     if handler is None:
