@@ -216,7 +216,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "the daemon's sub-pixel edges; D the distance, L the class's size_m.",
                        epilog="example: rangecfg focal box_1m.png -c ranged.toml --object red_box --distance-m 1.0 "
                               "-o calib/focal.yaml")
-    f.add_argument("image")
+    f.add_argument("image", help="image of the object at --distance-m")
     f.add_argument("-c", "--config", default=os.environ.get("RANGECFG_CONFIG", "/etc/ranged/ranged.toml"),
                    help="config with the object class (default $RANGECFG_CONFIG or /etc/ranged/ranged.toml)")
     f.add_argument("--object", required=True, help="the [[object]] name")
@@ -238,7 +238,9 @@ def build_parser() -> argparse.ArgumentParser:
     csub2 = cf.add_subparsers(dest="action", metavar="init|check|show|set|overrides", required=True)
     ci = csub2.add_parser("init", help="write a commented starting config",
                           epilog="example: rangecfg config init --use count --camera v4l2:/dev/video0 -o ranged.toml")
-    ci.add_argument("--use", choices=["mono", "stereo", "count"], required=True)
+    ci.add_argument("--use", choices=["mono", "stereo", "count"], required=True,
+                    help="mono: distance to objects of known size; stereo: the nearest obstacle in a region; "
+                         "count: objects crossing a line")
     ci.add_argument("--camera", default="v4l2:/dev/video0", help="camera source URI (default v4l2:/dev/video0)")
     ci.add_argument("-o", "--output", help="file to write (default: standard output)")
     ci.add_argument("--force", action="store_true", help="replace an existing file")
@@ -256,7 +258,7 @@ def build_parser() -> argparse.ArgumentParser:
         c2.add_argument("file", nargs="?" if default_cfg else None, default=default_cfg,
                         help="config file (default $RANGECFG_CONFIG)")
         if name == "show":
-            c2.add_argument("--effective", action="store_true")
+            c2.add_argument("--effective", action="store_true", help="apply the overrides changed at run time")
         if name == "overrides":
             g = c2.add_mutually_exclusive_group()
             g.add_argument("--clear", action="store_true", help="remove the overrides file (the config's values apply "
