@@ -4,6 +4,7 @@
 docs/config.md  from firmware/schema/config.json (the schema both readers use)
 docs/faults.md  from `ranged --print-fault-table`
 docs/modbus.md  from `ranged --print-register-map`
+docs/man/, host/completion/  from rangecfg's parser and `ranged --help` (tools/gen_man.py, tools/gen_completion.py)
 With --check, writes nothing and exits 1 when a file differs (the tests run that).
 """
 
@@ -14,6 +15,8 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+
+import gen_man
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -163,12 +166,14 @@ def main() -> int:
              ROOT / "docs" / "modbus.md": modbus_md(regmap),
              # rangecfg monitor and registers read this copy where no daemon is installed.
              ROOT / "host" / "rangecfg" / "register_map.json": json.dumps(regmap, indent=2) + "\n"}
+    files |= gen_man.generated(args.ranged)
     stale = [p for p, text in files.items() if not p.is_file() or p.read_text() != text]
     if args.check:
         for p in stale:
             print(f"{p.relative_to(ROOT)} is out of date: run tools/gen_docs.py", file=sys.stderr)
         return 1 if stale else 0
     for p in stale:
+        p.parent.mkdir(parents=True, exist_ok=True)
         p.write_text(files[p])
         print(f"wrote {p.relative_to(ROOT)}")
     return 0

@@ -289,7 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     cr = sub.add_parser("counts", help="reset line counts on a running sensor (over Modbus)",
                         epilog="example: rangecfg counts reset --modbus 192.0.2.10:502 --line 0")
-    cr.add_argument("action", choices=["reset"])
+    cr.add_argument("action", choices=["reset"], help="reset: set the counts to zero")
     cr.add_argument("--modbus", default=os.environ.get("RANGECFG_MODBUS"), help="HOST[:PORT] (default "
                                                                                 "$RANGECFG_MODBUS)")
     cr.add_argument("--line", type=int, help="one line (config order); default every line")
