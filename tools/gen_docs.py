@@ -16,6 +16,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import gen_completion
 import gen_man
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -166,7 +167,7 @@ def main() -> int:
              ROOT / "docs" / "modbus.md": modbus_md(regmap),
              # rangecfg monitor and registers read this copy where no daemon is installed.
              ROOT / "host" / "rangecfg" / "register_map.json": json.dumps(regmap, indent=2) + "\n"}
-    files |= gen_man.generated(args.ranged)
+    files |= gen_man.generated(args.ranged) | gen_completion.generated(args.ranged)
     stale = [p for p, text in files.items() if not p.is_file() or p.read_text() != text]
     if args.check:
         for p in stale:
