@@ -138,7 +138,17 @@ install(CODE "
     message(STATUS \"Kept /etc/ranged/ranged.toml as it was; the new default config is /etc/ranged/ranged.toml.dist\")
   endif()
 ")
-install(DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/../docs/ DESTINATION ${CMAKE_INSTALL_DOCDIR})
+install(DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/../docs/ DESTINATION ${CMAKE_INSTALL_DOCDIR} PATTERN man EXCLUDE)
+# Man pages and completion, generated from the parsers by tools/gen_docs.py (committed, so a build needs no Python).
+set(DOCS_MAN_DIR ${CMAKE_CURRENT_SOURCE_DIR}/../docs/man)
+set(COMPLETION_DIR ${CMAKE_CURRENT_SOURCE_DIR}/../host/completion)
+install(FILES ${DOCS_MAN_DIR}/rangecfg.1 DESTINATION ${CMAKE_INSTALL_MANDIR}/man1)
+install(FILES ${DOCS_MAN_DIR}/ranged.8 DESTINATION ${CMAKE_INSTALL_MANDIR}/man8)
+install(FILES ${COMPLETION_DIR}/rangecfg.bash DESTINATION ${CMAKE_INSTALL_DATADIR}/bash-completion/completions
+        RENAME rangecfg)
+install(FILES ${COMPLETION_DIR}/ranged.bash DESTINATION ${CMAKE_INSTALL_DATADIR}/bash-completion/completions
+        RENAME ranged)
+install(FILES ${COMPLETION_DIR}/_rangecfg DESTINATION ${CMAKE_INSTALL_DATADIR}/zsh/vendor-completions)
 
 # make fuzz: libFuzzer on the Modbus request handler (needs clang: CXX=clang++-14).
 option(RANGED_FUZZ "Build the libFuzzer target" OFF)

@@ -58,6 +58,11 @@ def run_checks(root: Path, deb: str) -> int:
         ("the packaged config is a conffile and passes --check-config",
          "grep -qx /etc/ranged/ranged.toml /var/lib/dpkg/info/ranged.conffiles && "
          "ranged --check-config -c /etc/ranged/ranged.toml"),
+        ("the man pages and shell completion are in the package",
+         "dpkg -L ranged > /tmp/files && grep -q ^/usr/share/man/man1/rangecfg.1 /tmp/files && "
+         "grep -q ^/usr/share/man/man8/ranged.8 /tmp/files && "
+         "grep -qx /usr/share/bash-completion/completions/rangecfg /tmp/files && "
+         "grep -qx /usr/share/zsh/vendor-completions/_rangecfg /tmp/files"),
         ("purge removes the package", "apt-get purge -y -qq ranged && ! test -e /usr/bin/ranged"),
     ]
     failed = 0

@@ -30,7 +30,10 @@ def test_staged_install_verifies(tmp_path: Path) -> None:
     for f in ("usr/bin/ranged", f"{unitdir}/ranged.service", f"{pkg_dir('systemd', 'sysusersdir', '')}/ranged.conf",
               f"{pkg_dir('systemd', 'tmpfilesdir', '')}/ranged.conf",
               f"{pkg_dir('udev', 'udevdir', '/lib/udev')}/rules.d/60-ranged.rules", "etc/ranged/ranged.toml",
-              "usr/share/ranged/config.schema.json", "usr/share/doc/ranged/modbus.md"):
+              "usr/share/ranged/config.schema.json", "usr/share/doc/ranged/modbus.md",
+              "usr/share/man/man1/rangecfg.1", "usr/share/man/man8/ranged.8",
+              "usr/share/bash-completion/completions/rangecfg", "usr/share/bash-completion/completions/ranged",
+              "usr/share/zsh/vendor-completions/_rangecfg"):
         assert (stage / f.lstrip("/")).is_file(), f
     # The staged root holds only the package; give it the OS basics a real root has (the targets the unit
     # orders against, /bin/kill for ExecReload), so verify checks the unit and not the stage's bareness.
