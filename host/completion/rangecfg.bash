@@ -26,7 +26,7 @@ _rangecfg_opts() {
         'config show') echo '-h --help --effective' ;;
         'config overrides') echo '-h --help --clear --apply' ;;
         'config set') echo '-h --help' ;;
-        'monitor') echo '-h --help --modbus --serial --baud --json --plot --seconds --count' ;;
+        'monitor') echo '-h --help --modbus --serial -c --config --baud --json --plot --seconds --count' ;;
         'counts') echo '-h --help --modbus --line --unit' ;;
         'registers') echo '-h --help --json' ;;
     esac
@@ -89,6 +89,8 @@ _rangecfg_value() {
         'config overrides|--apply') echo '@files' ;;
         'monitor|--modbus') echo '@none' ;;
         'monitor|--serial') echo '@files' ;;
+        'monitor|-c') echo '@files' ;;
+        'monitor|--config') echo '@files' ;;
         'monitor|--baud') echo '@none' ;;
         'monitor|--plot') echo '@files' ;;
         'monitor|--seconds') echo '@none' ;;
