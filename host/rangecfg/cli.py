@@ -159,7 +159,8 @@ def _board_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dictionary", default="DICT_5X5_100", help="ChArUco ArUco dictionary (default DICT_5X5_100)")
 
 
-def _parser() -> argparse.ArgumentParser:
+def build_parser() -> argparse.ArgumentParser:
+    """The whole command tree; tools/gen_man.py builds the man page and the completions from it."""
     p = argparse.ArgumentParser(prog="rangecfg", description="Host tool for the ranged camera proximity sensor.",
                                 epilog="example: rangecfg synth approach -o /tmp/approach")
     p.add_argument("--version", action="version", version=f"rangecfg {__version__}")
@@ -183,7 +184,9 @@ def _parser() -> argparse.ArgumentParser:
     c = sub.add_parser("calibrate", help="calibrate a camera or a stereo pair from a checkerboard or ChArUco",
                        description="Calibrate from image files or a live camera. Views whose reprojection error "
                                    "stands far above the rest are rejected and named; the result with every view is "
-                                   "reported too.")
+                                   "reported too.",
+                       epilog="example: rangecfg calibrate mono --images 'calib/left*.jpg' --board chess:9x6 "
+                              "--square-m 0.025 -o calib/mono.yaml")
     csub = c.add_subparsers(dest="kind", metavar="mono|stereo", required=True)
     for kind in ("mono", "stereo"):
         k = csub.add_parser(kind, help=f"{kind} calibration",
@@ -213,7 +216,7 @@ def _parser() -> argparse.ArgumentParser:
                                    "the daemon's sub-pixel edges; D the distance, L the class's size_m.",
                        epilog="example: rangecfg focal box_1m.png -c ranged.toml --object red_box --distance-m 1.0 "
                               "-o calib/focal.yaml")
-    f.add_argument("image")
+    f.add_argument("image", help="image of the object at --distance-m")
     f.add_argument("-c", "--config", default=os.environ.get("RANGECFG_CONFIG", "/etc/ranged/ranged.toml"),
                    help="config with the object class (default $RANGECFG_CONFIG or /etc/ranged/ranged.toml)")
     f.add_argument("--object", required=True, help="the [[object]] name")
@@ -230,11 +233,14 @@ def _parser() -> argparse.ArgumentParser:
 
     default_cfg = os.environ.get("RANGECFG_CONFIG")
     cf = sub.add_parser("config", help="write, check, show and edit a ranged config",
-                        description="The same schema as the daemon's --check-config (firmware/schema/config.json).")
+                        description="The same schema as the daemon's --check-config (firmware/schema/config.json).",
+                        epilog="example: rangecfg config check /etc/ranged/ranged.toml")
     csub2 = cf.add_subparsers(dest="action", metavar="init|check|show|set|overrides", required=True)
     ci = csub2.add_parser("init", help="write a commented starting config",
                           epilog="example: rangecfg config init --use count --camera v4l2:/dev/video0 -o ranged.toml")
-    ci.add_argument("--use", choices=["mono", "stereo", "count"], required=True)
+    ci.add_argument("--use", choices=["mono", "stereo", "count"], required=True,
+                    help="mono: distance to objects of known size; stereo: the nearest obstacle in a region; "
+                         "count: objects crossing a line")
     ci.add_argument("--camera", default="v4l2:/dev/video0", help="camera source URI (default v4l2:/dev/video0)")
     ci.add_argument("-o", "--output", help="file to write (default: standard output)")
     ci.add_argument("--force", action="store_true", help="replace an existing file")
@@ -252,7 +258,7 @@ def _parser() -> argparse.ArgumentParser:
         c2.add_argument("file", nargs="?" if default_cfg else None, default=default_cfg,
                         help="config file (default $RANGECFG_CONFIG)")
         if name == "show":
-            c2.add_argument("--effective", action="store_true")
+            c2.add_argument("--effective", action="store_true", help="apply the overrides changed at run time")
         if name == "overrides":
             g = c2.add_mutually_exclusive_group()
             g.add_argument("--clear", action="store_true", help="remove the overrides file (the config's values apply "
@@ -283,7 +289,7 @@ def _parser() -> argparse.ArgumentParser:
 
     cr = sub.add_parser("counts", help="reset line counts on a running sensor (over Modbus)",
                         epilog="example: rangecfg counts reset --modbus 192.0.2.10:502 --line 0")
-    cr.add_argument("action", choices=["reset"])
+    cr.add_argument("action", choices=["reset"], help="reset: set the counts to zero")
     cr.add_argument("--modbus", default=os.environ.get("RANGECFG_MODBUS"), help="HOST[:PORT] (default "
                                                                                 "$RANGECFG_MODBUS)")
     cr.add_argument("--line", type=int, help="one line (config order); default every line")
@@ -298,7 +304,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = _parser()
+    parser = build_parser()
     args = parser.parse_args(argv)
     handler: Handler | None = getattr(args, "handler", None)
     if handler is None:
