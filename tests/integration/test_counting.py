@@ -99,15 +99,23 @@ def test_crossing_events_on_the_serial_line_and_modbus(recordings, tmp_path: Pat
     proc = start_ranged(["-c", str(cfg), "--jsonl", str(out)], tmp_path / "stderr.txt")
     try:
         wait_for_frame(out, PAST_TWO_CROSSINGS, proc=proc)
+
+        def written() -> list[dict]:
+            return [e for x in read_jsonl_so_far(out) for e in x.get("events", [])]
+
         c = ModbusTcpClient("127.0.0.1", port=port)
         assert c.connect()
         regs = c.read_input_registers(8, count=7, device_id=1).registers
         c.close()
-        records = read_jsonl_so_far(out)
-        seen = [e for x in records for e in x.get("events", [])]
-        # The event counter and the last crossing: what the records up to now say (more may come meanwhile).
-        assert regs[0] << 16 | regs[1] >= len(seen) >= 2
-        assert regs[2] == 0 and regs[3] in (1, 2) and (regs[5] << 16 | regs[6]) >= seen[-1]["frame"]
+        # The event counter and the last crossing are those of the records. The file and the registers may be a
+        # record apart either way (the file's writer has a thread of its own; the registers follow each record), so
+        # the file is waited on until it holds the registers' last crossing. Two crossings are past at this frame.
+        total = regs[0] << 16 | regs[1]
+        assert total >= 2
+        last = wait_for(lambda: (e := written()) and len(e) >= total and e, 60, f"{total} events in the records",
+                        proc)[total - 1]
+        assert regs[2:5] == [0, 1 if last["dir"] == "in" else 2, last["track"]], (regs, last)
+        assert regs[5] << 16 | regs[6] == last["frame"], (regs, last)
     finally:
         proc.terminate()
         proc.wait(timeout=20)
