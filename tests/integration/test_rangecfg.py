@@ -156,8 +156,12 @@ def test_monitor_reconnects_when_the_daemon_restarts_and_names_what_it_shows(rec
     rec = recordings("approach", frames=300)
     port = _port()
     cfg = mono_config(tmp_path, rec["source"], rec["calibration"], extra=f'[outputs.modbus]\ntcp = "127.0.0.1:{port}"')
-    daemon = [str(RANGED), "-c", str(cfg), "--loop"]
+    frames = tmp_path / "o.jsonl"
+    daemon = [str(RANGED), "-c", str(cfg), "--loop", "--jsonl", str(frames)]
     d = subprocess.Popen(daemon, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # Frames are being processed, so Modbus TCP listens (it opens before the frame loop): a monitor started
+    # before that is told it cannot connect (test_help_everywhere_and_no_tracebacks).
+    wait_for_frame(frames, 1, proc=d)
     out, err = tmp_path / "monitor.out", tmp_path / "monitor.err"
     with out.open("w") as fo, err.open("w") as fe:
         m = subprocess.Popen([sys.executable, "-m", "rangecfg.cli", "monitor", "--modbus", f"127.0.0.1:{port}",
