@@ -193,7 +193,9 @@ def test_monitor_shows_why_each_fault_is_raised(recordings, tmp_path: Path, pty_
     calibration_1280x720(tmp_path / "c.yaml")
     cfg = mono_config(tmp_path, rec["source"], str(tmp_path / "c.yaml"),
                       extra=f'[outputs.serial]\ndevice = "{pty_pair.a}"\nformat = "jsonl"')
-    proc = subprocess.Popen([str(RANGED), "-c", str(cfg)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # Played in a loop: the two monitor runs below start a Python each, which takes a while on a loaded machine.
+    proc = subprocess.Popen([str(RANGED), "-c", str(cfg), "--loop"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
     try:
         r = rangecfg("monitor", "--serial", str(pty_pair.b), "--json", "--count", "3", "--seconds", "60")
         assert r.returncode == 0, r.stderr
