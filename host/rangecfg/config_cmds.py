@@ -188,7 +188,9 @@ def overrides(path: str, doc: tomlkit.TOMLDocument) -> tuple[Path | None, list[d
         if target is None:
             notes.append(f"zone {name}: in {settings} but not in the config (ignored)")
             continue
-        cfg = {"distance_m": target.get("distance_m"), "hysteresis_m": target.get("hysteresis_m", 0.05)}
+        # The config's values, its schema's defaults where a key is left out (as the daemon reads them).
+        spec = cfgcheck.schema()["tables"]["zone"]
+        cfg = {k: cfgcheck._get(target, spec, k) for k in ("distance_m", "hysteresis_m")}
         was = o.get("config", {}) if isinstance(o.get("config"), dict) else {}
         if any(k in was and was[k] != cfg[k] for k in cfg):
             notes.append(f"zone {name}: the override from {o.get('origin', 'modbus')} at {o.get('time', '?')} is "
