@@ -50,7 +50,8 @@ endif()
 # libcamera (CSI cameras): compiled when found.
 pkg_check_modules(LIBCAMERA IMPORTED_TARGET libcamera)
 if(NOT LIBCAMERA_FOUND)
-  list(REMOVE_ITEM RANGED_LIB_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/capture/libcamera_source.cpp)
+  list(REMOVE_ITEM RANGED_LIB_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/capture/libcamera_source.cpp
+       ${CMAKE_CURRENT_SOURCE_DIR}/src/capture/camera_list_libcamera.cpp)
   message(STATUS "libcamera: not found; libcamera: sources are refused at start")
 else()
   message(STATUS "libcamera: ${LIBCAMERA_VERSION}")

@@ -7,6 +7,7 @@
 
 #include "app/options.hpp"
 #include "app/pipeline.hpp"
+#include "capture/camera_list.hpp"
 #include "common/faults.hpp"
 #include "common/log.hpp"
 #include "config/config.hpp"
@@ -41,6 +42,12 @@ int main(int argc, char** argv) {
         std::printf("%s", config_schema_json());
         return 0;
     }
+    if (opt.list_cameras) {
+        const nlohmann::ordered_json list = list_cameras();
+        if (opt.json) std::printf("%s\n", list.dump(2).c_str());
+        else std::fputs(format_camera_list(list).c_str(), stdout);
+        return 0;
+    }
     if (opt.print_fault_table) {
         nlohmann::ordered_json j = nlohmann::ordered_json::array();
         for (const auto& f : kFaultTable) j.push_back({{"bit", static_cast<int>(f.fault)}, {"code", f.code}, {"meaning", f.meaning}});
@@ -64,6 +71,7 @@ int main(int argc, char** argv) {
     std::signal(SIGTERM, on_stop_signal);
     std::signal(SIGINT, on_stop_signal);
     std::signal(SIGPIPE, SIG_IGN);  // a closed reader is a failed sink, not a dead daemon
+    std::signal(SIGXFSZ, SIG_IGN);  // so is a file past a size limit (LimitFSIZE=, ulimit -f): EFBIG, not death
     std::signal(SIGHUP, on_reload_signal);
     try {
         Carry carry;

@@ -4,7 +4,7 @@
 # The sub-commands of a command path.
 _rangecfg_subs() {
     case "$1" in
-        '') echo 'synth calibrate focal pattern config monitor counts registers' ;;
+        '') echo 'synth calibrate focal pattern config monitor counts cameras registers' ;;
         'calibrate') echo 'mono stereo' ;;
         'config') echo 'init check show overrides set' ;;
     esac
@@ -28,6 +28,7 @@ _rangecfg_opts() {
         'config set') echo '-h --help' ;;
         'monitor') echo '-h --help --modbus --serial -c --config --baud --json --plot --seconds --count' ;;
         'counts') echo '-h --help --modbus --line --unit' ;;
+        'cameras') echo '-h --help --json' ;;
         'registers') echo '-h --help --json' ;;
     esac
 }

@@ -7,6 +7,6 @@ _ranged() {
         -c|--config|--jsonl|--summary-json) compopt -o filenames 2>/dev/null; COMPREPLY=($(compgen -f -- "$cur")); return ;;
         --source|--left|--right|--frames) COMPREPLY=(); return ;;
     esac
-    COMPREPLY=($(compgen -W '-h --help -c --config --source --left --right --jsonl --fast --loop --frames --console --summary-json --check-config --print-register-map --print-fault-table --print-config-schema --version' -- "$cur"))
+    COMPREPLY=($(compgen -W '-h --help -c --config --source --left --right --jsonl --fast --loop --frames --console --summary-json --check-config --print-register-map --print-fault-table --print-config-schema --list-cameras --version' -- "$cur"))
 }
 complete -F _ranged ranged

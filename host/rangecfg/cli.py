@@ -145,6 +145,12 @@ def cmd_counts(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_cameras(args: argparse.Namespace) -> int:
+    from rangecfg import cameras
+
+    return cameras.run(_daemon(), args.json)
+
+
 def cmd_config(args: argparse.Namespace) -> int:
     from rangecfg import config_cmds
 
@@ -295,6 +301,11 @@ def build_parser() -> argparse.ArgumentParser:
     cr.add_argument("--line", type=int, help="one line (config order); default every line")
     cr.add_argument("--unit", type=int, default=1, help="Modbus unit id (default 1)")
     cr.set_defaults(handler=cmd_counts)
+
+    ca = sub.add_parser("cameras", help="list this board's cameras (V4L2 and libcamera) with the URI for each",
+                        epilog="example: rangecfg cameras   or   rangecfg cameras --json")
+    ca.add_argument("--json", action="store_true", help="print the listing as JSON (ranged --list-cameras --json)")
+    ca.set_defaults(handler=cmd_cameras)
 
     r = sub.add_parser("registers", help="print the Modbus register map (from the daemon's one definition)",
                        epilog="example: rangecfg registers --json")

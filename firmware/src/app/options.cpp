@@ -14,6 +14,7 @@ const char* usage_text() {
            "       ranged --print-register-map       the Modbus map as JSON\n"
            "       ranged --print-fault-table        the fault codes and bits as JSON\n"
            "       ranged --print-config-schema      the configuration schema as JSON\n"
+           "       ranged --list-cameras [--json]    the V4L2 and libcamera cameras here, with the URI for each\n"
            "       ranged --version\n"
            "\n"
            "  -c, --config FILE   configuration (default /etc/ranged/ranged.toml)\n"
@@ -86,6 +87,10 @@ bool parse_options(int argc, char** argv, Options& o, std::string& error) {
             o.print_fault_table = true;
         } else if (a == "--print-config-schema") {
             o.print_config_schema = true;
+        } else if (a == "--list-cameras") {
+            o.list_cameras = true;
+        } else if (a == "--json") {
+            o.json = true;
         } else if (a == "--version") {
             o.version = true;
         } else if (a == "-h" || a == "--help") {
@@ -94,6 +99,10 @@ bool parse_options(int argc, char** argv, Options& o, std::string& error) {
             error = "\"" + a + "\": unknown argument";
             return false;
         }
+    }
+    if (o.json && !o.list_cameras) {
+        error = "--json: only with --list-cameras";
+        return false;
     }
     if (!o.source.empty() && (!o.left.empty() || !o.right.empty())) {
         error = "--source excludes --left and --right";

@@ -20,6 +20,8 @@ struct Options {
     bool print_register_map = false;
     bool print_fault_table = false;
     bool print_config_schema = false;
+    bool list_cameras = false;
+    bool json = false;  // --list-cameras --json
     bool version = false;
     bool help = false;
 };

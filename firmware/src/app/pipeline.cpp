@@ -105,7 +105,10 @@ int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& r
     if (exit_code == kExitReload) notify::reloading();
     else notify::stopping();
     if (g_stop) log::info("stop requested: outputs de-energized");
-    if (exit_code == kExitReload) carry.last_frame_at = last_frame_at;
+    if (exit_code == kExitReload) {
+        carry.last_frame_at = last_frame_at;
+        carry.reloaded = true;
+    }
     s.finish(carry, exit_code == kExitReload);
 
     RunSummary::Outcome o;

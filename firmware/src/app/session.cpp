@@ -147,7 +147,10 @@ void Session::build_sinks(const Config& config, const Options& opt, Carry& carry
         sinks_.push_back(std::move(g));
     }
     const std::optional<std::string> jsonl = opt.jsonl ? opt.jsonl : config.jsonl_path;
-    if (jsonl) sinks_.push_back(std::make_unique<JsonlSink>(*jsonl, lossless));
+    if (jsonl)
+        sinks_.push_back(std::make_unique<JsonlSink>(
+            *jsonl, lossless, static_cast<uint64_t>(config.jsonl_max_size_mb * 1e6), config.jsonl_max_files,
+            carry.reloaded));
     if (config.serial) sinks_.push_back(std::make_unique<SerialSink>(*config.serial, lossless));
     if (opt.console) sinks_.push_back(std::make_unique<ConsoleSink>());
     if (config.modbus) {
@@ -191,9 +194,10 @@ void Session::start() {
 FrameContext Session::context() const {
     FrameContext c;
     for (const auto* s : outputs_) {
-        if (!s->stats().failed) continue;
+        const SinkStats st = s->stats();  // one copy: a writer thread may clear `failed` meanwhile
+        if (!st.failed) continue;
         c.sink_failed = true;
-        c.failed_sinks += (c.failed_sinks.empty() ? "" : ", ") + s->name();
+        c.failed_sinks += (c.failed_sinks.empty() ? "" : ", ") + s->name() + (st.why.empty() ? "" : " (" + st.why + ")");
     }
     if (capture_) c.camera_error = capture_->last_error();
     c.dropped_frames = mailbox_ ? mailbox_->dropped() : 0;

@@ -32,6 +32,7 @@ struct Carry {
     std::unique_ptr<GpioLines> gpio_lines;
     std::string gpio_key;  // GpioSink::key of the config that requested them
     std::optional<Clock::time_point> last_frame_at;
+    bool reloaded = false;  // a SIGHUP reload, not a start: the record file is continued, not rotated away
 };
 
 class Session {

@@ -157,6 +157,9 @@ struct Config {
     std::optional<ModbusConfig> modbus;
     std::optional<GpioConfig> gpio;
     std::optional<std::string> jsonl_path;
+    // [outputs.jsonl] rotation, also for --jsonl PATH (the schema's defaults when the table is absent).
+    double jsonl_max_size_mb = 0;
+    int jsonl_max_files = 1;
     StateConfig state;
     std::map<std::string, int> key_lines;  // "camera.calibration" -> its line, for problems found later
 

@@ -852,9 +852,13 @@ LoadResult load_from(const std::string& text, const std::string& file) {
                             v.boolean("active_low"), v.opt_int("reset_line"),      v.opt_int("count_reset_line"),
                             v.integer("debounce_ms")};
     }
-    if (const auto* t = table("outputs.jsonl")) {
+    {
+        // Rotation applies to --jsonl PATH too: the schema's defaults when there is no table.
+        const auto* t = table("outputs.jsonl");
         const View v(t, tables["outputs.jsonl"]);
-        c.jsonl_path = v.str("path");
+        if (t) c.jsonl_path = v.str("path");
+        c.jsonl_max_size_mb = v.num("max_size_mb");
+        c.jsonl_max_files = v.integer("max_files");
     }
     if (const auto* t = table("state")) {
         const View v(t, tables["state"]);

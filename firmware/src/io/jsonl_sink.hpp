@@ -10,8 +10,10 @@ namespace ranged {
 
 class JsonlSink : public Sink {
 public:
-    // Opens PATH (or "-" for stdout); throws StartupError with the reason at start-up only.
-    JsonlSink(const std::string& path, bool lossless);
+    // Opens PATH (or "-" for stdout); throws StartupError with the reason at start-up only. A file is rotated
+    // when it would pass max_bytes (0: never), keeping max_files files in all; a file left by the last run
+    // is rotated away at start rather than truncated; after a reload (`append`) it is continued.
+    JsonlSink(const std::string& path, bool lossless, uint64_t max_bytes, int max_files, bool append);
     std::string name() const override { return "jsonl"; }
     void publish(const Report& report) override;
     void finish() override { writer_->finish(); }

@@ -1,15 +1,30 @@
-// Blocking writes happen here, on the writer's own thread; the frame loop only queues.
+// Blocking writes happen here, on the writer's own thread; the frame loop only queues. A write that fails
+// (a full disk, a closed terminal) drops that line, counts it and marks the writer failed (fault sink_failed
+// with the reason) until a later line is written; the frame loop never waits for it.
 #include "io/line_writer.hpp"
 
-#include <cerrno>
+#include <fcntl.h>
+#include <sys/stat.h>
 #include <unistd.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
 
 #include "common/log.hpp"
 
 namespace ranged {
 
-LineWriter::LineWriter(int fd, size_t capacity, bool lossless, bool owns_fd)
-    : fd_(fd), capacity_(capacity), lossless_(lossless), owns_fd_(owns_fd), thread_([this] { run(); }) {}
+LineWriter::LineWriter(int fd, size_t capacity, bool lossless, bool owns_fd, Rotation rotation)
+    : fd_(fd), rotation_(std::move(rotation)), capacity_(capacity), lossless_(lossless), owns_fd_(owns_fd) {
+    struct stat st{};
+    if (::fstat(fd_, &st) == 0 && S_ISREG(st.st_mode)) {
+        regular_file_ = true;
+        size_bytes_ = static_cast<uint64_t>(st.st_size);
+    }
+    if (!regular_file_) rotation_.max_bytes = 0;  // /dev/stdout, a pipe, a terminal: nothing to rotate
+    thread_ = std::thread([this] { run(); });
+}
 
 LineWriter::~LineWriter() {
     finish();
@@ -44,6 +59,71 @@ SinkStats LineWriter::stats() const {
     return stats_;
 }
 
+bool LineWriter::rotate_files(const Rotation& r, std::string& error) {
+    if (r.max_files <= 1) {
+        // Nothing kept: the live file starts again empty.
+        if (::truncate(r.path.c_str(), 0) != 0 && errno != ENOENT) {
+            error = r.path + ": cannot truncate: " + std::strerror(errno);
+            return false;
+        }
+        return true;
+    }
+    const std::string oldest = r.path + "." + std::to_string(r.max_files - 1);
+    if (::unlink(oldest.c_str()) != 0 && errno != ENOENT) {
+        error = oldest + ": cannot remove: " + std::strerror(errno);
+        return false;
+    }
+    for (int k = r.max_files - 2; k >= 0; --k) {
+        const std::string from = k == 0 ? r.path : r.path + "." + std::to_string(k);
+        const std::string to = r.path + "." + std::to_string(k + 1);
+        if (::rename(from.c_str(), to.c_str()) != 0 && errno != ENOENT) {
+            error = from + ": cannot rename to " + to + ": " + std::strerror(errno);
+            return false;
+        }
+    }
+    return true;
+}
+
+void LineWriter::rotate() {
+    std::string error;
+    int fd = -1;
+    if (rotate_files(rotation_, error)) {
+        fd = ::open(rotation_.path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+        if (fd < 0) error = rotation_.path + ": cannot open for writing: " + std::strerror(errno);
+    }
+    if (fd < 0) {
+        // Keep appending to the file we have: a record kept past the size beats a record lost. Tried again
+        // with the next line; said once.
+        std::lock_guard<std::mutex> lock(mutex_);
+        if (stats_.why != error) log::warn("rotation failed: " + error + "; writing on to the current file");
+        stats_.why = error;
+        return;
+    }
+    if (owns_fd_) ::close(fd_);
+    fd_ = fd;
+    owns_fd_ = true;
+    size_bytes_ = 0;
+}
+
+bool LineWriter::write_line(const std::string& line, std::string& why) {
+    if (rotation_.max_bytes > 0 && size_bytes_ > 0 && size_bytes_ + line.size() > rotation_.max_bytes) rotate();
+    size_t off = 0;
+    while (off < line.size()) {
+        const ssize_t n = ::write(fd_, line.data() + off, line.size() - off);
+        if (n < 0 && errno == EINTR) continue;
+        if (n <= 0) {
+            why = n == 0 ? "wrote nothing" : std::strerror(errno);
+            // A line cut short by a full disk is taken back: the file holds whole records only.
+            if (regular_file_ && off > 0 && ::ftruncate(fd_, static_cast<off_t>(size_bytes_)) == 0)
+                ::lseek(fd_, static_cast<off_t>(size_bytes_), SEEK_SET);
+            return false;
+        }
+        off += static_cast<size_t>(n);
+    }
+    size_bytes_ += line.size();
+    return true;
+}
+
 void LineWriter::run() {
     for (;;) {
         std::string line;
@@ -55,24 +135,26 @@ void LineWriter::run() {
             queue_.pop_front();
         }
         space_.notify_one();
-        size_t off = 0;
-        bool ok = true;
-        while (off < line.size()) {
-            const ssize_t n = ::write(fd_, line.data() + off, line.size() - off);
-            if (n < 0 && errno == EINTR) continue;
-            if (n <= 0) {
-                ok = false;
-                break;
-            }
-            off += static_cast<size_t>(n);
-        }
+        std::string why;
+        const bool ok = write_line(line, why);
         std::lock_guard<std::mutex> lock(mutex_);
         if (ok) {
             ++stats_.written;
+            if (stats_.failed) {
+                log::info((rotation_.path.empty() ? std::string("output") : rotation_.path) + ": writing again after " +
+                          std::to_string(failed_lines_) + " lines were not written");
+                stats_.failed = false;
+                stats_.why.clear();
+            }
+            failed_lines_ = 0;
         } else {
             ++stats_.dropped;
-            if (!stats_.failed) log::error("write failed: " + std::string(std::strerror(errno)));
+            ++failed_lines_;
+            const std::string what = (rotation_.path.empty() ? std::string() : rotation_.path + ": ") + why;
+            if (!stats_.failed)
+                log::error("write failed: " + what + "; lines are dropped and counted until a write succeeds");
             stats_.failed = true;
+            stats_.why = what + "; " + std::to_string(failed_lines_) + " not written";
         }
     }
 }

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <condition_variable>
+#include <cstdint>
 #include <deque>
 #include <mutex>
 #include <string>
@@ -11,10 +12,19 @@
 
 namespace ranged {
 
+// A file that is rotated by size, as logrotate numbers them: PATH is the live file, PATH.1 the newest
+// rotated one, PATH.(max_files - 1) the oldest; older ones are removed.
+struct Rotation {
+    std::string path;
+    uint64_t max_bytes = 0;  // 0: never rotated
+    int max_files = 1;       // the live file included
+};
+
 class LineWriter {
 public:
     // `lossless`: the producer waits instead of dropping (recordings: every record is kept).
-    LineWriter(int fd, size_t capacity, bool lossless, bool owns_fd);
+    // `rotation`: FD is the regular file rotation.path, rotated by size; a line is never split between files.
+    LineWriter(int fd, size_t capacity, bool lossless, bool owns_fd, Rotation rotation = {});
     ~LineWriter();
     LineWriter(const LineWriter&) = delete;
     LineWriter& operator=(const LineWriter&) = delete;
@@ -23,10 +33,19 @@ public:
     void finish();  // writes what is queued, then stops the thread
     SinkStats stats() const;
 
+    // Renames PATH.k to PATH.(k+1), down to PATH to PATH.1, removing the oldest. Also used at start, so that
+    // a restart keeps the last run's records instead of truncating them.
+    static bool rotate_files(const Rotation& r, std::string& error);
+
 private:
     void run();
+    bool write_line(const std::string& line, std::string& why);
+    void rotate();
 
     int fd_;
+    Rotation rotation_;
+    bool regular_file_ = false;  // a failed write is cut back to the line's start (no half record in the file)
+    uint64_t size_bytes_ = 0;    // the live file's length, lines only
     size_t capacity_;
     bool lossless_;
     bool owns_fd_;
@@ -35,6 +54,7 @@ private:
     std::deque<std::string> queue_;
     bool stopping_ = false;
     SinkStats stats_;
+    uint64_t failed_lines_ = 0;  // lines lost since the last that was written
     std::thread thread_;
 };
 

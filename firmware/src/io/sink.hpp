@@ -12,6 +12,7 @@ struct SinkStats {
     uint64_t written = 0;
     uint64_t dropped = 0;  // records a sink could not keep up with
     bool failed = false;
+    std::string why;  // while failed: what failed, for the fault's cause ("/var/log/r.jsonl: No space left on device")
 };
 
 class Sink {
