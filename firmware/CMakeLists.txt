@@ -57,6 +57,15 @@ else()
   message(STATUS "libcamera: ${LIBCAMERA_VERSION}")
 endif()
 
+# libmosquitto (MQTT, [outputs.mqtt]): compiled when found; without it such a config is refused at start.
+pkg_check_modules(MOSQUITTO IMPORTED_TARGET libmosquitto)
+if(NOT MOSQUITTO_FOUND)
+  list(REMOVE_ITEM RANGED_LIB_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/io/mqtt_sink.cpp)
+  message(STATUS "MQTT: libmosquitto not found; [outputs.mqtt] is refused at start")
+else()
+  message(STATUS "MQTT: libmosquitto ${MOSQUITTO_VERSION}")
+endif()
+
 add_library(ranged_core STATIC ${RANGED_LIB_SOURCES} ${SCHEMA_CPP})
 target_include_directories(ranged_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_compile_options(ranged_core PRIVATE ${RANGED_WARNINGS})
@@ -69,6 +78,10 @@ pkg_check_modules(FFMPEG REQUIRED IMPORTED_TARGET libavformat libavcodec libavut
 target_link_libraries(ranged_core PUBLIC ${OpenCV_LIBS} PkgConfig::TOMLPP PkgConfig::MODBUS PkgConfig::GPIOD PkgConfig::SYSTEMD PkgConfig::FFMPEG nlohmann_json::nlohmann_json Threads::Threads)
 # Library headers are not ours to fix: include them as system headers so our warning level applies to our code.
 target_include_directories(ranged_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+if(MOSQUITTO_FOUND)
+  target_link_libraries(ranged_core PUBLIC PkgConfig::MOSQUITTO)
+  target_compile_definitions(ranged_core PUBLIC RANGED_HAVE_MQTT=1)
+endif()
 if(LIBCAMERA_FOUND)
   target_link_libraries(ranged_core PUBLIC PkgConfig::LIBCAMERA)
   target_compile_definitions(ranged_core PUBLIC RANGED_HAVE_LIBCAMERA=1)

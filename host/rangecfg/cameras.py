@@ -12,15 +12,21 @@ from typing import Any
 
 from rangecfg.errors import Failure
 
+# Listing asks every driver (each size's frame rates, each control) and starts libcamera's camera manager:
+# well under a second on a board, about a minute under the test VM's software emulation. A driver that
+# never answers is what the limit is for.
+LIST_TIMEOUT_S = 240
+
 
 def listing(daemon: str) -> dict[str, Any]:
     try:
-        r = subprocess.run([daemon, "--list-cameras", "--json"], capture_output=True, text=True, timeout=60,
-                           check=False)
+        r = subprocess.run([daemon, "--list-cameras", "--json"], capture_output=True, text=True,
+                           timeout=LIST_TIMEOUT_S, check=False)
     except OSError as e:
         raise Failure(f"{daemon}: cannot run: {e.strerror}") from e
     except subprocess.TimeoutExpired as e:
-        raise Failure(f"{daemon} --list-cameras: no answer in 60 s (a camera driver that hangs?)") from e
+        raise Failure(f"{daemon} --list-cameras: no answer in {LIST_TIMEOUT_S} s (a camera driver that hangs?)") \
+            from e
     if r.returncode != 0:
         last = (r.stderr.strip().splitlines() or ["no message"])[-1]
         raise Failure(f"{daemon} --list-cameras failed (exit {r.returncode}): {last}")

@@ -131,8 +131,25 @@ def _item_bound(spec: dict, name: str, i: int, dflt: float) -> float:
     return (b[i] if i < len(b) else dflt) if isinstance(b, list) else b
 
 
-def endpoint_problem(text: str) -> str | None:
-    """HOST:PORT as the daemon binds it (firmware/src/net/endpoint.cpp): None when it parses and resolves."""
+def broker_problem(url: str) -> str | None:
+    """An MQTT broker URL as the daemon reads it (parse_broker_url in firmware/src/net/endpoint.cpp): syntax
+    only, the broker is resolved when the daemon connects."""
+    defaults = {"mqtt://": "1883", "mqtts://": "8883"}
+    scheme = next((s for s in defaults if url.startswith(s)), None)
+    if scheme is None:
+        return f'"{url}": expected mqtt://HOST[:PORT] or mqtts://HOST[:PORT]'
+    rest, port = url[len(scheme):], defaults[scheme]
+    rest = rest[:-1] if rest.endswith("/") else rest
+    if not rest or any(c in rest for c in "/?#@"):
+        return f'"{url}": expected mqtt://HOST[:PORT] or mqtts://HOST[:PORT] (no path, user or query)'
+    colon = rest.rfind(":")
+    has_port = colon >= 0 and "]" not in rest[colon:] and (rest.startswith("[") or rest.find(":") == colon)
+    return endpoint_problem(rest if has_port else f"{rest}:{port}", resolve=False)
+
+
+def endpoint_problem(text: str, resolve: bool = True) -> str | None:
+    """HOST:PORT as the daemon binds it (firmware/src/net/endpoint.cpp): None when it parses and resolves
+    (or, with resolve=False, when it parses)."""
     expected = f'expected HOST:PORT (IPv6 in brackets, [::1]:502) with a port of 1 to 65535, found "{text}"'
     host, colon, port = text.rpartition(":")
     if not colon or not host or not port.isdigit() or len(port) > 5 or not 1 <= int(port) <= 65535:
@@ -153,6 +170,8 @@ def endpoint_problem(text: str) -> str | None:
             return f'"{host}" is not an IPv4 address (four numbers of 0 to 255)'
     elif len(host) > 253 or not re.fullmatch(r"[A-Za-z0-9.\-]+", host):
         return f'"{host}" is not a host name or an IP address'
+    if not resolve:
+        return None
     try:
         found = socket.getaddrinfo(host, int(port), type=socket.SOCK_STREAM,
                                    flags=socket.AI_PASSIVE | socket.AI_NUMERICSERV)
@@ -464,6 +483,19 @@ def _rules(root: dict, chk: Checker, sch: dict) -> None:
                 chk.add(L.key("object", i, "hsv_min"), k + ".hsv_min", "saturation range is inverted (min above max)")
             if lo[2] > hi[2]:
                 chk.add(L.key("object", i, "hsv_min"), k + ".hsv_min", "value range is inverted (min above max)")
+    mqtt = outputs.get("mqtt") if isinstance(outputs.get("mqtt"), dict) else None
+    if mqtt is not None:
+        # An unknown scheme is the schema's problem ("schemes"); the rest of the URL is checked here.
+        b = mqtt.get("broker")
+        if isinstance(b, str) and (b.startswith("mqtt://") or b.startswith("mqtts://")):
+            why = broker_problem(b)
+            if why:
+                chk.add(L.key("outputs.mqtt", -1, "broker"), "outputs.mqtt.broker", why)
+        if not (isinstance(b, str) and b.startswith("mqtts://")):
+            for k in ("ca_file", "cert_file", "key_file"):
+                if k in mqtt:
+                    chk.add(L.key("outputs.mqtt", -1, k), f"outputs.mqtt.{k}",
+                            f"TLS files need an mqtts:// broker (the broker is {b if isinstance(b, str) else ''})")
     gpio = outputs.get("gpio") if isinstance(outputs.get("gpio"), dict) else None
     users: dict[int, str] = {}
 
@@ -571,8 +603,8 @@ def check_text(text: str, file: str) -> list[Problem]:
                 full = f"outputs.{sub}"
                 sline = lines.table(full) or lines.key("outputs", -1, sub)
                 if full not in T:
-                    chk.add(sline, full, "unknown table (known: outputs.serial, outputs.modbus, outputs.gpio, "
-                                         "outputs.jsonl)")
+                    known = ", ".join(sorted(t for t in T if t.startswith("outputs.")))
+                    chk.add(sline, full, f"unknown table (known: {known})")
                 elif not isinstance(sv, dict):
                     chk.add(sline, full, f"expected a table [{full}]")
                 else:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import subprocess
+import time
 from pathlib import Path
 
 from conftest import need_module, write_config
@@ -15,8 +16,11 @@ RANGECFG = ROOT / ".venv" / "bin" / "rangecfg"
 
 
 def cameras(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([str(RANGECFG), "cameras", *args], capture_output=True, text=True, timeout=120,
-                          check=False, env={**os.environ, "RANGED": str(RANGED), "COLUMNS": "200"})
+    t0 = time.monotonic()
+    r = subprocess.run([str(RANGECFG), "cameras", *args], capture_output=True, text=True, timeout=400,
+                       check=False, env={**os.environ, "RANGED": str(RANGED), "COLUMNS": "200"})
+    print(f"rangecfg cameras {' '.join(args)}: {time.monotonic() - t0:.1f} s")  # emulation is slow: say how slow
+    return r
 
 
 def listing() -> dict:
@@ -77,5 +81,12 @@ def test_lists_the_vimc_camera_through_libcamera(tmp_path: Path) -> None:
     assert any(f["pixel_format"] in ("RGB888", "BGR888", "YUYV") for f in cam["formats"])
     assert cam["uri"].startswith(f"libcamera:{cam['id']}?width=")
     opens(tmp_path, cam["uri"])
-    r = cameras()
-    assert r.returncode == 0 and cam["id"] in r.stdout, r.stdout + r.stderr
+    # Listing again after a stream has run (and the camera was released) gives the same camera.
+    t0 = time.monotonic()
+    again = run_ranged(["--list-cameras", "--json"], timeout=300)
+    print(f"ranged --list-cameras after streaming: {time.monotonic() - t0:.1f} s")
+    assert again.returncode == 0, again.stderr
+    assert json.loads(again.stdout)["libcamera"]["cameras"][0]["id"] == cam["id"]
+    # The daemon's own table (for a board without the host tool) names the camera by its URI.
+    table = run_ranged(["--list-cameras"], timeout=300)
+    assert table.returncode == 0 and f"libcamera:{cam['id']}" in table.stdout, table.stdout + table.stderr

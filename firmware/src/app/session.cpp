@@ -3,12 +3,17 @@
 #include <cstdio>
 #include <sstream>
 
+#include <nlohmann/json.hpp>
+
 #include "common/log.hpp"
 #include "common/startup_error.hpp"
 #include "io/console_sink.hpp"
 #include "io/fault_log_sink.hpp"
 #include "io/gpio_sink.hpp"
 #include "io/jsonl_sink.hpp"
+#ifdef RANGED_HAVE_MQTT
+#include "io/mqtt_sink.hpp"
+#endif
 #include "io/modbus_sink.hpp"
 #include "io/serial_sink.hpp"
 #include "io/systemd_status_sink.hpp"
@@ -153,6 +158,20 @@ void Session::build_sinks(const Config& config, const Options& opt, Carry& carry
             carry.reloaded));
     if (config.serial) sinks_.push_back(std::make_unique<SerialSink>(*config.serial, lossless));
     if (opt.console) sinks_.push_back(std::make_unique<ConsoleSink>());
+    if (config.mqtt) {
+#ifdef RANGED_HAVE_MQTT
+        std::vector<std::string> zone_names, line_names;
+        for (const auto& z : config.zones) zone_names.push_back(z.name);
+        for (const auto& l : config.lines) line_names.push_back(l.name);
+        auto cfg = nlohmann::ordered_json::parse(config_file_as_json(opt.config_path), nullptr, false);
+        if (cfg.is_discarded()) cfg = nlohmann::ordered_json::object();
+        auto m = std::make_unique<MqttSink>(*config.mqtt, *control_, zone_names, line_names, cfg);
+        log::info(m->describe());
+        sinks_.push_back(std::move(m));
+#else
+        throw StartupError("outputs.mqtt: this build has no MQTT (libmosquitto was not found when it was built)");
+#endif
+    }
     if (config.modbus) {
         std::vector<std::string> class_names;
         for (const auto& o : config.objects) class_names.push_back(o.name);

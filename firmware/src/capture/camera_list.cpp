@@ -28,12 +28,14 @@ int xioctl(int fd, unsigned long request, void* arg) {
     return r;
 }
 
+// As v4l2-ctl prints it: the four characters, a big-endian variant (bit 31) as "Y16 -BE".
 std::string fourcc(uint32_t f) {
     std::string s;
     for (int i = 0; i < 4; ++i) {
         const char c = static_cast<char>((f >> (8 * i)) & 0x7f);
         s += (c >= 0x20 && c < 0x7f) ? c : '?';
     }
+    if (f & (1u << 31)) return s + "-BE";
     while (!s.empty() && s.back() == ' ') s.pop_back();
     return s;
 }

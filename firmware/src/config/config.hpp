@@ -129,6 +129,25 @@ struct ModbusConfig {
     bool write_enable = false;
 };
 
+// [outputs.mqtt]: docs/mqtt.md.
+struct MqttConfig {
+    std::string broker;  // as written: mqtt://HOST[:PORT] or mqtts://
+    bool tls = false;
+    std::string host;
+    int port = 1883;
+    std::string sensor_id;  // the topic level: ranged/SENSOR_ID/...
+    std::string client_id;
+    std::string username;
+    std::string password_file, ca_file, cert_file, key_file;
+    int keepalive_s = 30;
+    double record_interval_s = 1.0;
+    int queue_messages = 1000;
+    bool write_enable = false;
+    bool required = false;
+    bool discovery = false;
+    std::string discovery_prefix = "homeassistant";
+};
+
 struct GpioConfig {
     std::string chip = "gpiochip0";
     std::optional<int> fault_line;
@@ -156,6 +175,7 @@ struct Config {
     std::optional<SerialConfig> serial;
     std::optional<ModbusConfig> modbus;
     std::optional<GpioConfig> gpio;
+    std::optional<MqttConfig> mqtt;
     std::optional<std::string> jsonl_path;
     // [outputs.jsonl] rotation, also for --jsonl PATH (the schema's defaults when the table is absent).
     double jsonl_max_size_mb = 0;
@@ -201,6 +221,10 @@ LoadResult load_config(const std::string& path);
 
 // Same, from text (tests); `name` is the file name used in problems and for relative paths.
 LoadResult load_config_text(const std::string& text, const std::string& name);
+
+// The config file's keys as JSON text (TOML tables as objects, [[x]] as arrays), for outputs that publish the
+// config (MQTT); "{}" when it cannot be read (it was read and checked at start, so that is a race only).
+std::string config_file_as_json(const std::string& path);
 
 // The schema the daemon was built with (firmware/schema/config.json), as JSON text.
 const char* config_schema_json();

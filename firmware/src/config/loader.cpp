@@ -555,6 +555,17 @@ private:
     const json& tables_;
 };
 
+// The host name as a topic level: letters, digits, '_' and '-' kept, anything else '-'.
+std::string default_sensor_id() {
+    char name[256] = {};
+    if (::gethostname(name, sizeof name - 1) != 0 || !name[0]) return "ranged";
+    std::string id(name);
+    if (const auto dot = id.find('.'); dot != std::string::npos) id.resize(dot);
+    for (char& ch : id)
+        if (!std::isalnum(static_cast<unsigned char>(ch)) && ch != '_' && ch != '-') ch = '-';
+    return id;
+}
+
 // The rules across keys that need code; the rest are data in the schema (Rules).
 void check_rules(const toml::table& root, Config& c, Checker& chk) {
     const auto* oarr = root.get("object") ? root.get("object")->as_array() : nullptr;
@@ -630,6 +641,20 @@ void check_rules(const toml::table& root, Config& c, Checker& chk) {
             claim(*c.gpio->count_reset_line, "outputs.gpio.count_reset_line", v.line("count_reset_line"));
     }
 
+    if (c.mqtt) {
+        const View v(root.at_path("outputs.mqtt").as_table(), schema()["tables"]["outputs.mqtt"]);
+        std::string error;
+        // An unknown scheme is the schema's problem ("schemes"); the rest of the URL is checked here.
+        const std::string& b = c.mqtt->broker;
+        if ((b.rfind("mqtt://", 0) == 0 || b.rfind("mqtts://", 0) == 0) && !parse_broker_url(b, error))
+            chk.problem(v.line("broker"), "outputs.mqtt.broker", error);
+        if (b.rfind("mqtts://", 0) != 0)
+            for (const char* k : {"ca_file", "cert_file", "key_file"})
+                if (v.has(k))
+                    chk.problem(v.line(k), std::string("outputs.mqtt.") + k,
+                                "TLS files need an mqtts:// broker (the broker is " + c.mqtt->broker + ")");
+    }
+
     const auto* larr = root.get("line") ? root.get("line")->as_array() : nullptr;
     for (size_t i = 0; i < c.lines.size(); ++i) {
         const auto& l = c.lines[i];
@@ -666,8 +691,13 @@ LoadResult load_from(const std::string& text, const std::string& file) {
             for (auto&& [sk, sv] : *v.as_table()) {
                 const std::string sub = "outputs." + std::string(sk.str());
                 if (!tables.contains(sub)) {
-                    chk.problem(static_cast<int>(sk.source().begin.line), sub,
-                                "unknown table (known: outputs.serial, outputs.modbus, outputs.gpio, outputs.jsonl)");
+                    std::vector<std::string> known;
+                    for (auto it = tables.begin(); it != tables.end(); ++it)
+                        if (it.key().rfind("outputs.", 0) == 0) known.push_back(it.key());
+                    std::sort(known.begin(), known.end());
+                    std::string list;
+                    for (const auto& k2 : known) list += (list.empty() ? "" : ", ") + k2;
+                    chk.problem(static_cast<int>(sk.source().begin.line), sub, "unknown table (known: " + list + ")");
                 } else if (!sv.is_table()) {
                     chk.problem(static_cast<int>(sk.source().begin.line), sub, "expected a table [" + sub + "]");
                 } else {
@@ -846,6 +876,34 @@ LoadResult load_from(const std::string& text, const std::string& file) {
         m.write_enable = v.boolean("write_enable");
         c.modbus = m;
     }
+    if (const auto* t = table("outputs.mqtt")) {
+        const View v(t, tables["outputs.mqtt"]);
+        MqttConfig m;
+        m.broker = v.str("broker");
+        std::string ignored;  // a bad URL is a problem of check_rules
+        if (const auto url = parse_broker_url(m.broker, ignored)) {
+            m.tls = url->tls;
+            m.host = url->endpoint.host;
+            m.port = url->endpoint.port;
+        }
+        m.sensor_id = v.str("sensor_id");
+        if (m.sensor_id.empty()) m.sensor_id = default_sensor_id();
+        m.client_id = v.str("client_id");
+        if (m.client_id.empty()) m.client_id = "ranged-" + m.sensor_id;
+        m.username = v.str("username");
+        m.password_file = v.has("password_file") ? v.path("password_file", dir) : std::string();
+        m.ca_file = v.has("ca_file") ? v.path("ca_file", dir) : std::string();
+        m.cert_file = v.has("cert_file") ? v.path("cert_file", dir) : std::string();
+        m.key_file = v.has("key_file") ? v.path("key_file", dir) : std::string();
+        m.keepalive_s = v.integer("keepalive_s");
+        m.record_interval_s = v.num("record_interval_s");
+        m.queue_messages = v.integer("queue_messages");
+        m.write_enable = v.boolean("write_enable");
+        m.required = v.boolean("required");
+        m.discovery = v.boolean("discovery");
+        m.discovery_prefix = v.str("discovery_prefix");
+        c.mqtt = m;
+    }
     if (const auto* t = table("outputs.gpio")) {
         const View v(t, tables["outputs.gpio"]);
         c.gpio = GpioConfig{v.str("chip"),          v.opt_int("fault_line"),       v.opt_int("heartbeat_line"),
@@ -947,5 +1005,18 @@ LoadResult load_config(const std::string& path) {
 }
 
 LoadResult load_config_text(const std::string& text, const std::string& name) { return load_from(text, name); }
+
+std::string config_file_as_json(const std::string& path) {
+    std::string text, error;
+    if (!read_config_file(path, text, error)) return "{}";
+    try {
+        const toml::table parsed = toml::parse(text, path);
+        std::ostringstream os;
+        os << toml::json_formatter{parsed};
+        return os.str();
+    } catch (const toml::parse_error&) {
+        return "{}";
+    }
+}
 
 }  // namespace ranged

@@ -95,4 +95,32 @@ std::vector<BindAddress> resolve_endpoint(const Endpoint& ep, std::string& error
     return out;
 }
 
+std::optional<BrokerUrl> parse_broker_url(const std::string& text, std::string& error) {
+    BrokerUrl url;
+    std::string rest;
+    if (text.rfind("mqtt://", 0) == 0) {
+        rest = text.substr(7);
+    } else if (text.rfind("mqtts://", 0) == 0) {
+        url.tls = true;
+        rest = text.substr(8);
+    } else {
+        error = "\"" + text + "\": expected mqtt://HOST[:PORT] or mqtts://HOST[:PORT]";
+        return std::nullopt;
+    }
+    if (!rest.empty() && rest.back() == '/') rest.pop_back();
+    if (rest.empty() || rest.find_first_of("/?#@") != std::string::npos) {
+        error = "\"" + text + "\": expected mqtt://HOST[:PORT] or mqtts://HOST[:PORT] (no path, user or query)";
+        return std::nullopt;
+    }
+    // A port is given when the text after the last ':' closes the host: not inside an IPv6 literal's brackets.
+    const auto colon = rest.rfind(':');
+    const bool has_port = colon != std::string::npos && rest.find(']', colon) == std::string::npos &&
+                          (rest.front() == '[' || rest.find(':') == colon);
+    const std::string hostport = has_port ? rest : rest + ":" + (url.tls ? "8883" : "1883");
+    const auto ep = parse_endpoint(hostport, error);
+    if (!ep) return std::nullopt;
+    url.endpoint = *ep;
+    return url;
+}
+
 }  // namespace ranged

@@ -32,4 +32,12 @@ std::optional<Endpoint> parse_endpoint(const std::string& text, std::string& err
 // through getaddrinfo (/etc/hosts, then DNS). Empty with error set when it does not resolve.
 std::vector<BindAddress> resolve_endpoint(const Endpoint& ep, std::string& error);
 
+// An MQTT broker URL: mqtt://HOST[:PORT] (1883) or mqtts://HOST[:PORT] (8883, TLS), HOST as parse_endpoint
+// takes it. Syntax only: the broker is resolved when the client connects, and retried while it does not.
+struct BrokerUrl {
+    bool tls = false;
+    Endpoint endpoint;
+};
+std::optional<BrokerUrl> parse_broker_url(const std::string& text, std::string& error);
+
 }  // namespace ranged
