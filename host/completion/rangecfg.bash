@@ -26,7 +26,7 @@ _rangecfg_opts() {
         'config show') echo '-h --help --effective' ;;
         'config overrides') echo '-h --help --clear --apply' ;;
         'config set') echo '-h --help' ;;
-        'monitor') echo '-h --help --modbus --serial -c --config --baud --json --plot --seconds --count' ;;
+        'monitor') echo '-h --help --modbus --serial --mqtt --username --password-file --ca-file -c --config --baud --json --plot --seconds --count' ;;
         'counts') echo '-h --help --modbus --line --unit' ;;
         'cameras') echo '-h --help --json' ;;
         'registers') echo '-h --help --json' ;;
@@ -90,6 +90,10 @@ _rangecfg_value() {
         'config overrides|--apply') echo '@files' ;;
         'monitor|--modbus') echo '@none' ;;
         'monitor|--serial') echo '@files' ;;
+        'monitor|--mqtt') echo '@files' ;;
+        'monitor|--username') echo '@files' ;;
+        'monitor|--password-file') echo '@files' ;;
+        'monitor|--ca-file') echo '@files' ;;
         'monitor|-c') echo '@files' ;;
         'monitor|--config') echo '@files' ;;
         'monitor|--baud') echo '@none' ;;

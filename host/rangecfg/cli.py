@@ -110,6 +110,12 @@ def cmd_pattern(args: argparse.Namespace) -> int:
 
 
 def cmd_monitor(args: argparse.Namespace) -> int:
+    if args.mqtt:
+        if args.modbus or args.serial:
+            raise UsageError("--mqtt watches a fleet; it excludes --modbus and --serial")
+        from rangecfg import fleet
+
+        return fleet.run(args)
     from rangecfg import monitor
 
     return monitor.run(args)
@@ -280,10 +286,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     mo = sub.add_parser("monitor", help="watch a running sensor over Modbus TCP or its serial line",
                         epilog="example: rangecfg monitor --modbus 192.0.2.10:502   or   rangecfg monitor --serial "
-                               "/dev/ttyUSB0 --json")
+                               "/dev/ttyUSB0 --json   or   rangecfg monitor --mqtt mqtt://broker.local")
     mo.add_argument("--modbus", default=os.environ.get("RANGECFG_MODBUS"),
                     help="HOST[:PORT] (default $RANGECFG_MODBUS; port 502)")
     mo.add_argument("--serial", help="serial device carrying the $RNG or JSON lines")
+    mo.add_argument("--mqtt", metavar="URL", help="mqtt://HOST[:PORT] or mqtts://: every sensor on this broker, a line "
+                                                   "each (docs/mqtt.md)")
+    mo.add_argument("--username", help="--mqtt: the broker's user name")
+    mo.add_argument("--password-file", help="--mqtt: a file holding the password")
+    mo.add_argument("--ca-file", help="--mqtt with mqtts://: the CA certificate (PEM) to check the broker against")
     mo.add_argument("-c", "--config", default=os.environ.get("RANGECFG_CONFIG"),
                     help="the sensor's config, for zone, class and line names (default $RANGECFG_CONFIG)")
     mo.add_argument("--baud", type=int, default=115200, help="serial baud rate (default 115200)")

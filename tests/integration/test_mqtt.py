@@ -5,6 +5,7 @@ against the daemon's own JSON records of the same frames."""
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import signal
 import subprocess
@@ -431,3 +432,53 @@ discovery = true
         rendered = env.from_string(body["value_template"]).render(value_json=value_json).strip()
         assert rendered == expected[obj], (obj, rendered, expected[obj])
     sub.close()
+
+
+def test_rangecfg_monitor_watches_a_fleet_on_one_broker(broker: Broker, tmp_path: Path) -> None:
+    from ranged_test import ROOT
+
+    pw = secret(tmp_path, PASSWORD)
+    procs = []
+    for sid in ("east", "west"):
+        folder = tmp_path / sid
+        folder.mkdir()
+        cfg, jsonl = hallway(folder, f"""broker = "mqtt://127.0.0.1:{broker.port}"
+sensor_id = "{sid}"
+username = "{USER}"
+password_file = "{pw}"
+""")
+        procs.append(start_ranged(["-c", str(cfg), "--loop", "--jsonl", str(jsonl)], folder / "stderr"))
+    monitor = [str(ROOT / ".venv" / "bin" / "rangecfg"), "monitor", "--mqtt", f"mqtt://127.0.0.1:{broker.port}",
+               "--username", USER, "--password-file", str(pw)]
+    try:
+        def both_online() -> dict | None:
+            r = subprocess.run([*monitor, "--json", "--seconds", "3"], capture_output=True, text=True, timeout=60,
+                               check=False)
+            assert "Traceback" not in r.stderr, r.stderr
+            rows = {}
+            for line in r.stdout.splitlines():
+                row = json.loads(line)
+                rows[row["sensor_id"]] = row
+            ok = {k for k, v in rows.items() if v["state"] == "online" and v["frame"] is not None}
+            return rows if ok >= {"east", "west"} else None
+
+        rows = wait_for(both_online, DEADLINE_S, "both sensors online in the fleet monitor")
+        assert rows["east"]["counts"].keys() == {"middle"} and rows["east"]["faults"] == []
+        # The table for a person: a line per sensor.
+        table = subprocess.run([*monitor, "--seconds", "2"], capture_output=True, text=True, timeout=60, check=False,
+                               env={**os.environ, "COLUMNS": "160"})
+        assert table.returncode == 0 and "east" in table.stdout and "west" in table.stdout, table.stdout + table.stderr
+    finally:
+        for p in procs:
+            p.terminate()
+            p.wait(timeout=30)
+    # Retained: after the sensors stopped, the monitor shows them offline.
+    r = subprocess.run([*monitor, "--json", "--seconds", "2"], capture_output=True, text=True, timeout=60, check=False)
+    states = {json.loads(x)["sensor_id"]: json.loads(x)["state"] for x in r.stdout.splitlines()}
+    assert states == {"east": "offline", "west": "offline"}, r.stdout
+    # Wrong credentials: one line, exit 1, no traceback.
+    bad = secret(tmp_path / "east", "nope")
+    r = subprocess.run([*monitor[:4], "--username", USER, "--password-file", str(bad), "--seconds", "5"],
+                       capture_output=True, text=True, timeout=60, check=False)
+    assert r.returncode == 1 and r.stderr.startswith("rangecfg: --mqtt: the broker refused") and \
+        "Traceback" not in r.stderr, r.stderr
