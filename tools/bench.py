@@ -636,7 +636,7 @@ def main() -> int:
     ap.add_argument("--baseline", type=Path, help="another ranged binary to run beside this build's (attacks table)")
     ap.add_argument("--cache", default=os.environ.get("RANGED_BENCH_CACHE", "/tmp/ranged-bench"))
     ap.add_argument("--only", choices=["speed", "stereo", "middlebury", "accuracy", "counting", "response", "modbus",
-                                       "attacks", "board"],
+                                       "attacks", "board", "mqtt"],
                     help="print one table only")
     args = ap.parse_args()
     build = ROOT / args.build
@@ -682,6 +682,12 @@ def main() -> int:
             print("## On a board: size, memory and instructions per frame of each pipeline (amd64 here; arm64 from "
                   "make test-platforms' cross build, under qemu-user)\n")
             print("\n".join(board_table(build, cache, tmp)))
+            print()
+        if args.only in (None, "mqtt"):
+            from bench_mqtt import mqtt_tables
+
+            print("## MQTT: a fleet on one local Mosquitto broker (docs/mqtt.md)\n")
+            print("\n".join(mqtt_tables(build, cache)))
             print()
         if args.only in (None, "accuracy"):
             print("## Mono accuracy on synthesized holds (0.20 m red box, f = 600 px, 640x480, lens distortion, "

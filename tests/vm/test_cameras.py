@@ -59,9 +59,13 @@ def test_lists_the_vivid_cameras_as_v4l2_ctl_sees_them(tmp_path: Path) -> None:
         assert all(s["fps"] for s in yuyv["sizes"])  # each size with its frame rates
         names = {k["name"] for k in c["controls"]}
         assert {"Brightness", "Gain"} <= names, names
-        # udev's stable names for a platform device are its by-path links (by-id is for USB).
-        if Path("/dev/v4l/by-path").is_dir():
-            assert c["by_path"] and all(Path(p).resolve() == Path(c["device"]) for p in c["by_path"])
+        # The stable names are udev's links to this node, every one of them (by-id is for USB cameras; what
+        # udev makes for a platform device such as vivid depends on the rules of the release).
+        for kind in ("by-id", "by-path"):
+            folder = Path("/dev/v4l") / kind
+            links = sorted(str(p) for p in folder.iterdir() if p.resolve() == Path(c["device"])) \
+                if folder.is_dir() else []
+            assert c[kind.replace("-", "_")] == links, kind
     assert "?width=640&height=480&fps=" in vivid[0]["uri"]
     opens(tmp_path, vivid[0]["uri"])
     # The table for a person names each device and its URI.
