@@ -51,7 +51,12 @@ def make_certs(d: Path) -> dict[str, Path]:
     run("req", "-newkey", "rsa:2048", "-nodes", "-keyout", str(key), "-out", str(csr), "-subj", "/CN=127.0.0.1")
     run("x509", "-req", "-in", str(csr), "-CA", str(ca), "-CAkey", str(ca_key), "-CAcreateserial", "-out", str(cert),
         "-days", "2", "-extfile", str(ext))
-    return {"ca": ca, "cert": cert, "key": key}
+    # A client certificate for the sensor, from the same CA.
+    ckey, ccsr, ccert = d / "client.key", d / "client.csr", d / "client.pem"
+    run("req", "-newkey", "rsa:2048", "-nodes", "-keyout", str(ckey), "-out", str(ccsr), "-subj", "/CN=sensor")
+    run("x509", "-req", "-in", str(ccsr), "-CA", str(ca), "-CAkey", str(ca_key), "-CAcreateserial", "-out", str(ccert),
+        "-days", "2")
+    return {"ca": ca, "cert": cert, "key": key, "client_cert": ccert, "client_key": ckey}
 
 
 @dataclass
@@ -59,6 +64,7 @@ class Broker:
     folder: Path
     port: int = field(default_factory=free_port)
     tls_port: int = field(default_factory=free_port)
+    mtls_port: int = field(default_factory=free_port)  # TLS that requires a client certificate
     proc: subprocess.Popen | None = None
 
     def __post_init__(self) -> None:
@@ -83,6 +89,11 @@ listener {self.tls_port} 127.0.0.1
 cafile {self.certs['ca']}
 certfile {self.certs['cert']}
 keyfile {self.certs['key']}
+listener {self.mtls_port} 127.0.0.1
+cafile {self.certs['ca']}
+certfile {self.certs['cert']}
+keyfile {self.certs['key']}
+require_certificate true
 """)
         self.start()
 
@@ -103,6 +114,13 @@ keyfile {self.certs['key']}
             self.proc.wait(timeout=10)
         self.log.close()
 
+    def kill(self) -> None:
+        """As a broker dies: no goodbye to its clients."""
+        assert self.proc is not None
+        self.proc.kill()
+        self.proc.wait(timeout=10)
+        self.log.close()
+
 
 @pytest.fixture
 def broker(tmp_path: Path) -> Iterator[Broker]:
@@ -114,15 +132,19 @@ def broker(tmp_path: Path) -> Iterator[Broker]:
 class Subscriber:
     """A paho-mqtt client on ranged/#: every message kept in order, retained ones marked."""
 
-    def __init__(self, broker: Broker, topics: str = "ranged/#") -> None:
+    def __init__(self, broker: Broker, topics: str = "ranged/#", wait_subscribed: bool = False) -> None:
         self.messages: list[tuple[str, str, bool]] = []
         self.lock = threading.Lock()
+        subscribed = threading.Event()
         self.client = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id=f"test-{time.monotonic_ns()}")
         self.client.username_pw_set(USER, PASSWORD)
         self.client.on_message = self._on_message
         self.client.on_connect = lambda c, *_: c.subscribe(topics, qos=1)
+        self.client.on_subscribe = lambda *_: subscribed.set()
         self.client.connect("127.0.0.1", broker.port)
         self.client.loop_start()
+        if wait_subscribed:
+            assert subscribed.wait(20), "the subscription was not acknowledged"
 
     def _on_message(self, _c, _u, msg) -> None:
         with self.lock:
@@ -214,6 +236,36 @@ record_interval_s = 0.5
     late.close()
 
 
+def test_a_client_certificate_is_presented_where_the_broker_requires_one(broker: Broker, tmp_path: Path) -> None:
+    for with_cert in (True, False):
+        folder = tmp_path / f"cert-{with_cert}"
+        folder.mkdir()
+        cert = f"""cert_file = "{broker.certs['client_cert']}"
+key_file = "{broker.certs['client_key']}"
+""" if with_cert else ""
+        cfg, jsonl = hallway(folder, f"""broker = "mqtts://127.0.0.1:{broker.mtls_port}"
+sensor_id = "mtls"
+username = "{USER}"
+password_file = "{secret(folder, PASSWORD)}"
+ca_file = "{broker.certs['ca']}"
+{cert}""")
+        sub = Subscriber(broker, "ranged/mtls/state", wait_subscribed=True)
+        r = run_ranged(["-c", str(cfg), "--frames", "50", "--jsonl", str(jsonl)])
+        assert r.returncode == 0, r.stderr
+        assert len(read_jsonl(jsonl)) == 50  # with or without the broker, every frame
+        if with_cert:
+            assert "mqtt: connected to mqtts://" in r.stderr, r.stderr
+            assert sub.wait("ranged/mtls/state", lambda p: p == "online", "state online over mutual TLS")
+        else:
+            # Refused in the TLS handshake: said once, retried, and never online.
+            assert "mqtt: connected" not in r.stderr, r.stderr
+            said = [x for x in r.stderr.splitlines() if "mqtt: mqtts://127.0.0.1" in x]
+            assert said and len(said) == len(set(said)), r.stderr  # each reason once, however they alternate
+            assert "does the broker require a client certificate" in said[0], said
+            assert "online" not in sub.on("ranged/mtls/state")  # only the last run's retained offline
+        sub.close()
+
+
 def test_the_last_will_says_offline_when_the_sensor_dies(broker: Broker, tmp_path: Path) -> None:
     cfg, jsonl = hallway(tmp_path, f"""broker = "mqtt://127.0.0.1:{broker.port}"
 sensor_id = "dies"
@@ -242,22 +294,33 @@ password_file = "{secret(tmp_path, PASSWORD)}"
     proc = start_ranged(["-c", str(cfg), "--loop", "--jsonl", str(jsonl)], err)
     try:
         wait_for_text(err, "mqtt: connected", proc=proc)
-        broker.stop()
-        frames_at_stop = read_jsonl_so_far(jsonl)[-1]["frame"]
+        broker.kill()
+        at_kill = len(read_jsonl_so_far(jsonl))
         wait_for_text(err, "reconnecting", proc=proc)
-        # The frame loop goes on with the broker gone: 100 more frames recorded.
-        wait_for(lambda: read_jsonl_so_far(jsonl)[-1]["frame"] >= frames_at_stop + 100, DEADLINE_S,
-                 "100 frames with the broker gone", proc)
+
+        def outage_events() -> list[dict]:
+            return [e for r in read_jsonl_so_far(jsonl)[at_kill:] for e in r.get("events", [])]
+
+        # The frame loop goes on with the broker gone, and people go on crossing: wait for a crossing counted
+        # in the outage (the recording loops, one crossing each way per 19 s).
+        wait_for(lambda: len(read_jsonl_so_far(jsonl)) >= at_kill + 100 and outage_events(), DEADLINE_S,
+                 "100 frames and a crossing with the broker gone", proc)
+        missed = outage_events()
         broker.start()  # a broker without persistence: every retained message is gone
+        # Subscribed before the daemon's next attempt (its backoff has grown to seconds by now).
+        sub = Subscriber(broker, "ranged/restart/#", wait_subscribed=True)
         wait_for_text(err, "mqtt: connected", proc=proc, count=2)
-        sub = Subscriber(broker, "ranged/restart/#")
         # Retained again at once: the state, and the counts the daemon has now, cumulative since its start.
         assert sub.wait("ranged/restart/state") == "online"
         counts = json.loads(sub.wait("ranged/restart/counts", what="the counts republished after the restart"))
-        now = read_jsonl_so_far(jsonl)[-1]
-        assert counts["frame"] <= now["frame"]
         seen = {r["frame"]: r["lines"] for r in read_jsonl_so_far(jsonl)}
         assert counts["lines"] == seen[counts["frame"]]
+        # The crossings counted while the broker was away were kept and sent once it was back.
+        key = [(e["dir"], e["track"], e["frame"]) for e in missed]
+        got = wait_for(lambda: [k for k in ((e["dir"], e["track"], e["frame"]) for e in
+                                            map(json.loads, sub.on("ranged/restart/events"))) if k in key] or None,
+                       DEADLINE_S, "the outage's crossings published after the restart", proc)
+        assert got[:len(key)] == key
         sub.close()
     finally:
         proc.terminate()

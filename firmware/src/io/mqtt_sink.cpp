@@ -378,9 +378,7 @@ void MqttSink::on_connect(mosquitto* m, void* self_ptr, int rc) {
         const std::string why = "the broker refused the connection (" + answer + ")" +
                                 (rc == 4 || rc == 5 ? ": check username and password_file" : "");
         std::lock_guard<std::mutex> lock(self->mutex_);
-        if (self->last_error_ != why) log::error("mqtt: " + self->config_.broker + ": " + why + "; retrying");
-        self->last_error_ = why;
-        self->stats_.why = why;
+        self->note_down(why, true);
         return;
     }
     const std::string sub = self->topic("cmd/#");
@@ -391,6 +389,7 @@ void MqttSink::on_connect(mosquitto* m, void* self_ptr, int rc) {
     self->unacked_ = 0;
     log::info("mqtt: connected to " + self->config_.broker + " as " + self->config_.client_id);
     self->last_error_.clear();
+    self->said_.clear();
     self->stats_.failed = false;
     self->stats_.why.clear();
 }
@@ -420,6 +419,22 @@ void MqttSink::on_message(mosquitto*, void* self_ptr, const mosquitto_message* m
     self->handle_command(msg->topic, payload);
 }
 
+void MqttSink::note_down(const std::string& why_in, bool error) {
+    std::string why = why_in;
+    // A TLS handshake the broker ends shows as a protocol error or a lost connection: say what to look at.
+    if (config_.tls && why.rfind("the broker refused", 0) != 0)
+        why += " (TLS: does the broker require a client certificate (cert_file, key_file), and does ca_file sign its "
+               "certificate?)";
+    if (said_.insert(why).second) {
+        const std::string line = "mqtt: " + config_.broker + ": " + why + "; retrying with backoff";
+        if (error) log::error(line);
+        else log::warn(line);
+    }
+    last_error_ = why;
+    stats_.why = config_.broker + ": " + why;
+    if (config_.required) stats_.failed = true;
+}
+
 bool MqttSink::connect_once() {
     // Asynchronous: a broker that does not answer never holds this thread (or the exit) in connect().
     const int rc = mosquitto_connect_async(mosq_, config_.host.c_str(), config_.port, config_.keepalive_s);
@@ -427,12 +442,7 @@ bool MqttSink::connect_once() {
     const std::string why = std::string("cannot connect: ") +
                             (rc == MOSQ_ERR_ERRNO ? std::strerror(errno) : mosquitto_strerror(rc));
     std::lock_guard<std::mutex> lock(mutex_);
-    if (last_error_ != why) log::error("mqtt: " + config_.broker + ": " + why + "; retrying with backoff");
-    last_error_ = why;
-    if (config_.required) {
-        stats_.failed = true;
-        stats_.why = config_.broker + ": " + why;
-    }
+    note_down(why, true);
     return false;
 }
 
@@ -464,15 +474,9 @@ void MqttSink::run() {
                                     (rc == MOSQ_ERR_ERRNO ? std::strerror(errno) : mosquitto_strerror(rc));
             {
                 std::lock_guard<std::mutex> lock(mutex_);
-                if (last_error_.empty() || last_error_.rfind("the broker refused", 0) != 0) {
-                    if (last_error_ != why) log::warn("mqtt: " + config_.broker + ": " + why + "; reconnecting");
-                    last_error_ = why;
-                }
+                // A refusal (CONNACK) is followed by the broker closing the connection: the refusal is the reason.
+                if (last_error_.rfind("the broker refused", 0) != 0 || connected_) note_down(why, false);
                 connected_ = false;
-                if (config_.required) {
-                    stats_.failed = true;
-                    stats_.why = config_.broker + ": " + last_error_;
-                }
             }
             mosquitto_disconnect(mosq_);
             socket_open_ = false;

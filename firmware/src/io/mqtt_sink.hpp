@@ -13,6 +13,7 @@
 #include <deque>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <string>
 #include <thread>
 #include <vector>
@@ -57,6 +58,8 @@ private:
     void reply(const std::string& command, const nlohmann::ordered_json& request, const std::string& error);
     std::string topic(const std::string& leaf) const { return "ranged/" + config_.sensor_id + "/" + leaf; }
     void stage(const Report& report, bool force_record);
+    // Notes why the broker is not connected; logs it the first time in this outage (call with mutex_ held).
+    void note_down(const std::string& why, bool error);
 
     static void on_connect(mosquitto*, void* self, int rc);
     static void on_disconnect(mosquitto*, void* self, int rc);
@@ -85,7 +88,8 @@ private:
     bool connected_ = false;
     bool socket_open_ = false;
     bool resend_retained_ = false;
-    std::string last_error_;  // said once per change
+    std::string last_error_;         // the latest reason the broker is not connected (the fault's cause)
+    std::set<std::string> said_;     // reasons logged in this outage: each said once, however they alternate
     int64_t unacked_ = 0;     // handed to libmosquitto, not yet written (QoS 0) or acknowledged (QoS 1)
     std::string retained_faults_, retained_counts_, retained_record_;
     std::thread thread_;
