@@ -889,7 +889,7 @@ LoadResult load_from(const std::string& text, const std::string& file) {
         m.sensor_id = v.str("sensor_id");
         if (m.sensor_id.empty()) m.sensor_id = default_sensor_id();
         m.client_id = v.str("client_id");
-        if (m.client_id.empty()) m.client_id = "ranged-" + m.sensor_id;
+        if (m.client_id.empty()) m.client_id = m.sensor_id;
         m.username = v.str("username");
         m.password_file = v.has("password_file") ? v.path("password_file", dir) : std::string();
         m.ca_file = v.has("ca_file") ? v.path("ca_file", dir) : std::string();
