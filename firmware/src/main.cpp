@@ -43,9 +43,14 @@ int main(int argc, char** argv) {
         return 0;
     }
     if (opt.list_cameras) {
-        const nlohmann::ordered_json list = list_cameras();
-        if (opt.json) std::printf("%s\n", list.dump(2).c_str());
-        else std::fputs(format_camera_list(list).c_str(), stdout);
+        try {
+            const nlohmann::ordered_json list = list_cameras();
+            if (opt.json) std::printf("%s\n", list.dump(2).c_str());
+            else std::fputs(format_camera_list(list).c_str(), stdout);
+        } catch (const std::exception& e) {
+            std::fprintf(stderr, "ranged: --list-cameras: %s\n", e.what());
+            return 1;
+        }
         return 0;
     }
     if (opt.print_fault_table) {

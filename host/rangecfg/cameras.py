@@ -74,8 +74,8 @@ def show(data: dict[str, Any]) -> None:
         names = "\n".join(c["by_id"] + c["by_path"]) or "[yellow]none (no udev link): name it by its node[/yellow]"
         formats = "\n".join(f"{f['fourcc']}: {_sizes(f)}" for f in c["formats"]) or "none"
         controls = ", ".join(k["name"] for k in c["controls"]) or "none"
-        t.add_row(c["device"], f"{c['card']}\n{c['driver']}, {c['bus_info']}\nuri: [bold]{c['uri']}[/bold]", names,
-                  formats, controls)
+        uri = f"uri: [bold]{c['uri']}[/bold]" if c.get("uri") else c.get("note", "")
+        t.add_row(c["device"], f"{c['card']}\n{c['driver']}, {c['bus_info']}\n{uri}", names, formats, controls)
     if v4l2:
         console.print(t)
     lc = data.get("libcamera", {})

@@ -296,7 +296,7 @@ password_file = "{secret(tmp_path, PASSWORD)}"
         wait_for_text(err, "mqtt: connected", proc=proc)
         broker.kill()
         at_kill = len(read_jsonl_so_far(jsonl))
-        wait_for_text(err, "reconnecting", proc=proc)
+        wait_for_text(err, "connection lost", proc=proc)
 
         def outage_events() -> list[dict]:
             return [e for r in read_jsonl_so_far(jsonl)[at_kill:] for e in r.get("events", [])]

@@ -48,12 +48,12 @@ std::string cstr(const unsigned char* s, size_t n) {
 std::vector<std::string> video_nodes() {
     std::vector<std::pair<long, std::string>> found;
     std::error_code ec;
-    for (const auto& e : fs::directory_iterator("/dev", ec)) {
-        const std::string name = e.path().filename().string();
+    for (auto it = fs::directory_iterator("/dev", ec); !ec && it != fs::directory_iterator(); it.increment(ec)) {
+        const std::string name = it->path().filename().string();
         if (name.rfind("video", 0) != 0 || name.size() == 5) continue;
         const std::string digits = name.substr(5);
         if (digits.find_first_not_of("0123456789") != std::string::npos || digits.size() > 6) continue;
-        found.emplace_back(std::stol(digits), e.path().string());
+        found.emplace_back(std::stol(digits), it->path().string());
     }
     std::sort(found.begin(), found.end());
     std::vector<std::string> out;
@@ -67,9 +67,9 @@ std::vector<std::string> links_to(const std::string& dir, const std::string& nod
     std::error_code ec;
     const fs::path target = fs::canonical(node, ec);
     if (ec) return out;
-    for (const auto& e : fs::directory_iterator(dir, ec)) {
+    for (auto it = fs::directory_iterator(dir, ec); !ec && it != fs::directory_iterator(); it.increment(ec)) {
         std::error_code ec2;
-        if (fs::canonical(e.path(), ec2) == target && !ec2) out.push_back(e.path().string());
+        if (fs::canonical(it->path(), ec2) == target && !ec2) out.push_back(it->path().string());
     }
     std::sort(out.begin(), out.end());
     return out;
@@ -217,7 +217,15 @@ nlohmann::ordered_json list_v4l2() {
         cam["formats"] = formats_of(fd);
         cam["controls"] = controls_of(fd);
         ::close(fd);
-        cam["uri"] = uri_for(cam);
+        // A media-controller node (a Pi's unicam or CFE, vimc) gives images only once its pipeline is set up:
+        // libcamera does that, so the camera is named by its libcamera: URI, not this node.
+        if (caps & V4L2_CAP_IO_MC) {
+            cam["media_controller"] = true;
+            cam["uri"] = "";
+            cam["note"] = "a media-controller node: use the libcamera: URI below";
+        } else {
+            cam["uri"] = uri_for(cam);
+        }
         out.push_back(cam);
     }
     return out;
@@ -238,7 +246,7 @@ std::string format_camera_list(const nlohmann::ordered_json& list) {
     std::ostringstream os;
     const auto& v4l2 = list["v4l2"];
     const auto& lc = list["libcamera"];
-    os << "V4L2: " << v4l2.size() << " capture device(s)\n";
+    os << "V4L2: " << v4l2.size() << " capture node(s)\n";
     for (const auto& c : v4l2) {
         os << "  " << c["device"].get<std::string>();
         if (c.contains("error")) {
@@ -247,7 +255,8 @@ std::string format_camera_list(const nlohmann::ordered_json& list) {
         }
         os << ": " << c["card"].get<std::string>() << " (" << c["driver"].get<std::string>() << ", "
            << c["bus_info"].get<std::string>() << ")\n";
-        os << "    uri: " << c["uri"].get<std::string>() << "\n";
+        if (c.contains("note")) os << "    " << c["note"].get<std::string>() << "\n";
+        else os << "    uri: " << c["uri"].get<std::string>() << "\n";
         for (const auto& l : c["by_id"]) os << "    by-id: " << l.get<std::string>() << "\n";
         for (const auto& l : c["by_path"]) os << "    by-path: " << l.get<std::string>() << "\n";
         for (const auto& f : c["formats"]) {

@@ -9,6 +9,7 @@
 
 #include <cerrno>
 #include <cstdio>
+#include <algorithm>
 #include <cstring>
 
 #include "common/log.hpp"
@@ -85,36 +86,51 @@ bool LineWriter::rotate_files(const Rotation& r, std::string& error) {
 }
 
 void LineWriter::rotate() {
+    // The new file is made first, under a temporary name: when it cannot be made (no inodes, no file handles)
+    // nothing has been renamed, and records go on into the current file.
+    const std::string fresh = rotation_.path + ".new";
     std::string error;
-    int fd = -1;
-    if (rotate_files(rotation_, error)) {
-        fd = ::open(rotation_.path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-        if (fd < 0) error = rotation_.path + ": cannot open for writing: " + std::strerror(errno);
-    }
+    const int fd = ::open(fresh.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
     if (fd < 0) {
-        // Keep appending to the file we have: a record kept past the size beats a record lost. Tried again
-        // with the next line; said once.
-        std::lock_guard<std::mutex> lock(mutex_);
-        if (stats_.why != error) log::warn("rotation failed: " + error + "; writing on to the current file");
-        stats_.why = error;
+        error = fresh + ": cannot open for writing: " + std::strerror(errno);
+    } else if (!rotate_files(rotation_, error) || ::rename(fresh.c_str(), rotation_.path.c_str()) != 0) {
+        if (error.empty()) error = fresh + ": cannot rename to " + rotation_.path + ": " + std::strerror(errno);
+        ::close(fd);
+        ::unlink(fresh.c_str());
+    } else {
+        if (owns_fd_) ::close(fd_);
+        fd_ = fd;
+        owns_fd_ = true;
+        size_bytes_ = 0;
+        retry_rotation_at_ = 0;
         return;
     }
-    if (owns_fd_) ::close(fd_);
-    fd_ = fd;
-    owns_fd_ = true;
-    size_bytes_ = 0;
+    // Keep appending to the file we have (a record kept past the size beats a record lost); try again once
+    // the file has grown by another quarter of max_bytes, not on every line.
+    retry_rotation_at_ = size_bytes_ + std::max<uint64_t>(rotation_.max_bytes / 4, 1);
+    std::string said;
+    {
+        std::lock_guard<std::mutex> lock(mutex_);
+        if (stats_.why != error) said = "rotation failed: " + error + "; writing on to the current file";
+        stats_.why = error;
+    }
+    if (!said.empty()) log::warn(said);
 }
 
 bool LineWriter::write_line(const std::string& line, std::string& why) {
-    if (rotation_.max_bytes > 0 && size_bytes_ > 0 && size_bytes_ + line.size() > rotation_.max_bytes) rotate();
+    if (rotation_.max_bytes > 0 && size_bytes_ > 0 && size_bytes_ + line.size() > rotation_.max_bytes &&
+        size_bytes_ >= retry_rotation_at_)
+        rotate();
     size_t off = 0;
     while (off < line.size()) {
         const ssize_t n = ::write(fd_, line.data() + off, line.size() - off);
         if (n < 0 && errno == EINTR) continue;
         if (n <= 0) {
-            why = n == 0 ? "wrote nothing" : std::strerror(errno);
-            // A line cut short by a full disk is taken back: the file holds whole records only.
-            if (regular_file_ && off > 0 && ::ftruncate(fd_, static_cast<off_t>(size_bytes_)) == 0)
+            const int e = errno;
+            why = n == 0 ? "wrote nothing" : std::strerror(e);
+            // A line cut short by a full disk is taken back, so the file holds whole records only. Only in a file
+            // this writer made and writes alone: a shared one (stdout redirected) may hold others' lines.
+            if (regular_file_ && owns_fd_ && off > 0 && ::ftruncate(fd_, static_cast<off_t>(size_bytes_)) == 0)
                 ::lseek(fd_, static_cast<off_t>(size_bytes_), SEEK_SET);
             return false;
         }
@@ -137,24 +153,35 @@ void LineWriter::run() {
         space_.notify_one();
         std::string why;
         const bool ok = write_line(line, why);
-        std::lock_guard<std::mutex> lock(mutex_);
-        if (ok) {
-            ++stats_.written;
-            if (stats_.failed) {
-                log::info((rotation_.path.empty() ? std::string("output") : rotation_.path) + ": writing again after " +
-                          std::to_string(failed_lines_) + " lines were not written");
-                stats_.failed = false;
-                stats_.why.clear();
+        // Logged after the lock is released: a blocked journal must not hold the producer (the frame loop).
+        std::string said;
+        bool said_error = false;
+        {
+            std::lock_guard<std::mutex> lock(mutex_);
+            if (ok) {
+                ++stats_.written;
+                if (stats_.failed) {
+                    said = (rotation_.path.empty() ? std::string("output") : rotation_.path) + ": writing again after " +
+                           std::to_string(failed_lines_) + " lines were not written";
+                    stats_.failed = false;
+                    stats_.why.clear();
+                }
+                failed_lines_ = 0;
+            } else {
+                ++stats_.dropped;
+                ++failed_lines_;
+                const std::string what = (rotation_.path.empty() ? std::string() : rotation_.path + ": ") + why;
+                if (!stats_.failed) {
+                    said = "write failed: " + what + "; lines are dropped and counted until a write succeeds";
+                    said_error = true;
+                }
+                stats_.failed = true;
+                stats_.why = what + "; " + std::to_string(failed_lines_) + " not written";
             }
-            failed_lines_ = 0;
-        } else {
-            ++stats_.dropped;
-            ++failed_lines_;
-            const std::string what = (rotation_.path.empty() ? std::string() : rotation_.path + ": ") + why;
-            if (!stats_.failed)
-                log::error("write failed: " + what + "; lines are dropped and counted until a write succeeds");
-            stats_.failed = true;
-            stats_.why = what + "; " + std::to_string(failed_lines_) + " not written";
+        }
+        if (!said.empty()) {
+            if (said_error) log::error(said);
+            else log::info(said);
         }
     }
 }

@@ -46,6 +46,7 @@ private:
     Rotation rotation_;
     bool regular_file_ = false;  // a failed write is cut back to the line's start (no half record in the file)
     uint64_t size_bytes_ = 0;    // the live file's length, lines only
+    uint64_t retry_rotation_at_ = 0;  // after a failed rotation: the length at which it is tried again
     size_t capacity_;
     bool lossless_;
     bool owns_fd_;

@@ -81,14 +81,22 @@ MqttSink::MqttSink(const MqttConfig& config, ControlState& control, std::vector<
     if (!config_.username.empty() &&
         mosquitto_username_pw_set(mosq_, config_.username.c_str(), password_.empty() ? nullptr : password_.c_str()) !=
             MOSQ_ERR_SUCCESS)
+    {
+        mosquitto_destroy(mosq_);
+        mosq_ = nullptr;
         throw StartupError("outputs.mqtt.username: refused by libmosquitto");
+    }
     if (config_.tls) {
-        const char* ca = config_.ca_file.empty() ? nullptr : config_.ca_file.c_str();
-        const char* capath = ca ? nullptr : "/etc/ssl/certs";
-        const int rc = mosquitto_tls_set(mosq_, ca, capath, config_.cert_file.empty() ? nullptr : config_.cert_file.c_str(),
+        // Without a ca_file, the system's CAs as OpenSSL finds them (not a hashed folder some systems lack).
+        if (config_.ca_file.empty()) mosquitto_int_option(mosq_, MOSQ_OPT_TLS_USE_OS_CERTS, 1);
+        const int rc = mosquitto_tls_set(mosq_, config_.ca_file.empty() ? nullptr : config_.ca_file.c_str(), nullptr,
+                                         config_.cert_file.empty() ? nullptr : config_.cert_file.c_str(),
                                          config_.key_file.empty() ? nullptr : config_.key_file.c_str(), nullptr);
-        if (rc != MOSQ_ERR_SUCCESS)
+        if (rc != MOSQ_ERR_SUCCESS && !(rc == MOSQ_ERR_INVAL && config_.ca_file.empty() && config_.cert_file.empty())) {
+            mosquitto_destroy(mosq_);
+            mosq_ = nullptr;
             throw StartupError("outputs.mqtt: TLS setup failed: " + std::string(mosquitto_strerror(rc)));
+        }
     }
     const std::string will = topic("state");
     mosquitto_will_set(mosq_, will.c_str(), 7, "offline", 1, true);
@@ -96,6 +104,15 @@ MqttSink::MqttSink(const MqttConfig& config, ControlState& control, std::vector<
     mosquitto_disconnect_callback_set(mosq_, &MqttSink::on_disconnect);
     mosquitto_publish_callback_set(mosq_, &MqttSink::on_publish);
     mosquitto_message_callback_set(mosq_, &MqttSink::on_message);
+    // The zones as they are in effect (the config, with the overrides restored at start applied).
+    for (const auto& z : control_.zones()) zones_key_ += z.name + "=" + fixed(z.distance_m, 3) + "/" + fixed(z.hysteresis_m, 3) + ";";
+    if (config_json_.contains("zone") && config_json_["zone"].is_array())
+        for (auto& z : config_json_["zone"])
+            for (const auto& s : control_.zones())
+                if (z.value("name", std::string()) == s.name) {
+                    z["distance_m"] = s.distance_m;
+                    z["hysteresis_m"] = s.hysteresis_m;
+                }
     pending_.config = config_json_.dump();
     stats_.failed = config_.required;  // until the first connection
     stats_.why = "not connected to " + config_.broker + " yet";
@@ -153,16 +170,19 @@ void MqttSink::stage(const Report& r, bool force_record) {
     const auto now = Clock::now();
     const bool record_due = r.has_frame && (force_record || state_key != last_state_key_ ||
                                             now - last_record_at_ >= std::chrono::duration<double>(config_.record_interval_s));
-    const uint64_t version = control_.version();
+    // The effective config changes when a zone's threshold does (Modbus, MQTT, HTTP, the overrides cleared).
+    std::string zones_key;
+    const auto zones_now = control_.zones();
+    for (const auto& z : zones_now) zones_key += z.name + "=" + fixed(z.distance_m, 3) + "/" + fixed(z.hysteresis_m, 3) + ";";
     std::lock_guard<std::mutex> lock(mutex_);
     if (record_due) {
-        if (pending_.record) ++replaced_, ++stats_.dropped;
+        if (pending_.record) ++replaced_;
         pending_.record = format_json_record(r);
         last_record_at_ = now;
         last_state_key_ = state_key;
     }
     if (faults_text != last_faults_) {
-        if (pending_.faults) ++replaced_, ++stats_.dropped;
+        if (pending_.faults) ++replaced_;
         pending_.faults = faults_text;
         last_faults_ = faults_text;
     }
@@ -183,13 +203,11 @@ void MqttSink::stage(const Report& r, bool force_record) {
             ++stats_.dropped;
         }
     }
-    if (version != control_version_) {
-        // A zone written (Modbus, MQTT, the overrides): the effective config changed.
-        control_version_ = version;
-        const auto zones = control_.zones();
+    if (zones_key != zones_key_) {
+        zones_key_ = zones_key;
         if (config_json_.contains("zone") && config_json_["zone"].is_array())
             for (auto& z : config_json_["zone"])
-                for (const auto& s : zones)
+                for (const auto& s : zones_now)
                     if (z.value("name", std::string()) == s.name) {
                         z["distance_m"] = s.distance_m;
                         z["hysteresis_m"] = s.hysteresis_m;
@@ -201,9 +219,14 @@ void MqttSink::stage(const Report& r, bool force_record) {
 
 bool MqttSink::send(const std::string& t, const std::string& payload, int qos, bool retain) {
     int mid = 0;
+    // Not under mutex_: a QoS 0 publish may be written, and on_publish called, before mosquitto_publish returns.
     const int rc = mosquitto_publish(mosq_, &mid, t.c_str(), static_cast<int>(payload.size()), payload.data(), qos, retain);
-    if (rc != MOSQ_ERR_SUCCESS) return false;
-    ++unacked_;
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (rc != MOSQ_ERR_SUCCESS) {
+        ++stats_.dropped;
+        return false;
+    }
+    if (!completed_early_.erase(mid)) outstanding_[mid] = qos;
     return true;
 }
 
@@ -218,12 +241,13 @@ void MqttSink::flush_pending() {
             if (!pending_.record && !retained_record_.empty()) pending_.record = retained_record_;
             if (!pending_.config) pending_.config = config_json_.dump();
         }
-        if (unacked_ >= kMaxUnacked) return;  // the broker is slow: everything waits in its slot
+        const auto unacked = static_cast<int64_t>(outstanding_.size());
+        if (unacked >= kMaxUnacked) return;  // the broker is slow: everything waits in its slot
         p.config.swap(pending_.config);
         p.faults.swap(pending_.faults);
         p.counts.swap(pending_.counts);
         p.record.swap(pending_.record);
-        const size_t n = std::min<size_t>(pending_.events.size(), static_cast<size_t>(kMaxUnacked - unacked_));
+        const size_t n = std::min<size_t>(pending_.events.size(), static_cast<size_t>(kMaxUnacked - unacked));
         for (size_t i = 0; i < n; ++i) {
             p.events.push_back(std::move(pending_.events.front()));
             pending_.events.pop_front();
@@ -302,6 +326,8 @@ void MqttSink::reply(const std::string& command, const ordered_json& request, co
 
 void MqttSink::handle_command(const std::string& t, const std::string& payload) {
     const std::string prefix = topic("cmd/");
+    // cmd/# also matches the parent topic cmd itself: not a command.
+    if (t.size() <= prefix.size() || t.compare(0, prefix.size(), prefix) != 0) return;
     const std::string command = t.substr(prefix.size());
     ordered_json request = ordered_json::object();
     if (!payload.empty()) {
@@ -370,85 +396,105 @@ void MqttSink::handle_command(const std::string& t, const std::string& payload) 
     reply(command, request, "unknown command; expected cmd/reset_counts or cmd/zone/NAME");
 }
 
+// The callbacks run inside mosquitto_loop, on the client's thread, called from C: nothing may throw out of them.
 void MqttSink::on_connect(mosquitto* m, void* self_ptr, int rc) {
     auto* self = static_cast<MqttSink*>(self_ptr);
-    if (rc != 0) {
-        std::string answer = mosquitto_connack_string(rc);
-        if (!answer.empty() && answer.back() == '.') answer.pop_back();
-        const std::string why = "the broker refused the connection (" + answer + ")" +
-                                (rc == 4 || rc == 5 ? ": check username and password_file" : "");
-        std::lock_guard<std::mutex> lock(self->mutex_);
-        self->note_down(why, true);
-        return;
+    try {
+        std::string said;
+        if (rc != 0) {
+            std::string answer = mosquitto_connack_string(rc);
+            if (!answer.empty() && answer.back() == '.') answer.pop_back();
+            const std::string why = "the broker refused the connection (" + answer + ")" +
+                                    (rc == 4 || rc == 5 ? ": check username and password_file" : "");
+            {
+                std::lock_guard<std::mutex> lock(self->mutex_);
+                said = self->note_down(why);
+            }
+            if (!said.empty()) log::error(said);
+            return;
+        }
+        // QoS 0 and not retained: a command is for now. One sent while the sensor was away is not queued for it by
+        // the broker, nor applied hours later at a reconnect.
+        const std::string sub = self->topic("cmd/#");
+        mosquitto_subscribe(m, nullptr, sub.c_str(), 0);
+        {
+            std::lock_guard<std::mutex> lock(self->mutex_);
+            self->connected_ = true;
+            self->connected_at_ = Clock::now();
+            self->resend_retained_ = true;
+            // QoS 0 messages queued when the connection dropped are gone; QoS 1 ones are sent again (the session).
+            for (auto it = self->outstanding_.begin(); it != self->outstanding_.end();)
+                it = it->second == 0 ? self->outstanding_.erase(it) : std::next(it);
+            self->completed_early_.clear();
+            self->last_error_.clear();
+            self->said_.clear();
+            self->stats_.failed = false;
+            self->stats_.why.clear();
+        }
+        log::info("mqtt: connected to " + self->config_.broker + " as " + self->config_.client_id);
+    } catch (const std::exception& e) {
+        log::error(std::string("mqtt: on connect: ") + e.what());
     }
-    const std::string sub = self->topic("cmd/#");
-    mosquitto_subscribe(m, nullptr, sub.c_str(), 1);
-    std::lock_guard<std::mutex> lock(self->mutex_);
-    self->connected_ = true;
-    self->resend_retained_ = true;
-    self->unacked_ = 0;
-    log::info("mqtt: connected to " + self->config_.broker + " as " + self->config_.client_id);
-    self->last_error_.clear();
-    self->said_.clear();
-    self->stats_.failed = false;
-    self->stats_.why.clear();
 }
 
-void MqttSink::on_disconnect(mosquitto*, void* self_ptr, int rc) {
+void MqttSink::on_disconnect(mosquitto*, void* self_ptr, int) {
     auto* self = static_cast<MqttSink*>(self_ptr);
+    // Said by run(), once per outage, with the reason.
     std::lock_guard<std::mutex> lock(self->mutex_);
-    if (self->connected_ && rc != 0) log::warn("mqtt: connection to " + self->config_.broker + " lost; reconnecting");
     self->connected_ = false;
     if (self->config_.required && !self->stop_) {
         self->stats_.failed = true;
-        self->stats_.why = "not connected to " + self->config_.broker;
+        if (self->stats_.why.empty()) self->stats_.why = "not connected to " + self->config_.broker;
     }
 }
 
-void MqttSink::on_publish(mosquitto*, void* self_ptr, int) {
+void MqttSink::on_publish(mosquitto*, void* self_ptr, int mid) {
     auto* self = static_cast<MqttSink*>(self_ptr);
     std::lock_guard<std::mutex> lock(self->mutex_);
-    if (self->unacked_ > 0) --self->unacked_;
+    if (!self->outstanding_.erase(mid)) self->completed_early_.insert(mid);
     ++self->stats_.written;
 }
 
 void MqttSink::on_message(mosquitto*, void* self_ptr, const mosquitto_message* msg) {
     auto* self = static_cast<MqttSink*>(self_ptr);
-    if (!msg || !msg->topic) return;
-    const std::string payload(static_cast<const char*>(msg->payload), static_cast<size_t>(std::max(0, msg->payloadlen)));
-    self->handle_command(msg->topic, payload);
+    if (!msg || !msg->topic || msg->retain) return;  // a retained command is a stale one
+    try {
+        const std::string payload(static_cast<const char*>(msg->payload), static_cast<size_t>(std::max(0, msg->payloadlen)));
+        self->handle_command(msg->topic, payload);
+    } catch (const std::exception& e) {
+        log::error(std::string("mqtt: command on ") + msg->topic + ": " + e.what());
+    }
 }
 
-void MqttSink::note_down(const std::string& why_in, bool error) {
-    std::string why = why_in;
-    // A TLS handshake the broker ends shows as a protocol error or a lost connection: say what to look at.
-    if (config_.tls && why.rfind("the broker refused", 0) != 0)
-        why += " (TLS: does the broker require a client certificate (cert_file, key_file), and does ca_file sign its "
-               "certificate?)";
-    if (said_.insert(why).second) {
-        const std::string line = "mqtt: " + config_.broker + ": " + why + "; retrying with backoff";
-        if (error) log::error(line);
-        else log::warn(line);
-    }
+std::string MqttSink::note_down(const std::string& why) {
     last_error_ = why;
     stats_.why = config_.broker + ": " + why;
     if (config_.required) stats_.failed = true;
+    if (!said_.insert(why).second) return {};
+    return "mqtt: " + config_.broker + ": " + why + "; retrying with backoff";
 }
 
 bool MqttSink::connect_once() {
-    // Asynchronous: a broker that does not answer never holds this thread (or the exit) in connect().
+    // Asynchronous: a broker that does not answer never holds this thread (or the exit) in connect(). The host
+    // name is still resolved here, blocking: a name that DNS cannot answer holds the thread for the resolver's
+    // timeout (a few seconds); give the broker as an address where DNS may be down.
     const int rc = mosquitto_connect_async(mosq_, config_.host.c_str(), config_.port, config_.keepalive_s);
     if (rc == MOSQ_ERR_SUCCESS) return true;
-    const std::string why = std::string("cannot connect: ") +
-                            (rc == MOSQ_ERR_ERRNO ? std::strerror(errno) : mosquitto_strerror(rc));
-    std::lock_guard<std::mutex> lock(mutex_);
-    note_down(why, true);
+    const int e = errno;
+    const std::string why = std::string("cannot connect: ") + (rc == MOSQ_ERR_ERRNO ? std::strerror(e) : mosquitto_strerror(rc));
+    std::string said;
+    {
+        std::lock_guard<std::mutex> lock(mutex_);
+        said = note_down(why);
+    }
+    if (!said.empty()) log::error(said);
     return false;
 }
 
 void MqttSink::run() {
     auto backoff = std::chrono::duration_cast<Clock::duration>(kBackoffMin);
     auto next_attempt = Clock::now();
+    bool attempt_connected = false;  // this connection got as far as the broker's CONNACK
     for (;;) {
         {
             std::lock_guard<std::mutex> lock(mutex_);
@@ -457,6 +503,7 @@ void MqttSink::run() {
         if (!socket_open_) {
             if (Clock::now() >= next_attempt) {
                 socket_open_ = connect_once();
+                attempt_connected = false;
                 if (!socket_open_) {
                     next_attempt = Clock::now() + backoff;
                     backoff = std::min<Clock::duration>(backoff * 2, kBackoffMax);
@@ -469,15 +516,26 @@ void MqttSink::run() {
             }
         }
         const int rc = mosquitto_loop(mosq_, 50, 1);
+        const int e = errno;
         if (rc != MOSQ_ERR_SUCCESS) {
-            const std::string why = std::string("connection lost: ") +
-                                    (rc == MOSQ_ERR_ERRNO ? std::strerror(errno) : mosquitto_strerror(rc));
+            std::string said;
             {
                 std::lock_guard<std::mutex> lock(mutex_);
+                const bool refused = last_error_.rfind("the broker refused", 0) == 0;
+                attempt_connected = attempt_connected || connected_;
                 // A refusal (CONNACK) is followed by the broker closing the connection: the refusal is the reason.
-                if (last_error_.rfind("the broker refused", 0) != 0 || connected_) note_down(why, false);
+                if (!refused || attempt_connected) {
+                    std::string why = attempt_connected ? "connection lost" : "cannot connect";
+                    why += std::string(": ") + (rc == MOSQ_ERR_ERRNO ? std::strerror(e) : mosquitto_strerror(rc));
+                    // A TLS handshake the broker ends shows as a protocol error or a lost connection.
+                    if (config_.tls && !attempt_connected)
+                        why += " (TLS: does the broker require a client certificate (cert_file, key_file), and does "
+                               "ca_file sign its certificate?)";
+                    said = note_down(why);
+                }
                 connected_ = false;
             }
+            if (!said.empty()) log::warn(said);
             mosquitto_disconnect(mosq_);
             socket_open_ = false;
             next_attempt = Clock::now() + backoff;
@@ -488,11 +546,13 @@ void MqttSink::run() {
         {
             std::lock_guard<std::mutex> lock(mutex_);
             up = connected_;
+            attempt_connected = attempt_connected || up;
+            // The backoff starts again only for a connection that held: a broker that takes us and drops us at
+            // once (another client with our id) is not hammered.
+            if (up && Clock::now() - connected_at_ > std::chrono::seconds(10))
+                backoff = std::chrono::duration_cast<Clock::duration>(kBackoffMin);
         }
-        if (up) {
-            backoff = std::chrono::duration_cast<Clock::duration>(kBackoffMin);
-            flush_pending();
-        }
+        if (up) flush_pending();
     }
     // A clean exit says so itself (the last will is for a sensor that dies): state offline, retained.
     bool up;
@@ -507,13 +567,16 @@ void MqttSink::run() {
         while (Clock::now() < deadline) {
             {
                 std::lock_guard<std::mutex> lock(mutex_);
-                if (unacked_ <= 0) break;
+                if (outstanding_.empty()) break;
             }
             if (mosquitto_loop(mosq_, 50, 1) != MOSQ_ERR_SUCCESS) break;
         }
         mosquitto_disconnect(mosq_);
         mosquitto_loop(mosq_, 50, 1);
     }
+    // What never reached the broker is counted, not lost silently.
+    std::lock_guard<std::mutex> lock(mutex_);
+    stats_.dropped += pending_.events.size() + outstanding_.size();
 }
 
 void MqttSink::finish() {

@@ -11,6 +11,7 @@
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
+#include <map>
 #include <mutex>
 #include <optional>
 #include <set>
@@ -59,7 +60,8 @@ private:
     std::string topic(const std::string& leaf) const { return "ranged/" + config_.sensor_id + "/" + leaf; }
     void stage(const Report& report, bool force_record);
     // Notes why the broker is not connected; logs it the first time in this outage (call with mutex_ held).
-    void note_down(const std::string& why, bool error);
+    // Returns the line to log (empty: said already in this outage); the caller logs it after unlocking.
+    std::string note_down(const std::string& why);
 
     static void on_connect(mosquitto*, void* self, int rc);
     static void on_disconnect(mosquitto*, void* self, int rc);
@@ -76,7 +78,7 @@ private:
     // Frame-loop side: what the last staged record said, to publish on change.
     std::string last_state_key_, last_faults_, last_counts_;
     std::chrono::steady_clock::time_point last_record_at_{};
-    uint64_t control_version_ = 0;
+    std::string zones_key_;  // the zones' thresholds as last published in config
 
     mutable std::mutex mutex_;
     std::condition_variable wake_;
@@ -90,7 +92,11 @@ private:
     bool resend_retained_ = false;
     std::string last_error_;         // the latest reason the broker is not connected (the fault's cause)
     std::set<std::string> said_;     // reasons logged in this outage: each said once, however they alternate
-    int64_t unacked_ = 0;     // handed to libmosquitto, not yet written (QoS 0) or acknowledged (QoS 1)
+    // Handed to libmosquitto, not yet written (QoS 0) or acknowledged (QoS 1): mid -> QoS. A QoS 0 publish may
+    // complete inside mosquitto_publish, before its mid is known here: such mids wait in completed_early_.
+    std::map<int, int> outstanding_;
+    std::set<int> completed_early_;
+    std::chrono::steady_clock::time_point connected_at_{};
     std::string retained_faults_, retained_counts_, retained_record_;
     std::thread thread_;
 };
