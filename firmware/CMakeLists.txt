@@ -35,6 +35,15 @@ add_custom_command(
   DEPENDS ${SCHEMA_JSON} ${CMAKE_CURRENT_SOURCE_DIR}/cmake/embed_schema.cmake
   COMMENT "Embedding the config schema")
 
+# The web page (outputs.http), embedded the same way.
+set(PAGE_HTML ${CMAKE_CURRENT_SOURCE_DIR}/web/index.html)
+set(PAGE_CPP ${CMAKE_CURRENT_BINARY_DIR}/generated/http_page.cpp)
+add_custom_command(
+  OUTPUT ${PAGE_CPP}
+  COMMAND ${CMAKE_COMMAND} -DIN=${PAGE_HTML} -DOUT=${PAGE_CPP} -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/embed_page.cmake
+  DEPENDS ${PAGE_HTML} ${CMAKE_CURRENT_SOURCE_DIR}/cmake/embed_page.cmake
+  COMMENT "Embedding the web page")
+
 file(GLOB_RECURSE RANGED_LIB_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 list(REMOVE_ITEM RANGED_LIB_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/main.cpp)
 # libgpiod: bookworm ships 1.6 (v1 API), trixie 2.x (v2 API). One backend file per API, chosen here.
@@ -66,7 +75,17 @@ else()
   message(STATUS "MQTT: libmosquitto ${MOSQUITTO_VERSION}")
 endif()
 
-add_library(ranged_core STATIC ${RANGED_LIB_SOURCES} ${SCHEMA_CPP})
+# cpp-httplib (the web page, [outputs.http]): compiled when found; without it such a config is refused at start.
+pkg_check_modules(HTTPLIB IMPORTED_TARGET cpp-httplib)
+if(NOT HTTPLIB_FOUND)
+  list(REMOVE_ITEM RANGED_LIB_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/io/http_sink.cpp)
+  set(PAGE_CPP "")
+  message(STATUS "HTTP: cpp-httplib not found; [outputs.http] is refused at start")
+else()
+  message(STATUS "HTTP: cpp-httplib ${HTTPLIB_VERSION}")
+endif()
+
+add_library(ranged_core STATIC ${RANGED_LIB_SOURCES} ${SCHEMA_CPP} ${PAGE_CPP})
 target_include_directories(ranged_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_compile_options(ranged_core PRIVATE ${RANGED_WARNINGS})
 target_compile_definitions(ranged_core PUBLIC RANGED_VERSION="${PROJECT_VERSION}")
@@ -78,6 +97,10 @@ pkg_check_modules(FFMPEG REQUIRED IMPORTED_TARGET libavformat libavcodec libavut
 target_link_libraries(ranged_core PUBLIC ${OpenCV_LIBS} PkgConfig::TOMLPP PkgConfig::MODBUS PkgConfig::GPIOD PkgConfig::SYSTEMD PkgConfig::FFMPEG nlohmann_json::nlohmann_json Threads::Threads)
 # Library headers are not ours to fix: include them as system headers so our warning level applies to our code.
 target_include_directories(ranged_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+if(HTTPLIB_FOUND)
+  target_link_libraries(ranged_core PUBLIC PkgConfig::HTTPLIB)
+  target_compile_definitions(ranged_core PUBLIC RANGED_HAVE_HTTP=1)
+endif()
 if(MOSQUITTO_FOUND)
   target_link_libraries(ranged_core PUBLIC PkgConfig::MOSQUITTO)
   target_compile_definitions(ranged_core PUBLIC RANGED_HAVE_MQTT=1)

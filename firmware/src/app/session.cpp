@@ -14,6 +14,9 @@
 #ifdef RANGED_HAVE_MQTT
 #include "io/mqtt_sink.hpp"
 #endif
+#ifdef RANGED_HAVE_HTTP
+#include "io/http_sink.hpp"
+#endif
 #include "io/modbus_sink.hpp"
 #include "io/serial_sink.hpp"
 #include "io/systemd_status_sink.hpp"
@@ -158,12 +161,21 @@ void Session::build_sinks(const Config& config, const Options& opt, Carry& carry
             carry.reloaded));
     if (config.serial) sinks_.push_back(std::make_unique<SerialSink>(*config.serial, lossless));
     if (opt.console) sinks_.push_back(std::make_unique<ConsoleSink>());
+    if (config.http) {
+#ifdef RANGED_HAVE_HTTP
+        auto h = std::make_unique<HttpSink>(*config.http, config, *control_);
+        log::info(h->describe());
+        sinks_.push_back(std::move(h));
+#else
+        throw StartupError("outputs.http: this build has no web page (cpp-httplib was not found when it was built)");
+#endif
+    }
     if (config.mqtt) {
 #ifdef RANGED_HAVE_MQTT
         std::vector<std::string> zone_names, line_names;
         for (const auto& z : config.zones) zone_names.push_back(z.name);
         for (const auto& l : config.lines) line_names.push_back(l.name);
-        auto cfg = nlohmann::ordered_json::parse(config_file_as_json(opt.config_path), nullptr, false);
+        auto cfg = nlohmann::ordered_json::parse(config_file_as_json(config.file), nullptr, false);
         if (cfg.is_discarded()) cfg = nlohmann::ordered_json::object();
         auto m = std::make_unique<MqttSink>(*config.mqtt, *control_, zone_names, line_names, cfg);
         log::info(m->describe());

@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include <opencv2/core/mat.hpp>
 #include <opencv2/core/types.hpp>
 
 #include "common/faults.hpp"
@@ -68,6 +69,9 @@ struct Report {
     uint64_t frames_processed = 0;
     uint64_t dropped_frames = 0;  // frames the newest-frame policy skipped since start (the mailbox's count)
     std::vector<StageTiming> stages;
+    // The frame (left image) the record is of, for a sink that shows it (the live view). Shared, not copied: a
+    // sink that keeps it past publish() clones it.
+    cv::Mat image;
 };
 
 }  // namespace ranged

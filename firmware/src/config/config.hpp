@@ -129,6 +129,15 @@ struct ModbusConfig {
     bool write_enable = false;
 };
 
+// [outputs.http]: docs/http.md.
+struct HttpConfig {
+    std::string listen;  // HOST:PORT
+    bool write_enable = false;
+    std::string token_file;
+    double view_fps = 5;
+    int view_width_px = 640;
+};
+
 // [outputs.mqtt]: docs/mqtt.md.
 struct MqttConfig {
     std::string broker;  // as written: mqtt://HOST[:PORT] or mqtts://
@@ -176,6 +185,7 @@ struct Config {
     std::optional<ModbusConfig> modbus;
     std::optional<GpioConfig> gpio;
     std::optional<MqttConfig> mqtt;
+    std::optional<HttpConfig> http;
     std::optional<std::string> jsonl_path;
     // [outputs.jsonl] rotation, also for --jsonl PATH (the schema's defaults when the table is absent).
     double jsonl_max_size_mb = 0;

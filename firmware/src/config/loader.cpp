@@ -876,6 +876,16 @@ LoadResult load_from(const std::string& text, const std::string& file) {
         m.write_enable = v.boolean("write_enable");
         c.modbus = m;
     }
+    if (const auto* t = table("outputs.http")) {
+        const View v(t, tables["outputs.http"]);
+        HttpConfig h;
+        h.listen = v.str("listen");
+        h.write_enable = v.boolean("write_enable");
+        h.token_file = v.path("token_file", dir);
+        h.view_fps = v.num("view_fps");
+        h.view_width_px = v.integer("view_width_px");
+        c.http = h;
+    }
     if (const auto* t = table("outputs.mqtt")) {
         const View v(t, tables["outputs.mqtt"]);
         MqttConfig m;

@@ -1,0 +1,266 @@
+"""[outputs.http]: the sensor's web page and its JSON API (docs/http.md), through real HTTP clients: urllib for
+the API and the security contract, raw sockets for idle and slow clients, and headless Chromium (Debian's
+chromium and chromium-driver, driven by Selenium) for the page itself."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import socket
+import time
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from conftest import mono_config
+from ranged_test import DEADLINE_S, free_port, start_ranged, wait_for
+
+TOKEN = "commissioning-token-0123456789"
+ARTIFACTS = Path(__file__).resolve().parents[2] / "build" / "test-artifacts"
+
+
+@pytest.fixture(scope="module")
+def approach(recordings) -> dict:
+    return recordings("approach", frames=120)
+
+
+class Daemon:
+    def __init__(self, tmp: Path, rec: dict, write_enable: bool, extra: str = "") -> None:
+        self.port = free_port()
+        token = tmp / "token"
+        token.write_text(TOKEN + "\n")
+        token.chmod(0o600)
+        self.state = tmp / "state"
+        cfg = mono_config(tmp, rec["source"], rec["calibration"], extra=f"""
+[state]
+path = "{self.state}"
+[outputs.http]
+listen = "127.0.0.1:{self.port}"
+write_enable = {str(write_enable).lower()}
+token_file = "{token}"
+{extra}""")
+        self.err = tmp / "stderr"
+        self.proc = start_ranged(["-c", str(cfg), "--loop"], self.err)
+        wait_for(lambda: self.get("/api/record")[0] == 200, DEADLINE_S, "the page serving a frame's record", self.proc)
+
+    def url(self, path: str) -> str:
+        return f"http://127.0.0.1:{self.port}{path}"
+
+    def get(self, path: str) -> tuple[int, bytes, str]:
+        try:
+            with urllib.request.urlopen(self.url(path), timeout=10) as r:
+                return r.status, r.read(), r.headers.get("Content-Type", "")
+        except urllib.error.HTTPError as e:
+            return e.code, e.read(), e.headers.get("Content-Type", "")
+        except OSError:
+            return 0, b"", ""
+
+    def post(self, path: str, body: bytes, headers: dict[str, str]) -> tuple[int, dict]:
+        req = urllib.request.Request(self.url(path), data=body, method="POST", headers=headers)
+        try:
+            with urllib.request.urlopen(req, timeout=10) as r:
+                return r.status, json.loads(r.read())
+        except urllib.error.HTTPError as e:
+            raw = e.read()
+            return e.code, json.loads(raw) if raw.startswith(b"{") else {"raw": raw.decode(errors="replace")}
+
+    def zone_m(self) -> float:
+        return json.loads(self.get("/api/config")[1])["zone"][0]["distance_m"]
+
+    def stop(self) -> str:
+        self.proc.terminate()
+        assert self.proc.wait(timeout=30) == 0
+        return self.err.read_text()
+
+
+def test_the_api_serves_the_record_status_config_registers_and_frames(approach, tmp_path: Path) -> None:
+    d = Daemon(tmp_path, approach, write_enable=False)
+    try:
+        code, page, ctype = d.get("/")
+        assert code == 200 and ctype.startswith("text/html") and b"<title>ranged</title>" in page
+        code, body, ctype = d.get("/api/record")
+        rec = json.loads(body)
+        assert code == 200 and ctype == "application/json"
+        assert {"frame", "time_s", "objects", "lines", "zones", "faults"} <= rec.keys()
+        status = json.loads(d.get("/api/status")[1])
+        assert status["frames_processed"] > 0 and status["faults"] == [] and status["write_enable"] is False
+        config = json.loads(d.get("/api/config")[1])
+        assert config["zone"][0]["name"] == "stop" and config["zone"][0]["distance_m"] == 0.8
+        registers = json.loads(d.get("/api/registers")[1])
+        assert any(r["name"] == "nearest_mm" for r in registers["registers"])
+        history = json.loads(d.get("/api/history")[1])
+        assert history["zones"] == [{"name": "stop", "distance_m": 0.8}]
+        # The live view: a JPEG of the frame at the view's width, a new one each time it is asked for.
+        frames = []
+        for _ in range(2):
+            code, jpeg, ctype = d.get("/api/frame.jpg")
+            assert code == 200 and ctype == "image/jpeg"
+            img = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+            assert img is not None and img.shape[1] == 640
+            frames.append(img)
+        assert np.abs(frames[0].astype(int) - frames[1].astype(int)).mean() > 0.1, "the view did not change"
+        # Nothing outside the page and its API.
+        for path in ("/../../etc/passwd", "/etc/passwd", "/api/nope", "/index.html"):
+            assert d.get(path)[0] == 404, path
+    finally:
+        d.stop()
+
+
+def test_writes_need_write_enable_the_token_and_this_pages_origin(approach, tmp_path: Path) -> None:
+    ok_headers = {"Authorization": f"Bearer {TOKEN}", "Content-Type": "application/json"}
+    body = json.dumps({"distance_m": 0.6}).encode()
+    (tmp_path / "off").mkdir()
+    off = Daemon(tmp_path / "off", approach, write_enable=False)
+    try:
+        code, reply = off.post("/api/zones/stop", body, ok_headers)
+        assert code == 403 and "write_enable = false" in reply["error"]
+        assert off.zone_m() == 0.8
+    finally:
+        off.stop()
+    (tmp_path / "on").mkdir()
+    d = Daemon(tmp_path / "on", approach, write_enable=True)
+    try:
+        for headers, why in [({}, "no valid access token"),
+                             ({"Authorization": "Bearer wrong-token-wrong-token"}, "no valid access token"),
+                             ({"Authorization": TOKEN}, "no valid access token"),
+                             ({**ok_headers, "Origin": "http://evil.example"}, "is not this page's")]:
+            code, reply = d.post("/api/zones/stop", body, headers)
+            assert code == 403 and why in reply["error"], (headers, reply)
+            # Decided before routing: a path that does not exist is refused the same way.
+            assert d.post("/api/anything", body, headers)[0] == 403
+        assert d.zone_m() == 0.8
+        # Bad bodies are answered, not applied.
+        for payload, code_expected, why in [(b"not json", 400, "JSON object"), (b'{"distance_m": 99}', 400, "distance"),
+                                            (b'{"distance_m": "far"}', 400, "a number"), (b"{}", 400, "expected"),
+                                            (b"x" * 100_000, 413, "too large")]:
+            code, reply = d.post("/api/zones/stop", payload, ok_headers)
+            assert code == code_expected and why in json.dumps(reply), (payload[:20], code, reply)
+        assert d.post("/api/zones/nope", body, ok_headers)[0] == 404
+        assert d.zone_m() == 0.8
+        # The one checked path: applied, logged with who, kept in the overrides file.
+        code, reply = d.post("/api/zones/stop", body, {**ok_headers, "Origin": f"http://127.0.0.1:{d.port}"})
+        assert code == 200 and reply["distance_m"] == 0.6, reply
+        wait_for(lambda: d.zone_m() == 0.6, DEADLINE_S, "the zone's new threshold in /api/config", d.proc)
+        settings = d.state / "settings.json"
+        wait_for(lambda: settings.exists() and json.loads(settings.read_text())["zones"], DEADLINE_S,
+                 "the override saved", d.proc)
+        assert json.loads(settings.read_text())["zones"][0]["origin"].startswith("http (127.0.0.1")
+    finally:
+        log = d.stop()
+    assert "http: refused POST /api/zones/stop from 127.0.0.1" in log
+    assert "written by http (127.0.0.1" in log or "http (127.0.0.1" in log
+
+
+def test_idle_and_slow_clients_stall_nothing(approach, tmp_path: Path) -> None:
+    d = Daemon(tmp_path, approach, write_enable=False)
+    idle = []
+    try:
+        frames_before = json.loads(d.get("/api/status")[1])["frames_processed"]
+        for _ in range(200):
+            s = socket.create_connection(("127.0.0.1", d.port), timeout=5)
+            idle.append(s)
+        # A slow client: sends half a request head, then nothing.
+        slow = socket.create_connection(("127.0.0.1", d.port), timeout=5)
+        slow.sendall(b"GET /api/status HTTP/1.1\r\nHost: x\r\n")
+        # With 200 idle connections open, the API still answers, and frames go on.
+        t0 = time.monotonic()
+        code = wait_for(lambda: d.get("/api/status")[0] or None, DEADLINE_S, "an answer with 200 idle connections",
+                        d.proc)
+        print(f"status with 200 idle connections: {time.monotonic() - t0:.2f} s")
+        assert code == 200
+        frames_after = json.loads(d.get("/api/status")[1])["frames_processed"]
+        assert frames_after > frames_before
+        slow.close()
+    finally:
+        for s in idle:
+            s.close()
+        d.stop()
+
+
+def test_a_bad_http_table_is_refused_at_start(approach, tmp_path: Path) -> None:
+    from ranged_test import run_ranged
+
+    port = free_port()
+    cfg = mono_config(tmp_path, approach["source"], approach["calibration"],
+                      extra=f'[outputs.http]\nlisten = "127.0.0.1:{port}"\nwrite_enable = true\n')
+    r = run_ranged(["--check-config", "-c", str(cfg)])
+    assert r.returncode == 2 and "outputs.http.write_enable: write_enable needs token_file" in r.stdout, r.stdout
+    short = tmp_path / "short"
+    short.write_text("abc\n")
+    table = f'[outputs.http]\nlisten = "127.0.0.1:{port}"\nwrite_enable = true\ntoken_file = "{short}"\n'
+    cfg = mono_config(tmp_path, approach["source"], approach["calibration"], extra=table)
+    r = run_ranged(["-c", str(cfg), "--frames", "3"])
+    assert r.returncode == 2 and "outputs.http.token_file" in r.stderr and "at least 16" in r.stderr, r.stderr
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", port))
+        busy.listen()
+        cfg = mono_config(tmp_path, approach["source"], approach["calibration"],
+                          extra=f'[outputs.http]\nlisten = "127.0.0.1:{port}"\n')
+        r = run_ranged(["-c", str(cfg), "--frames", "3"])
+        assert r.returncode == 2 and "outputs.http.listen: cannot listen on" in r.stderr, r.stderr
+
+
+@pytest.mark.skipif(shutil.which("chromedriver") is None, reason="needs Debian's chromium and chromium-driver")
+def test_the_page_in_a_real_browser_shows_the_live_view_and_teaches_a_zone(approach, tmp_path: Path) -> None:
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+    from selenium.webdriver.common.by import By
+
+    d = Daemon(tmp_path, approach, write_enable=True)
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = shutil.which("chromium") or "/usr/bin/chromium"
+    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--window-size=1400,900"):
+        opts.add_argument(a)
+    browser = webdriver.Chrome(service=Service(shutil.which("chromedriver")), options=opts)
+    try:
+        browser.get(d.url("/"))
+        view = browser.find_element(By.ID, "view")
+        first = wait_for(lambda: view.get_attribute("src") or None, DEADLINE_S, "the live view's first frame", d.proc)
+        wait_for(lambda: view.get_attribute("src") != first, DEADLINE_S, "the live view changing", d.proc)
+        assert browser.execute_script("return arguments[0].naturalWidth", view) == 640
+        wait_for(lambda: browser.find_elements(By.ID, "zone-stop") or None, DEADLINE_S, "the zone row", d.proc)
+        # Teach the zone from the page: the token, a new threshold, set.
+        browser.find_element(By.ID, "token").send_keys(TOKEN)
+        field = browser.find_element(By.ID, "zone-stop")
+        field.clear()
+        field.send_keys("0.65")
+        browser.find_element(By.CSS_SELECTOR, "#row-stop button.set").click()
+        wait_for(lambda: "0.65 m (kept as an override)" in browser.find_element(By.ID, "writeinfo").text or None,
+                 DEADLINE_S, "the page saying the zone was set", d.proc)
+        wait_for(lambda: d.zone_m() == 0.65, DEADLINE_S, "the daemon using it", d.proc)
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
+        browser.save_screenshot(str(ARTIFACTS / "http-page.png"))
+    finally:
+        browser.quit()
+        d.stop()
+
+
+def test_the_page_shows_a_fault_banner_with_its_cause(recordings, tmp_path: Path) -> None:
+    """A dark recording (0.05x exposure, under [faults] dark_level): the fault and its cause on the page."""
+    if shutil.which("chromedriver") is None:
+        pytest.skip("needs Debian's chromium and chromium-driver")
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+    from selenium.webdriver.common.by import By
+
+    dark = recordings("approach", frames=60, exposure=0.25)
+    d = Daemon(tmp_path, dark, write_enable=False, extra="[faults]\ndark_level = 250\n")
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = shutil.which("chromium") or "/usr/bin/chromium"
+    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--window-size=1400,900"):
+        opts.add_argument(a)
+    browser = webdriver.Chrome(service=Service(shutil.which("chromedriver")), options=opts)
+    try:
+        browser.get(d.url("/"))
+        banner = browser.find_element(By.ID, "banner")
+        wait_for(lambda: "image_dark" in banner.text or None, DEADLINE_S, "the fault banner", d.proc)
+        assert banner.is_displayed()
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
+        browser.save_screenshot(str(ARTIFACTS / "http-page-fault.png"))
+    finally:
+        browser.quit()
+        d.stop()
