@@ -180,10 +180,16 @@ def test_monitor_reconnects_when_the_daemon_restarts_and_names_what_it_shows(rec
         wait_for(lambda: "connected again" in err.read_text() and len(records()) > seen + 2, 120,
                  "the monitor reading the restarted daemon", m)
     finally:
-        m.send_signal(signal.SIGINT)
-        rc = m.wait(timeout=20)
+        # The daemon first: a monitor slow to stop must not leave a looping daemon behind the test.
         d.terminate()
         d.wait(timeout=20)
+        m.send_signal(signal.SIGINT)
+        try:
+            rc = m.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            m.kill()
+            m.wait()
+            raise
     assert rc == 0 and "Traceback" not in err.read_text(), err.read_text()
 
 
