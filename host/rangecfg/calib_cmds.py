@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
-import os
 import subprocess
 import sys
 import tempfile
@@ -15,7 +15,12 @@ import cv2
 import numpy as np
 
 from rangecfg import calibrate as cal
-from rangecfg.errors import Failure, UsageError
+from rangecfg import preview
+from rangecfg.errors import Failure, UsageError, file_error, one_line
+from rangecfg.files import opencv_quiet, output_file, output_image, read_text, storage_for_writing
+
+# The preview window's title (the tests find the window by it).
+PREVIEW_TITLE = "rangecfg calibrate"
 
 
 def _board(args) -> cal.Board:
@@ -23,11 +28,18 @@ def _board(args) -> cal.Board:
                            getattr(args, "dictionary", "DICT_5X5_100"))
 
 
-def _out(path: str) -> Path:
-    p = Path(path)
-    if not p.parent.exists():
-        raise UsageError(f"-o: the folder {p.parent} does not exist")
-    return p
+def _out(path: str, option: str = "-o") -> Path:
+    return output_file(path, option)
+
+
+def _check_limits(args) -> None:
+    """The numbers of the calibrate options, in range before any work starts."""
+    if not 1 <= args.min_views <= 1000:
+        raise UsageError(f"--min-views: expected 1 to 1000, found {args.min_views}")
+    if args.max_frames < 0:
+        raise UsageError(f"--max-frames: expected 0 (no limit) or more, found {args.max_frames}")
+    if not 0 < args.timeout_s <= 86400:
+        raise UsageError(f"--timeout-s: expected above 0 and up to 86400 s, found {args.timeout_s}")
 
 
 def _views_from_images(files: list[str], board: cal.Board) -> tuple[list[cal.View | None], tuple[int, int]]:
@@ -45,9 +57,26 @@ def _views_from_images(files: list[str], board: cal.Board) -> tuple[list[cal.Vie
 
 def _open_camera(dev: str) -> cv2.VideoCapture:
     # An index (0) or a device path (/dev/video0); a recorded stream file plays through the same path.
-    cap = cv2.VideoCapture(int(dev)) if dev.isdigit() else cv2.VideoCapture(dev)
-    if not cap.isOpened():
-        raise UsageError(f"--camera: cannot open '{dev}'")
+    # A camera that is not there or will not open is the machine's state (exit 1); a recording that is
+    # missing or no video is the user's input (exit 2).
+    is_device = dev.isdigit() or dev.startswith("/dev/")
+    if not is_device:
+        if Path(dev).is_dir():
+            raise UsageError(f"--camera {dev}: is a folder; expected a camera (/dev/video0, 0) or a video file")
+        if not Path(dev).exists():
+            raise UsageError(f"--camera {dev}: no such camera or video file")
+    elif not dev.isdigit() and not Path(dev).exists():
+        raise Failure(f"--camera {dev}: no such device (is the camera connected?)")
+    try:
+        with opencv_quiet():
+            cap = cv2.VideoCapture(int(dev)) if dev.isdigit() else cv2.VideoCapture(dev)
+        opened = cap.isOpened()
+    except cv2.error:
+        opened = False
+    if not opened:
+        if is_device:
+            raise Failure(f"--camera {dev}: cannot open the camera (busy, or not a video capture device)")
+        raise UsageError(f"--camera {dev}: not a video OpenCV can read")
     return cap
 
 
@@ -62,7 +91,11 @@ def _live(devs: list[str], board: cal.Board, args, sbs: bool) -> tuple[list[list
     collectors = [cal.Collector(board, min_views=args.min_views) for _ in range(2 if (sbs or len(caps) == 2) else 1)]
     kept_pairs: list[list[cal.View]] = [[] for _ in collectors]
     last_imgs: list[np.ndarray] = []
-    preview = bool(os.environ.get("DISPLAY")) and args.preview and hasattr(cv2, "imshow")
+    window: preview.Preview | None = None
+    if args.preview:
+        window, why_not = preview.start(PREVIEW_TITLE)
+        if why_not:
+            print(f"rangecfg: --preview: {why_not}", file=sys.stderr, flush=True)
     console = Console(stderr=True)
     t0, frames = time.monotonic(), 0
 
@@ -79,7 +112,9 @@ def _live(devs: list[str], board: cal.Board, args, sbs: bool) -> tuple[list[list
             "move the board: across the image, nearer and farther, tilted"
         return t
 
-    with Live(table(), console=console, refresh_per_second=5) as live:
+    # The coverage table is for a person at a terminal; a log or a pipe gets none of it.
+    live_view = Live(table(), console=console, refresh_per_second=5) if console.is_terminal else None
+    with live_view or contextlib.nullcontext():
         while True:
             imgs = []
             for cap in caps:
@@ -106,10 +141,14 @@ def _live(devs: list[str], board: cal.Board, args, sbs: bool) -> tuple[list[list
                     for c, b in zip(collectors, before, strict=True):
                         del c.views[b:], c.params[b:]
             last_imgs = imgs
-            if preview:
-                cv2.imshow("rangecfg calibrate", np.hstack(imgs))
-                cv2.waitKey(1)
-            live.update(table())
+            if window is not None:
+                window.show(np.hstack(imgs))
+                lost = window.problem()
+                if lost:
+                    print(f"rangecfg: --preview: {lost}", file=sys.stderr, flush=True)
+                    window = None
+            if live_view is not None:
+                live_view.update(table())
             if all(c.enough() for c in collectors):
                 break
             if args.max_frames and frames >= args.max_frames:
@@ -118,6 +157,8 @@ def _live(devs: list[str], board: cal.Board, args, sbs: bool) -> tuple[list[list
                 break
     for c in caps:
         c.release()
+    if window is not None:
+        window.close()
     if not collectors[0].size:
         raise UsageError("--camera: no frame could be read")
     kept_pairs = [c.views for c in collectors]
@@ -126,8 +167,9 @@ def _live(devs: list[str], board: cal.Board, args, sbs: bool) -> tuple[list[list
 
 def cmd_calibrate(args) -> int:
     board = _board(args)
+    _check_limits(args)
     out = _out(args.output)
-    report = Path(args.report) if args.report else None
+    report = output_image(args.report, "--report") if args.report else None
     if args.kind == "mono":
         if bool(args.camera) == bool(args.images):
             raise UsageError("give --camera DEV or --images GLOB")
@@ -177,7 +219,7 @@ def cmd_calibrate(args) -> int:
             raise UsageError(f"no pair with the {board.spec} board on both sides (check --board)")
         lv, rv = [a for a, _ in both], [b for _, b in both]
         names = (lf, rf)
-        imgs = [cv2.imread(lf[0]), cv2.imread(rf[0])]
+        imgs = [cal.read_image(lf[0]), cal.read_image(rf[0])]
     r = cal.calibrate_stereo(lv, rv, size, args.min_views, not args.no_reject)
     cal.write_stereo(out, r, board)
     if report:
@@ -199,19 +241,20 @@ def cmd_focal(args, ranged: str) -> int:
         raise UsageError(f"--distance-m: expected a positive distance, found {args.distance_m}")
     cfg_path = Path(args.config)
     try:
-        cfg = tomllib.loads(cfg_path.read_text(encoding="utf-8"))
-    except FileNotFoundError as e:
-        raise UsageError(f"{cfg_path}: no such config") from e
+        cfg = tomllib.loads(read_text(cfg_path, "a ranged config (TOML)"))
     except tomllib.TOMLDecodeError as e:
         raise UsageError(f"{cfg_path}: not valid TOML: {e}") from e
-    classes = {o.get("name"): o for o in cfg.get("object", [])}
+    objects = cfg.get("object", [])
+    if not isinstance(objects, list) or not all(isinstance(o, dict) for o in objects):
+        raise UsageError(f"{cfg_path}: object: expected [[object]] tables (rangecfg config check {cfg_path} "
+                         "says more)")
+    classes = {o.get("name"): o for o in objects}
     if args.object not in classes:
         raise UsageError(f"--object: {cfg_path} has no [[object]] named '{args.object}' "
                          f"(it has: {', '.join(map(str, classes)) or 'none'})")
-    img = cv2.imread(args.image)
-    if img is None:
-        raise UsageError(f"{args.image}: not an image that can be read")
+    img = cal.read_image(args.image)
     h, w = img.shape[:2]
+    out = _out(args.output) if args.output else None
     obj = dict(classes[args.object])
     obj["filter_frames"] = 1
     f0 = 1000.0  # any focal length: with no distortion, extent_px is the width in pixels whatever f is
@@ -221,11 +264,18 @@ def cmd_focal(args, ranged: str) -> int:
         for k, v in obj.items():
             lines.append(f"{k} = {json.dumps(v)}")
         tp.write_text("\n".join(lines) + "\n")
-        r = subprocess.run([ranged, "-c", str(tp), "--fast", "--jsonl", "-"], capture_output=True, text=True,
-                           check=False)
+        try:
+            r = subprocess.run([ranged, "-c", str(tp), "--fast", "--jsonl", "-"], capture_output=True, text=True,
+                               check=False)
+        except OSError as e:
+            raise Failure(f"cannot run the daemon {ranged}: {e.strerror} (set RANGED=/path/to/ranged)") from e
     if r.returncode != 0:
-        raise Failure(f"ranged could not measure the image: {r.stderr.strip()}")
-    rec = json.loads(r.stdout.splitlines()[0])
+        raise Failure(f"ranged could not measure the image: {one_line(r.stderr) or f'exit status {r.returncode}'}")
+    try:
+        rec = json.loads(r.stdout.splitlines()[0])
+        rec["objects"]
+    except (IndexError, ValueError, KeyError, TypeError) as e:
+        raise Failure(f"{ranged} gave no record for the image (is it the ranged daemon?)") from e
     found = [o for o in rec["objects"] if o["class"] == args.object and o.get("extent_px")]
     if not found:
         raise UsageError(f"{args.image}: no '{args.object}' object found by its colour class")
@@ -241,9 +291,8 @@ def cmd_focal(args, ranged: str) -> int:
     sd_f = focal * sd_w / width_px
     result = {"focal_px": round(focal, 2), "uncertainty_px": round(sd_f, 2), "width_px": round(width_px, 3),
               "image_size": [w, h], "distance_m": args.distance_m, "size_m": size_m}
-    if args.output:
-        out = _out(args.output)
-        fs = cv2.FileStorage(str(out), cv2.FILE_STORAGE_WRITE)
+    if out is not None:
+        fs = storage_for_writing(out, "-o")
         fs.write("calibration_time", time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
         fs.write("image_width", w)
         fs.write("image_height", h)
@@ -261,7 +310,12 @@ def cmd_focal(args, ranged: str) -> int:
 
 def cmd_pattern(args) -> int:
     board = _board(args)
-    out = _out(args.output)
-    files = cal.pattern(board, args.paper, out)
+    out = Path(args.output)
+    for written in (out.with_suffix(".pdf"), out.with_suffix(".png")):  # what -o names is these two
+        _out(str(written))
+    try:
+        files = cal.pattern(board, args.paper, out)
+    except OSError as e:  # reportlab writing the PDF
+        raise file_error(f"-o {out.with_suffix('.pdf')}", e, "write") from e
     print(json.dumps({"files": [str(f) for f in files]}))
     return 0

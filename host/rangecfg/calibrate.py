@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from rangecfg.errors import UsageError
+from rangecfg.files import storage_for_writing, write_image
 
 SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-4)
 
@@ -95,9 +96,22 @@ def detect(gray: np.ndarray, board: Board, name: str = "") -> View | None:
 
 
 def read_gray(path: str) -> np.ndarray:
-    img = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
+    return read_image(path, cv2.IMREAD_GRAYSCALE)
+
+
+def read_image(path: str, flags: int = cv2.IMREAD_COLOR) -> np.ndarray:
+    """cv2.imread, whose every failure is None: the reason found again (missing, a folder, not an image)."""
+    p = Path(path)
+    if p.is_dir():
+        raise UsageError(f"{path}: not an image: a folder")
+    if not p.exists():
+        raise UsageError(f"{path}: not an image: no such file")
+    try:
+        img = cv2.imread(path, flags)
+    except cv2.error:
+        img = None
     if img is None:
-        raise UsageError(f"{path}: not an image that can be read")
+        raise UsageError(f"{path}: not an image that can be read (PNG, JPEG, ...)")
     return img
 
 
@@ -169,7 +183,7 @@ def _now() -> str:
 
 
 def write_mono(path: Path, r: MonoResult, board: Board) -> None:
-    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    fs = storage_for_writing(path, "-o")
     fs.write("calibration_time", _now())
     fs.write("image_width", r.image_size[0])
     fs.write("image_height", r.image_size[1])
@@ -251,7 +265,7 @@ def calibrate_stereo(left: list[View], right: list[View], size: tuple[int, int],
 
 
 def write_stereo(path: Path, r: StereoResult, board: Board) -> None:
-    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    fs = storage_for_writing(path, "-o")
     fs.write("calibration_time", _now())
     fs.write("image_width", r.left.image_size[0])
     fs.write("image_height", r.left.image_size[1])
@@ -386,7 +400,7 @@ def mono_report(path: Path, r: MonoResult, views: list[View]) -> None:
                     f"coverage: {len(r.views)} views, RMS {r.rms:.3f} px (all views {r.rms_all:.3f} px)")
     rejected = f"; rejected: {', '.join(Path(x).name for x in r.rejected)}" if r.rejected else ""
     bars = _bars(r.per_view_all, r.views_all, cov.shape[1], 260, "per-view reprojection error, all views" + rejected)
-    cv2.imwrite(str(path), np.vstack([cov, bars]))
+    write_image(path, np.vstack([cov, bars]), "--report")
 
 
 def stereo_report(path: Path, r: StereoResult, left_img: np.ndarray, right_img: np.ndarray,
@@ -410,7 +424,7 @@ def stereo_report(path: Path, r: StereoResult, left_img: np.ndarray, right_img: 
     bars = _bars(r.per_pair, [p.split("|")[0] for p in r.pairs], width // 2, cov.shape[0],
                  "per-pair epipolar error")
     bottom = np.hstack([cov, cv2.resize(bars, (width - cov.shape[1], cov.shape[0]))])
-    cv2.imwrite(str(path), np.vstack([pair, bottom]))
+    write_image(path, np.vstack([pair, bottom]), "--report")
 
 
 # ---- Printable target ----
@@ -462,7 +476,7 @@ def pattern(board: Board, paper: str, out: Path) -> list[Path]:
         png_img = board.charuco().generateImage((int(squares_x * board.square_m * px_per_m),
                                                  int(squares_y * board.square_m * px_per_m)), marginSize=0)
         tmp = out.with_suffix(".board.png")
-        cv2.imwrite(str(tmp), png_img)
+        write_image(tmp, png_img, "-o")
         c.drawImage(str(tmp), ox, oy, bw, bh)
         tmp.unlink()
     # Scale bar: 100 mm, to check the print with a ruler (print at 100 %, no "fit to page").
@@ -485,7 +499,7 @@ def pattern(board: Board, paper: str, out: Path) -> list[Path]:
     c.showPage()
     c.save()
     png = out.with_suffix(".png")
-    cv2.imwrite(str(png), png_img, [cv2.IMWRITE_PNG_COMPRESSION, 9])
+    write_image(png, png_img, "-o", [cv2.IMWRITE_PNG_COMPRESSION, 9])
     return [pdf, png]
 
 

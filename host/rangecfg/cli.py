@@ -12,7 +12,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 from rangecfg import __version__
-from rangecfg.errors import Failure, UsageError
+from rangecfg.errors import Failure, UsageError, one_line
+from rangecfg.files import output_folder
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -31,7 +32,7 @@ def _daemon() -> str:
     return found
 
 
-from rangecfg.synth import PRESETS  # noqa: E402  (names only; cv2 loads with it)
+from rangecfg.synth import PRESETS, SceneError  # noqa: E402  (names only; cv2 loads with it)
 
 
 def cmd_synth(args: argparse.Namespace) -> int:
@@ -59,31 +60,45 @@ def cmd_synth(args: argparse.Namespace) -> int:
             raise UsageError(f"--size: expected WIDTHxHEIGHT such as 640x480, found '{args.size}'") from e
         if w < 16 or h < 16:
             raise UsageError(f"--size: at least 16x16, found '{args.size}'")
+        if w * h > synth.MAX_PIXELS:
+            raise UsageError(f"--size: at most 1920x1080 pixels in all, found '{args.size}' (the renderer keeps "
+                             "16 rays per pixel in memory)")
         synth.resize_scene(scene, w, h)
     if args.seed is not None:
-        scene.seed = args.seed
+        scene.seed = synth._seed(args.seed, "--seed")
     if args.baseline_m is not None:
+        if not 0 < args.baseline_m <= 1:
+            raise UsageError(f"--baseline-m: expected above 0 and up to 1 m, found {args.baseline_m}")
         scene.baseline_m = args.baseline_m
-    info = synth.render_scene(scene, Path(args.output), fmt=args.format)
+    out = output_folder(args.output, "-o")
+    info = synth.render_scene(scene, out, fmt=args.format)
     print(json.dumps(info))
     return 0
 
 
 def cmd_registers(args: argparse.Namespace) -> int:
-    # The daemon's own definition when it is here; else the copy generated from it into this package.
-    try:
-        out = subprocess.run([_daemon(), "--print-register-map"], capture_output=True, text=True, check=False)
-        text = out.stdout if out.returncode == 0 else None
-    except (Failure, OSError):
-        text = None
-    if text is None:
-        from rangecfg.monitor import register_map
+    from rangecfg.monitor import register_map
 
-        text = json.dumps(register_map(), indent=2) + "\n"
+    # The daemon's own definition when it is here; else the copy generated from it into this package.
+    data = None
+    try:
+        daemon = _daemon()
+        out = subprocess.run([daemon, "--print-register-map"], capture_output=True, text=True, check=False)
+        if out.returncode == 0:
+            data = json.loads(out.stdout)
+            if not (isinstance(data, dict) and isinstance(data.get("registers"), list)):
+                raise ValueError("no registers")
+    except (Failure, OSError):
+        data = None  # no daemon here: the package's copy
+    except ValueError:
+        print(f"rangecfg: {daemon} --print-register-map gave no register map; showing rangecfg's copy",
+              file=sys.stderr)
+        data = None
+    if data is None:
+        data = register_map()
     if args.json:
-        print(text, end="")
+        print(json.dumps(data, indent=2))
         return 0
-    data = json.loads(text)
     print(f"register map version {data['map_version']}")
     print(f"{'table':<9} {'addr':>5} {'words':>5}  {'name':<20} {'unit':<5} meaning")
     for r in data["registers"]:
@@ -118,23 +133,29 @@ def cmd_monitor(args: argparse.Namespace) -> int:
 def cmd_counts(args: argparse.Namespace) -> int:
     """Resets counts over Modbus (coil reset_all_lines, or reset_line<k> for line k); needs write_enable."""
     from pymodbus.client import ModbusTcpClient
+    from pymodbus.exceptions import ModbusException
 
-    from rangecfg.monitor import register, slots
+    from rangecfg.monitor import modbus_target, quiet_pymodbus, register, slots
 
+    quiet_pymodbus()
     if not args.modbus:
         raise UsageError("--modbus HOST[:PORT] is needed (or set RANGECFG_MODBUS)")
-    host, _, port = args.modbus.partition(":")
-    if not host or (port and not port.isdigit()):
-        raise UsageError(f"--modbus: expected HOST[:PORT], found '{args.modbus}'")
+    host, port = modbus_target(args.modbus)
     n_lines = slots("coil", "reset_line{k}")
     if args.line is not None and not 0 <= args.line < n_lines:
         raise UsageError(f"--line: expected 0 to {n_lines - 1}, found {args.line}")
-    c = ModbusTcpClient(host, port=int(port or 502), timeout=2)
+    if not 0 <= args.unit <= 255:  # one byte in the Modbus frame
+        raise UsageError(f"--unit: expected 0 to 255, found {args.unit}")
+    c = ModbusTcpClient(host, port=port, timeout=2)
     if not c.connect():
-        raise Failure(f"--modbus: cannot connect to {host}:{port or 502}")
+        raise Failure(f"--modbus: cannot connect to {host}:{port}")
     try:
         name = "reset_all_lines" if args.line is None else f"reset_line{args.line}"
-        r = c.write_coil(register("coil", name)["address"], True, device_id=args.unit)
+        try:
+            r = c.write_coil(register("coil", name)["address"], True, device_id=args.unit)
+        except (ModbusException, OSError) as e:
+            # The connection dropped, or what answered is no Modbus server (or not the sensor).
+            raise Failure(f"--modbus {host}:{port}: no valid answer to the count reset ({one_line(str(e))})") from e
         if r.isError():
             why = {1: "writes are off (set [outputs.modbus] write_enable = true)", 2: "no such line"}.get(
                 getattr(r, "exception_code", 0), str(r))
@@ -303,6 +324,18 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _internal_error(e: BaseException) -> int:
+    """The last line of defence: an exception no handler expected is a bug of rangecfg, said in one line
+    (RANGECFG_TRACEBACK=1 shows the traceback for the report)."""
+    if os.environ.get("RANGECFG_TRACEBACK"):
+        import traceback
+
+        traceback.print_exception(e)
+    print(f"rangecfg: internal error: {type(e).__name__}: {one_line(str(e)) or 'no message'} (a bug: please "
+          "report it with the command line; RANGECFG_TRACEBACK=1 shows where)", file=sys.stderr)
+    return 1
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -311,18 +344,24 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        return handler(args)
-    except UsageError as e:
-        print(f"rangecfg: {e}", file=sys.stderr)
+        rc = handler(args)
+        sys.stdout.flush()  # here, where a closed pipe is caught, not at exit
+        return rc
+    except (UsageError, SceneError) as e:  # a scene file is the user's input too
+        print(f"rangecfg: {one_line(str(e))}", file=sys.stderr)
         return 2
     except Failure as e:
-        print(f"rangecfg: {e}", file=sys.stderr)
+        print(f"rangecfg: {one_line(str(e))}", file=sys.stderr)
         return 1
-    except ValueError as e:  # SceneError and other input errors of the library
-        print(f"rangecfg: {e}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         return 1
+    except BrokenPipeError:
+        # The reader of standard output went away (rangecfg registers | head): nothing is left to tell it, and
+        # Python's flush at exit must not fail again on the closed pipe.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
+    except Exception as e:  # noqa: BLE001  (the last line of defence: one line, never a traceback)
+        return _internal_error(e)
 
 
 if __name__ == "__main__":

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import sys
@@ -12,7 +13,8 @@ import tomlkit
 
 from rangecfg import config as cfgcheck
 from rangecfg.demo_object import red_box
-from rangecfg.errors import UsageError
+from rangecfg.errors import UsageError, file_error
+from rangecfg.files import output_file, read_text, write_text
 
 # The mono template's class: the demo class, with the V floor of 70 the template has had since it was
 # written (the demo's 50 is what the synthesized box needs at low exposure).
@@ -110,10 +112,10 @@ def cmd_init(args) -> int:
     if args.output in (None, "-"):
         sys.stdout.write(text)
         return 0
-    out = Path(args.output)
+    out = output_file(args.output, "-o")
     if out.exists() and not args.force:
         raise UsageError(f"{out}: exists (use --force to replace it)")
-    out.write_text(text, encoding="utf-8")
+    write_text(out, text, "-o")
     print(f"wrote {out}")
     return 0
 
@@ -130,27 +132,43 @@ def cmd_check(args) -> int:
 
 
 def _load(path: str) -> tomlkit.TOMLDocument:
+    text = read_text(path, "a ranged config (TOML)")
     try:
-        return tomlkit.parse(Path(path).read_text(encoding="utf-8"))
-    except OSError as e:
-        raise UsageError(f"{path}: cannot read: {e.strerror}") from e
+        return tomlkit.parse(text)
     except tomlkit.exceptions.ParseError as e:
         raise UsageError(f"{path}: not valid TOML: {e}") from e
 
 
+def _tables(doc: tomlkit.TOMLDocument, name: str, path: str) -> list:
+    """The [[name]] tables of a config; a config whose `name` is something else is refused with the next step."""
+    items = doc.get(name, [])
+    if not isinstance(items, list) or not all(isinstance(t, dict) for t in items):
+        raise UsageError(f"{path}: {name}: expected [[{name}]] tables (rangecfg config check {path} says more)")
+    return items
+
+
 def _write_atomic(target: Path, text: str) -> None:
     """A config half-written at a power cut would stop the sensor from starting: temporary file, fsync, rename."""
-    with tempfile.NamedTemporaryFile("w", dir=target.parent, delete=False, encoding="utf-8") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(f.name, target)
+    tmp: str | None = None
+    try:
+        with tempfile.NamedTemporaryFile("w", dir=target.parent, prefix=f".{target.name}.", delete=False,
+                                         encoding="utf-8") as f:
+            tmp = f.name
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, target)
+    except OSError as e:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        raise file_error(target, e, "write") from e
 
 
 def _overrides_file(path: str, doc: tomlkit.TOMLDocument) -> Path | None:
     """The state folder's settings.json, where the daemon keeps values changed at run time; None: no [state]."""
     state = doc.get("state")
-    if not state or "path" not in state:
+    if not isinstance(state, dict) or "path" not in state:
         return None
     folder = Path(str(state["path"]))
     if not folder.is_absolute():
@@ -179,7 +197,7 @@ def overrides(path: str, doc: tomlkit.TOMLDocument) -> tuple[Path | None, list[d
         return None, [], ["no [state] path: nothing changed at run time is kept"]
     if not settings.is_file():
         return settings, [], [f"{settings}: no overrides"]
-    zones = {str(z.get("name")): z for z in doc.get("zone", [])}
+    zones = {str(z.get("name")): z for z in _tables(doc, "zone", path)}
     found: list[dict] = []
     notes: list[str] = []
     for o in _read_overrides(settings):
@@ -207,7 +225,7 @@ def effective(path: str) -> tuple[str, list[str]]:
     """The config with the overrides (values changed at run time, kept in the state folder) applied."""
     doc = _load(path)
     settings, found, notes = overrides(path, doc)
-    zones = {str(z.get("name")): z for z in doc.get("zone", [])}
+    zones = {str(z.get("name")): z for z in _tables(doc, "zone", path)} if found else {}
     for o in found:
         _, name, key = o["key"].split(".")
         zones[name][key] = o["value"]
@@ -231,7 +249,7 @@ def cmd_overrides(args) -> int:
     if args.apply is not None:
         target = args.apply or args.file
         out = _load(target)
-        zones = {str(z.get("name")): z for z in out.get("zone", [])}
+        zones = {str(z.get("name")): z for z in _tables(out, "zone", target)}
         for o in found:
             _, name, key = o["key"].split(".")
             if name not in zones:
@@ -281,7 +299,7 @@ def cmd_set(args) -> int:
     if parts[0] in ("object", "zone", "line"):
         if len(parts) != 3:
             raise UsageError(f"{args.key}: expected {parts[0]}.NAME.KEY, e.g. zone.stop.distance_m")
-        items = [t for t in doc.get(parts[0], []) if t.get("name") == parts[1]]
+        items = [t for t in _tables(doc, parts[0], args.file) if t.get("name") == parts[1]]
         if not items:
             raise UsageError(f"{args.key}: no [[{parts[0]}]] named '{parts[1]}' in {args.file}")
         items[0][parts[2]] = value
@@ -289,12 +307,17 @@ def cmd_set(args) -> int:
         if len(parts) != 3:
             raise UsageError(f"{args.key}: expected outputs.TABLE.KEY, e.g. outputs.modbus.tcp")
         outputs = doc.setdefault("outputs", tomlkit.table(is_super_table=True))
-        sub = outputs.setdefault(parts[1], tomlkit.table())
+        sub = outputs.setdefault(parts[1], tomlkit.table()) if isinstance(outputs, dict) else None
+        if not isinstance(sub, dict):
+            raise UsageError(f"{args.key}: {args.file} has outputs{'' if sub is None else '.' + parts[1]} as a "
+                             "value, not a table")
         sub[parts[2]] = value
     else:
         if len(parts) != 2:
             raise UsageError(f"{args.key}: expected TABLE.KEY, e.g. camera.source")
         table = doc.setdefault(parts[0], tomlkit.table())
+        if not isinstance(table, dict):
+            raise UsageError(f"{args.key}: {args.file} has {parts[0]} as a value, not a table")
         table[parts[1]] = value
     text = tomlkit.dumps(doc)
     problems = cfgcheck.check_text(text, args.file)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import json
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -11,7 +12,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from rangecfg.errors import Failure, UsageError
+from rangecfg.errors import Failure, UsageError, one_line
+from rangecfg.files import output_image, read_text, write_image
 
 
 @functools.cache
@@ -140,6 +142,28 @@ def parse_serial_line(line: str, t: float) -> Sample | None:
     return None
 
 
+def quiet_pymodbus() -> None:
+    """pymodbus logs each failed request to standard error through logging's last resort ("Invalid Modbus
+    protocol id: 58865"); rangecfg says the reason itself, in one line."""
+    import logging
+
+    log = logging.getLogger("pymodbus")
+    if not log.handlers:
+        log.addHandler(logging.NullHandler())
+    log.propagate = False
+
+
+def modbus_target(target: str) -> tuple[str, int]:
+    """--modbus HOST[:PORT] as (host, port); the port is 502 when left out."""
+    host, _, port = target.partition(":")
+    if not host or (port and not port.isdigit()):
+        raise UsageError(f"--modbus: expected HOST[:PORT], found '{target}'")
+    number = int(port or 502)
+    if not 1 <= number <= 65535:
+        raise UsageError(f"--modbus: the port is 1 to 65535, found {number}")
+    return host, number
+
+
 class ModbusSource:
     """The input table over Modbus TCP. A connection lost (the daemon stopped, restarted, reloaded) is
     re-made with backoff; meanwhile `lost` says since when."""
@@ -147,11 +171,12 @@ class ModbusSource:
     def __init__(self, target: str) -> None:
         from pymodbus.client import ModbusTcpClient
 
-        host, _, port = target.partition(":")
-        if not host or (port and not port.isdigit()):
-            raise UsageError(f"--modbus: expected HOST[:PORT], found '{target}'")
-        self.where = f"{host}:{port or 502}"
-        self.client = ModbusTcpClient(host, port=int(port or 502), timeout=1)
+        quiet_pymodbus()
+        host, port = modbus_target(target)
+        self.where = f"{host}:{port}"
+        # Why the last read gave nothing, for the end's "no data received" when no read ever did.
+        self.why: str | None = None
+        self.client = ModbusTcpClient(host, port=port, timeout=1)
         if not self.client.connect():
             raise Failure(f"--modbus: cannot connect to {self.where}")
         self.lost: float | None = None
@@ -177,12 +202,15 @@ class ModbusSource:
         try:
             a = self.client.read_input_registers(0, count=split, device_id=1)
             b = self.client.read_input_registers(split, count=end - split, device_id=1)
-        except (ModbusException, OSError):
+        except (ModbusException, OSError) as e:
+            self.why = f"no valid Modbus answer ({one_line(str(e))})"
             self.client.close()
             self.lost = self.lost or t
             self.next_try = time.monotonic() + self.backoff_s
             return None
         if a.isError() or b.isError():
+            # A Modbus server, but not one with the sensor's input table (another device, a wrong port).
+            self.why = f"the server refuses the sensor's input registers ({a if a.isError() else b})"
             return None
         return from_registers(a.registers, b.registers, t)
 
@@ -194,13 +222,8 @@ class SerialSource:
     """The $RNG or JSON lines on a serial port. A port that goes away (a USB adapter pulled) is re-opened."""
 
     def __init__(self, device: str, baud: int) -> None:
-        import serial
-
         self.device, self.baud = device, baud
-        try:
-            self.port = serial.Serial(device, baud, timeout=0.2)
-        except (serial.SerialException, OSError) as e:
-            raise UsageError(f"--serial: cannot open {device}: {e}") from e
+        self.port = open_serial(device, baud)
         self.buf = b""
         self.lost: float | None = None
         self.where = device
@@ -233,14 +256,46 @@ class SerialSource:
         self.port.close()
 
 
+def open_serial(device: str, baud: int):  # -> serial.Serial
+    """The serial port, or the reason it cannot be opened: a device that is not there or is busy is the
+    machine's state (exit 1); a path that is no serial device is the user's mistake (exit 2)."""
+    import errno
+
+    import serial
+
+    p = Path(device)
+    if not p.exists():
+        raise Failure(f"--serial {device}: no such device (is the adapter plugged in?)")
+    if p.is_dir() or p.is_file():
+        raise UsageError(f"--serial {device}: is a {'folder' if p.is_dir() else 'regular file'}; expected a serial "
+                         "device such as /dev/ttyUSB0")
+    try:
+        return serial.Serial(device, baud, timeout=0.2)
+    except ValueError as e:  # pyserial's refusal of a baud rate the port cannot take
+        raise UsageError(f"--baud: {device} does not take {baud} baud") from e
+    except (serial.SerialException, OSError) as e:
+        # pyserial keeps the errno of a failed open; a port that opens but takes no termios settings is no tty.
+        code = e.errno if isinstance(e.errno, int) else None
+        if code is None and e.args and isinstance(e.args[0], str) and "Inappropriate ioctl" in e.args[0]:
+            code = errno.ENOTTY
+        if code == errno.ENOTTY:
+            raise UsageError(f"--serial {device}: not a serial port (no terminal settings)") from e
+        if code == errno.EBUSY:
+            raise Failure(f"--serial {device}: busy (another program holds it)") from e
+        if code == errno.EACCES:
+            raise Failure(f"--serial {device}: permission denied (join the dialout group)") from e
+        reason = os.strerror(code) if code else one_line(str(e))
+        raise Failure(f"--serial {device}: cannot open: {reason}") from e
+
+
 def config_names(path: str) -> dict[str, list[str]]:
     """Zone, class and line names by index, from the sensor's config: Modbus and the ASCII line carry indices."""
     import tomllib
 
     try:
-        root = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
-        raise UsageError(f"-c {path}: cannot read the config: {e}") from e
+        root = tomllib.loads(read_text(path, "the sensor's config (TOML)"))
+    except tomllib.TOMLDecodeError as e:
+        raise UsageError(f"-c {path}: not valid TOML: {e}") from e
 
     def names(table: str) -> list[str]:
         items = root.get(table) if isinstance(root.get(table), list) else []
@@ -307,12 +362,24 @@ def plot(samples: list[Sample], path: Path) -> None:
             cv2.putText(img, f"{dmax * k / 4:.2f}", (5, y + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1)
             x = int(m + (w - 20 - m) * k / 4)
             cv2.putText(img, f"{tmax * k / 4:.1f}", (x - 10, h - m + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1)
-    cv2.imwrite(str(path), img)
+    write_image(path, img, "--plot")
 
 
 def run(args) -> int:
     if bool(args.modbus) == bool(args.serial):
         raise UsageError("give --modbus HOST[:PORT] or --serial DEVICE (or set RANGECFG_MODBUS)")
+    # Everything the command line says is checked before the sensor is reached: a bad -c or --plot is said
+    # at once, not after a run.
+    if args.seconds is not None and not args.seconds > 0:
+        raise UsageError(f"--seconds: expected a positive duration, found {args.seconds}")
+    if args.count is not None and args.count < 1:
+        raise UsageError(f"--count: expected at least 1, found {args.count}")
+    if not 50 <= args.baud <= 4_000_000:
+        raise UsageError(f"--baud: expected 50 to 4000000, found {args.baud}")
+    if args.modbus:
+        modbus_target(args.modbus)
+    plot_path = output_image(args.plot, "--plot") if args.plot else None
+    names = config_names(args.config) if getattr(args, "config", None) else None
     src = ModbusSource(args.modbus) if args.modbus else SerialSource(args.serial, args.baud)
     samples: list[Sample] = []
     t_end = time.monotonic() + args.seconds if args.seconds else None
@@ -325,13 +392,14 @@ def run(args) -> int:
 
         live = Live(_view(None, None), console=Console(stderr=False), refresh_per_second=10)
         live.start()
-    names = config_names(args.config) if getattr(args, "config", None) else None
     said_lost = False
     try:
         while True:
             s = src.read()
             lost = None
-            if src.lost is not None:
+            # A connection is "lost" once it has given data; before that its failures are the reason for "no
+            # data received" at the end (a server that is no sensor, a port that hangs up).
+            if src.lost is not None and samples:
                 lost = f"{src.where}: connection lost at {time.strftime('%H:%M:%S', time.localtime(src.lost))}; " \
                        "retrying"
                 if not said_lost:
@@ -371,9 +439,9 @@ def run(args) -> int:
         if live:
             live.stop()
         src.close()
-    if args.plot:
-        plot(samples, Path(args.plot))
+    if plot_path:
+        plot(samples, plot_path)
     if not samples:
-        print("rangecfg: no data received", file=sys.stderr)
-        return 1
+        why = getattr(src, "why", None)
+        raise Failure(f"no data received from {src.where}" + (f": {why}" if why else ""))
     return 0

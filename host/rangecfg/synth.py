@@ -88,6 +88,11 @@ class Scene:
     seed: int = 1
 
 
+# The largest image rendered: the renderer keeps the exact rays of 16 sub-pixel samples per pixel (float64),
+# about 0.6 GB at this size.
+MAX_PIXELS = 1920 * 1080
+
+
 class SceneError(ValueError):
     """A scene file or preset that cannot be rendered; the message names the field."""
 
@@ -389,28 +394,51 @@ def _require(d: dict[str, Any], key: str, where: str) -> Any:
     return d[key]
 
 
+def _table(v: Any, where: str) -> dict[str, Any]:
+    if not isinstance(v, dict):
+        raise SceneError(f"{where}: expected a table of keys, found {type(v).__name__}")
+    return v
+
+
+def _list(v: Any, where: str) -> list[Any]:
+    if not isinstance(v, list):
+        raise SceneError(f"{where}: expected a list, found {type(v).__name__}")
+    return v
+
+
 def scene_from_dict(d: dict[str, Any], where: str = "scene") -> Scene:
     known = {"name", "frames", "fps", "seed", "camera", "baseline_m", "background", "background_m", "flicker",
              "objects", "lines"}
     for k in d:
         if k not in known:
             raise SceneError(f"{where}: unknown key '{k}'")
-    cam_d = dict(d.get("camera", {}))
+    cam_d = dict(_table(d.get("camera", {}), f"{where}: camera"))
     cam_known = {"width_px", "height_px", "focal_px", "distortion", "read_noise", "shot_noise", "exposure_gain",
                  "shutter_fraction"}
     for k in cam_d:
         if k not in cam_known:
             raise SceneError(f"{where}: camera: unknown key '{k}'")
     if "distortion" in cam_d:
-        cam_d["distortion"] = tuple(cam_d["distortion"])
+        dist = cam_d["distortion"]
+        # OpenCV's models: k1 k2 p1 p2 [k3 [k4 k5 k6]].
+        if not (isinstance(dist, list) and len(dist) in (4, 5, 8) and all(isinstance(v, (int, float)) for v in dist)):
+            raise SceneError(f"{where}: camera.distortion: expected 4, 5 or 8 numbers (k1, k2, p1, p2, k3, ...)")
+        cam_d["distortion"] = tuple(float(v) for v in dist)
+    for k in ("width_px", "height_px"):
+        if k in cam_d and not isinstance(cam_d[k], int):
+            raise SceneError(f"{where}: camera.{k}: expected a whole number of pixels, found {cam_d[k]!r}")
     cam = CameraModel(**cam_d)
     if cam.width_px < 16 or cam.height_px < 16 or cam.focal_px <= 0:
         raise SceneError(f"{where}: camera: width_px, height_px must be at least 16 and focal_px positive")
+    if cam.width_px * cam.height_px > MAX_PIXELS:
+        raise SceneError(f"{where}: camera: {cam.width_px}x{cam.height_px} is above {MAX_PIXELS} pixels "
+                         "(1920x1080): the renderer keeps 16 rays per pixel in memory")
     if not 0.01 <= cam.exposure_gain <= 100:
         raise SceneError(f"{where}: camera.exposure_gain: expected 0.01 to 100, found {cam.exposure_gain}")
     objs = []
-    for i, o in enumerate(d.get("objects", [])):
+    for i, o in enumerate(_list(d.get("objects", []), f"{where}: objects")):
         w = f"{where}: objects[{i}]"
+        o = _table(o, w)
         kfs = [tuple(float(v) for v in k) for k in _require(o, "keyframes", w)]
         if not kfs or any(len(k) != 4 for k in kfs):
             raise SceneError(f"{w}.keyframes: expected [[t_s, x_m, y_m, z_m], ...]")
@@ -419,16 +447,44 @@ def scene_from_dict(d: dict[str, Any], where: str = "scene") -> Scene:
         cls = str(_require(o, "class", w))
         if cls not in COLOURS and "colour" not in o:
             raise SceneError(f"{w}.class: '{cls}' has no built-in colour ({', '.join(COLOURS)}); give 'colour'")
+        colour = o.get("colour")
+        if colour is not None and not (isinstance(colour, list) and len(colour) == 3
+                                       and all(isinstance(v, (int, float)) for v in colour)):
+            raise SceneError(f"{w}.colour: expected [B, G, R] linear radiance, 0 to 1")
         objs.append(SceneObject(id=int(o.get("id", i + 1)), cls=cls, size_m=size_t, keyframes=kfs,  # type: ignore[arg-type]
                                 colour=tuple(o["colour"]) if "colour" in o else None,  # type: ignore[arg-type]
                                 textured=bool(o.get("textured", False))))
     frames = int(_require(d, "frames", where))
     if frames < 1:
         raise SceneError(f"{where}: frames: expected at least 1")
-    return Scene(name=str(d.get("name", "scene")), frames=frames, fps=float(d.get("fps", 30.0)), camera=cam,
-                 baseline_m=d.get("baseline_m"), background=str(d.get("background", "office")),
-                 background_m=float(d.get("background_m", 6.0)), objects=objs, lines=list(d.get("lines", [])),
-                 flicker=float(d.get("flicker", 0.0)), seed=int(d.get("seed", 1)))
+    fps = float(d.get("fps", 30.0))
+    if not 1 <= fps <= 240:
+        raise SceneError(f"{where}: fps: expected 1 to 240, found {fps}")
+    background = str(d.get("background", "office"))
+    if background not in ("office", "plain"):
+        raise SceneError(f"{where}: background: expected office or plain, found '{background}'")
+    baseline = d.get("baseline_m")
+    if baseline is not None and not (isinstance(baseline, (int, float)) and 0 < baseline <= 1):
+        raise SceneError(f"{where}: baseline_m: expected above 0 and up to 1 m, found {baseline!r}")
+    lines = _list(d.get("lines", []), f"{where}: lines")
+    for i, ln in enumerate(lines):
+        ln = _table(ln, f"{where}: lines[{i}]")
+        for key in ("from_px", "to_px"):
+            pt = _require(ln, key, f"{where}: lines[{i}]")
+            if not (isinstance(pt, list) and len(pt) == 2 and all(isinstance(v, (int, float)) for v in pt)):
+                raise SceneError(f"{where}: lines[{i}].{key}: expected [x, y] in pixels")
+        ln.setdefault("name", f"line{i}")
+    return Scene(name=str(d.get("name", "scene")), frames=frames, fps=fps, camera=cam,
+                 baseline_m=baseline, background=background,
+                 background_m=float(d.get("background_m", 6.0)), objects=objs, lines=lines,
+                 flicker=float(d.get("flicker", 0.0)), seed=_seed(d.get("seed", 1), f"{where}: seed"))
+
+
+def _seed(v: Any, where: str) -> int:
+    """numpy's generators take a seed of 0 or more."""
+    if not isinstance(v, int) or v < 0:
+        raise SceneError(f"{where}: expected a whole number, 0 or more, found {v!r}")
+    return v
 
 
 def _red_box(keyframes: list[list[float]], **more: Any) -> dict[str, Any]:
@@ -577,16 +633,34 @@ def load_scene(spec: str) -> Scene:
     if spec in PRESETS:
         return scene_from_dict(PRESETS[spec](), where=spec)
     path = Path(spec)
+    if path.is_dir():
+        raise SceneError(f"{spec}: is a folder; expected a preset ({', '.join(PRESETS)}) or a scene file")
     if not path.is_file():
         raise SceneError(f"{spec}: neither a preset ({', '.join(PRESETS)}) nor a scene file")
-    text = path.read_text(encoding="utf-8")
+    kind = "TOML" if path.suffix == ".toml" else "JSON"
     try:
-        if path.suffix == ".toml":
+        text = path.read_text(encoding="utf-8")
+    except OSError as e:
+        raise SceneError(f"{spec}: cannot read: {e.strerror}") from e
+    except UnicodeDecodeError as e:
+        raise SceneError(f"{spec}: not a text file (not UTF-8 at byte {e.start}); expected a {kind} scene") from e
+    try:
+        if kind == "TOML":
             import tomllib
 
             data = tomllib.loads(text)
         else:
             data = json.loads(text)
-    except (ValueError, json.JSONDecodeError) as e:
-        raise SceneError(f"{spec}: not valid {'TOML' if path.suffix == '.toml' else 'JSON'}: {e}") from e
-    return scene_from_dict(data, where=str(path))
+    except ValueError as e:  # json.JSONDecodeError and tomllib.TOMLDecodeError are ValueErrors
+        raise SceneError(f"{spec}: not valid {kind}: {e}") from e
+    if not isinstance(data, dict):
+        raise SceneError(f"{spec}: expected a {kind} object of scene keys (frames, objects, ...), found "
+                         f"{type(data).__name__}")
+    try:
+        return scene_from_dict(data, where=str(path))
+    except (TypeError, ValueError, KeyError, IndexError, AttributeError) as e:
+        if isinstance(e, SceneError):
+            raise
+        # A value of the wrong shape somewhere below the checks (a number where a list belongs): the
+        # conversion's own words, with the file.
+        raise SceneError(f"{spec}: a value of the wrong type or shape: {e}") from e
