@@ -132,7 +132,7 @@ def _live(devs: list[str], board: cal.Board, args, sbs: bool) -> tuple[list[list
             grays = [cv2.cvtColor(i, cv2.COLOR_BGR2GRAY) for i in imgs]
             name = f"frame{frames:05d}"
             if len(collectors) == 1:
-                collectors[0].offer(grays[0], name)
+                results = [collectors[0].offer(grays[0], name)]
             else:
                 # A stereo view is kept only when both sides keep it.
                 before = [len(c.views) for c in collectors]
@@ -142,7 +142,7 @@ def _live(devs: list[str], board: cal.Board, args, sbs: bool) -> tuple[list[list
                         del c.views[b:], c.params[b:]
             last_imgs = imgs
             if window is not None:
-                window.show(np.hstack(imgs))
+                window.show(_annotated(imgs, collectors, results, board))
                 lost = window.problem()
                 if lost:
                     print(f"rangecfg: --preview: {lost}", file=sys.stderr, flush=True)
@@ -163,6 +163,29 @@ def _live(devs: list[str], board: cal.Board, args, sbs: bool) -> tuple[list[list
         raise UsageError("--camera: no frame could be read")
     kept_pairs = [c.views for c in collectors]
     return kept_pairs, collectors[0].size, last_imgs
+
+
+def _annotated(imgs: list[np.ndarray], collectors: list[cal.Collector], results: list[str],
+               board: cal.Board) -> np.ndarray:
+    """The preview's frame: the camera's images side by side, the corners found drawn on them, and a strip below
+    saying what became of the frame (kept, moving, blurred, similar, no board) and how many views are kept."""
+    sides = []
+    for img, c in zip(imgs, collectors, strict=False):
+        side = img if img.ndim == 3 else cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+        corners = c.last_corners
+        if corners is not None:
+            side = side.copy()
+            if board.kind == "chess" and len(corners) == board.cols * board.rows:
+                cv2.drawChessboardCorners(side, (board.cols, board.rows), corners.reshape(-1, 1, 2), True)
+            else:
+                for x, y in corners:
+                    cv2.circle(side, (int(x), int(y)), 3, (0, 255, 0), -1)
+        sides.append(side)
+    frame = np.hstack(sides)
+    strip = np.full((28, frame.shape[1], 3), 32, np.uint8)
+    text = f"{len(collectors[0].views)} views kept; this frame: {', '.join(results)}"
+    cv2.putText(strip, text, (8, 19), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (230, 230, 230), 1, cv2.LINE_AA)
+    return np.vstack([frame, strip])
 
 
 def cmd_calibrate(args) -> int:

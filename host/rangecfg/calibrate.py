@@ -343,6 +343,11 @@ class Collector:
         self.params.append(p)
         return "kept"
 
+    @property
+    def last_corners(self) -> np.ndarray | None:
+        """The board's corners (Nx2 pixels) in the frame offered last; None when it had no board."""
+        return self._last
+
     def coverage(self) -> dict[str, float]:
         """Progress of each parameter's range towards its target, 0..1."""
         if not self.params:

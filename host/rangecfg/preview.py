@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 import re
 import select
+import signal
 import socket
 import struct
 import subprocess
@@ -145,17 +146,25 @@ class Preview:
             if self.proc.poll() is not None:
                 break
         self.close()
-        return f"the preview window could not be opened ({self.last_words()})"
+        return f"the preview window could not be opened ({self.last_words(starting=True)})"
 
-    def last_words(self) -> str:
-        """The helper's reason: the last line of its standard error that says something."""
+    def last_words(self, starting: bool = False) -> str:
+        """The helper's reason: the last line of its standard error that says something. Starting, that is the
+        reason even when it was killed (Qt aborts when it cannot connect to the display)."""
         try:
             self._log.seek(0)
             lines = [x.strip() for x in self._log.read().decode("utf-8", "replace").splitlines() if x.strip()]
         except (OSError, ValueError):
             lines = []
         status = self.proc.poll()
-        end = "still starting" if status is None else f"exit status {status}"
+        if status is not None and status < 0 and not starting:
+            # Killed after it had started: what it wrote before (a toolkit's warnings) is not why.
+            try:
+                return f"killed by {signal.Signals(-status).name}"
+            except ValueError:
+                return f"killed by signal {-status}"
+        end = "still starting" if status is None else f"exit status {status}" if status >= 0 else \
+            f"signal {-status}"
         return f"{lines[-1][:200]}; {end}" if lines else end
 
     def show(self, img: np.ndarray) -> None:

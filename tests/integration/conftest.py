@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import itertools
 import json
 import os
 import shutil
@@ -13,6 +14,7 @@ import time
 from pathlib import Path
 
 import cv2
+import numpy as np
 import pytest
 
 from rangecfg import synth
@@ -157,15 +159,45 @@ distance_m = 0.80
 
 def calibration_1280x720(path: Path) -> Path:
     """A mono calibration made for 1280x720: the synthesized recordings are 640x480."""
-    import cv2
-    import numpy as np
-
     fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
     fs.write("image_width", 1280)
     fs.write("image_height", 720)
     fs.write("camera_matrix", np.array([[900.0, 0, 640], [0, 900, 360], [0, 0, 1]]))
     fs.release()
     return path
+
+
+def board_views(folder: Path) -> str:
+    """Eight views of a chess:9x6 board of 25 mm squares through a 600 px camera, 640x480: the board left and
+    right, up and down, near and far, a little tilted; different enough that the live collector keeps each."""
+    sq = 40  # texture pixels per square; the board has a one-square white margin
+    tex = np.full((9 * sq, 12 * sq), 255, np.uint8)
+    for j in range(7):
+        for i in range(10):
+            if (i + j) % 2 == 0:
+                tex[sq + j * sq:sq + (j + 1) * sq, sq + i * sq:sq + (i + 1) * sq] = 0
+    k = np.array([[600.0, 0, 319.5], [0, 600.0, 239.5], [0, 0, 1]])
+    to_m = np.diag([0.025 / sq, 0.025 / sq, 1.0])
+    half_m = np.array([6 * sq, 4.5 * sq]) * 0.025 / sq  # the texture's centre
+    rng = np.random.default_rng(5)
+    folder.mkdir(parents=True, exist_ok=True)
+    for v, (x_m, y_m, z_m) in enumerate(itertools.product((-0.07, 0.07), (-0.05, 0.05), (0.5, 0.7))):
+        rvec = rng.uniform(-0.25, 0.25, 3) * (1, 1, 0.5)
+        r, _ = cv2.Rodrigues(rvec)
+        t = np.array([x_m, y_m, z_m]) - r[:, :2] @ half_m  # the board's centre at (x, y, z)
+        h = k @ np.column_stack([r[:, 0], r[:, 1], t]) @ to_m
+        img = cv2.warpPerspective(tex, h, (640, 480), borderValue=128)
+        cv2.imwrite(str(folder / f"view{v:02d}.png"), cv2.GaussianBlur(img, (3, 3), 0.7))
+    return f"{folder}/view*.png"
+
+
+def free_display(first: int = 99) -> str:
+    """A display number no X server has, from `first` on: for a DISPLAY that names no display, or one for an
+    Xvfb to start on (the tests take those from 150 on, so that the two never meet)."""
+    n = first
+    while Path(f"/tmp/.X11-unix/X{n}").exists() or Path(f"/tmp/.X{n}-lock").exists():
+        n += 1
+    return f":{n}"
 
 
 def read_truth(info: dict) -> list[dict]:

@@ -22,7 +22,7 @@ import pytest
 
 from rangecfg.cli import build_parser
 
-from conftest import mono_config
+from conftest import board_views, free_display, mono_config
 from ranged_test import free_port
 
 
@@ -271,34 +271,6 @@ def _garbage(conn: socket.socket) -> None:
 def _hangup(conn: socket.socket) -> None:
     """Accepts, then closes at once: a port that refuses to talk."""
     conn.close()
-
-
-def board_views(folder: Path, n: int = 8) -> str:
-    """Views of a chess:9x6 board of 25 mm squares, warped through a 600 px camera: enough to calibrate."""
-    sq = 40
-    tex = np.full((9 * sq, 12 * sq), 255, np.uint8)
-    for j in range(7):
-        for i in range(10):
-            if (i + j) % 2 == 0:
-                tex[sq + j * sq:sq + (j + 1) * sq, sq + i * sq:sq + (i + 1) * sq] = 0
-    k = np.array([[600.0, 0, 319.5], [0, 600.0, 239.5], [0, 0, 1]])
-    rng = np.random.default_rng(5)
-    folder.mkdir()
-    for v in range(n):
-        r, _ = cv2.Rodrigues(rng.uniform(-0.3, 0.3, 3))
-        t = np.array([rng.uniform(-0.12, -0.06), rng.uniform(-0.1, -0.05), rng.uniform(0.45, 0.6)])
-        h = k @ np.column_stack([r[:, 0], r[:, 1], t]) @ np.diag([0.025 / sq, 0.025 / sq, 1.0])
-        img = cv2.warpPerspective(tex, h, (640, 480), borderValue=128)
-        cv2.imwrite(str(folder / f"view{v:02d}.png"), cv2.GaussianBlur(img, (3, 3), 0.7))
-    return f"{folder}/view*.png"
-
-
-def free_display() -> str:
-    """A display number no X server has: DISPLAY names a display that does not exist."""
-    n = 99
-    while Path(f"/tmp/.X11-unix/X{n}").exists() or Path(f"/tmp/.X{n}-lock").exists():
-        n += 1
-    return f":{n}"
 
 
 @pytest.fixture(scope="module")
