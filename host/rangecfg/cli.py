@@ -300,10 +300,13 @@ def build_parser() -> argparse.ArgumentParser:
                     help="HOST[:PORT] (default $RANGECFG_MODBUS; port 502)")
     mo.add_argument("--serial", help="serial device carrying the $RNG or JSON lines")
     mo.add_argument("-c", "--config", default=os.environ.get("RANGECFG_CONFIG"),
-                    help="the sensor's config, for zone, class and line names (default $RANGECFG_CONFIG)")
+                    help="the sensor's config, for zone, class and line names, and the zone thresholds the serial "
+                         "line does not carry (default $RANGECFG_CONFIG)")
     mo.add_argument("--baud", type=int, default=115200, help="serial baud rate (default 115200)")
     mo.add_argument("--json", action="store_true", help="print one JSON record per update, for scripts")
-    mo.add_argument("--plot", help="save distance against time as a PNG at the end")
+    mo.add_argument("--plot", metavar="FILE.png",
+                    help="save a PNG at the end: the nearest distance against time, each zone's threshold (a line "
+                         "named after its zone) and alarm state")
     mo.add_argument("--seconds", type=float, help="stop after this long")
     mo.add_argument("--count", type=int, help="stop after this many updates")
     mo.set_defaults(handler=cmd_monitor)

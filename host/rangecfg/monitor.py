@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import os
 import sys
 import time
@@ -68,6 +69,8 @@ class Sample:
     fault_causes: dict[str, str] = field(default_factory=dict)
     fps: float | None = None
     status: int | None = None
+    # zones holds only those that alarm (the ASCII serial line's zone bits), not every zone.
+    alarming_only: bool = False
 
     def record(self) -> dict[str, Any]:
         return {"wall_s": round(self.wall_s, 3), "frame": self.frame, "nearest_m": self.nearest_m,
@@ -125,6 +128,7 @@ def parse_serial_line(line: str, t: float) -> Sample | None:
         zone_bits = int(f[3])
         s = Sample(t, int(f[1]), int(f[2]) / 1000 if f[2] else None)
         s.zones = [{"index": k, "alarm": True} for k in range(32) if zone_bits >> k & 1]
+        s.alarming_only = True
         s.lines = [{"index": "total", "in": int(f[4]), "out": int(f[5])}]
         s.faults = fault_names(int(f[6]))
         s.fault_causes = fault_meanings(s.faults)
@@ -176,6 +180,10 @@ class ModbusSource:
         self.where = f"{host}:{port}"
         # Why the last read gave nothing, for the end's "no data received" when no read ever did.
         self.why: str | None = None
+        # Each zone's alarm threshold as the daemon applies it (the config's, or an override written over
+        # Modbus), from the holding registers; None while they could not be read.
+        self.thresholds_m: list[float | None] | None = None
+        self._thresholds_due = 0.0
         self.client = ModbusTcpClient(host, port=port, timeout=1)
         if not self.client.connect():
             raise Failure(f"--modbus: cannot connect to {self.where}")
@@ -212,7 +220,32 @@ class ModbusSource:
             # A Modbus server, but not one with the sensor's input table (another device, a wrong port).
             self.why = f"the server refuses the sensor's input registers ({a if a.isError() else b})"
             return None
-        return from_registers(a.registers, b.registers, t)
+        s = from_registers(a.registers, b.registers, t)
+        self._read_thresholds(len(s.zones))
+        if self.thresholds_m:
+            for z in s.zones:
+                if z["index"] < len(self.thresholds_m):
+                    z["threshold_m"] = self.thresholds_m[z["index"]]
+        return s
+
+    def _read_thresholds(self, zones: int) -> None:
+        """The zones' thresholds (holding registers zone{k}_distance_mm), once a second: they change only when
+        written over Modbus, and a line in the plot a second late is no harm."""
+        from pymodbus.exceptions import ModbusException
+
+        if not zones or time.monotonic() < self._thresholds_due:
+            return
+        self._thresholds_due = time.monotonic() + 1.0
+        try:
+            first = register("holding", "zone0_distance_mm")["address"]
+            last = register("holding", f"zone{zones - 1}_distance_mm")["address"]
+            r = self.client.read_holding_registers(first, count=last - first + 1, device_id=1)
+        except (KeyError, ModbusException, OSError):
+            return  # a map without them, or the connection went: the next read says so
+        if r.isError():
+            return
+        self.thresholds_m = [_mm(r.registers[register("holding", f"zone{k}_distance_mm")["address"] - first])
+                             for k in range(zones)]
 
     def close(self) -> None:
         self.client.close()
@@ -288,8 +321,9 @@ def open_serial(device: str, baud: int):  # -> serial.Serial
         raise Failure(f"--serial {device}: cannot open: {reason}") from e
 
 
-def config_names(path: str) -> dict[str, list[str]]:
-    """Zone, class and line names by index, from the sensor's config: Modbus and the ASCII line carry indices."""
+def config_names(path: str) -> dict[str, list[Any]]:
+    """Zone, class and line names by index, from the sensor's config: Modbus and the ASCII line carry indices;
+    and each zone's distance_m, its alarm threshold, which the serial line does not carry."""
     import tomllib
 
     try:
@@ -297,19 +331,36 @@ def config_names(path: str) -> dict[str, list[str]]:
     except tomllib.TOMLDecodeError as e:
         raise UsageError(f"-c {path}: not valid TOML: {e}") from e
 
+    def items(table: str) -> list[Any]:
+        return root.get(table) if isinstance(root.get(table), list) else []
+
     def names(table: str) -> list[str]:
-        items = root.get(table) if isinstance(root.get(table), list) else []
-        return [str(x.get("name", k)) if isinstance(x, dict) else str(k) for k, x in enumerate(items)]
+        return [str(x.get("name", k)) if isinstance(x, dict) else str(k) for k, x in enumerate(items(table))]
 
-    return {"zone": names("zone"), "object": names("object"), "line": names("line")}
+    def threshold(z: Any) -> float | None:
+        d = z.get("distance_m") if isinstance(z, dict) else None
+        return float(d) if isinstance(d, (int, float)) and not isinstance(d, bool) else None
+
+    return {"zone": names("zone"), "object": names("object"), "line": names("line"),
+            "zone_threshold_m": [threshold(z) for z in items("zone")]}
 
 
-def name_things(s: Sample, names: dict[str, list[str]]) -> None:
-    def at(kind: str, k: Any) -> str | None:
+def name_things(s: Sample, names: dict[str, list[Any]]) -> None:
+    def at(kind: str, k: Any) -> Any:
         return names[kind][k] if isinstance(k, int) and 0 <= k < len(names[kind]) else None
+
+    if s.alarming_only:
+        # The ASCII serial line lists the zones that alarm: with the config, every zone is there, the others clear.
+        listed = {z["index"] for z in s.zones}
+        s.zones = sorted(s.zones + [{"index": k, "alarm": False} for k in range(len(names["zone"]))
+                                    if k not in listed], key=lambda z: z["index"])
+        s.alarming_only = False
 
     for z in s.zones:
         z.setdefault("name", at("zone", z.get("index")) or z.get("index"))
+        # The sensor's own threshold where Modbus gave it (an override included); else the config's.
+        if at("zone_threshold_m", z.get("index")) is not None:
+            z.setdefault("threshold_m", at("zone_threshold_m", z.get("index")))
     for ln in s.lines:
         ln.setdefault("name", at("line", ln.get("index")) or ln.get("index"))
     for o in s.objects:
@@ -339,30 +390,137 @@ def _view(s: Sample | None, fps: float | None, lost: str | None = None):
     return t
 
 
-def plot(samples: list[Sample], path: Path) -> None:
-    """Distance against time, as Fig. 5(b) of the first paper, drawn with OpenCV."""
+# The plot's layout, in pixels: the tests find a threshold's line at y_px(its distance).
+PLOT_W_PX = 900
+PLOT_LEFT_PX, PLOT_RIGHT_PX = 60, 880
+PLOT_TOP_PX, PLOT_BOTTOM_PX = 60, 360
+STRIP_H_PX = 14  # one alarm-state strip per zone, below the time axis
+# Colours (BGR). A zone's threshold line has its zone's colour, by index; its alarm strip is red while it alarms.
+DISTANCE_BGR = (200, 60, 0)
+ZONE_BGR = [(0, 0, 220), (0, 140, 255), (170, 0, 170), (0, 150, 0), (40, 90, 150), (150, 150, 0)]
+ALARM_BGR, CLEAR_BGR = (40, 40, 220), (215, 215, 215)
+
+
+def axis_max_m(distances_m: list[float], thresholds_m: list[float]) -> float:
+    """The distance axis' top: above every distance and every threshold, a whole number of 0.5 m."""
+    top = max([*distances_m, *thresholds_m], default=1.0)
+    return max(0.5, math.ceil(top * 1.1 / 0.5) * 0.5)
+
+
+def y_px(d_m: float, dmax_m: float) -> int:
+    return int(round(PLOT_BOTTOM_PX - (PLOT_BOTTOM_PX - PLOT_TOP_PX) * d_m / dmax_m))
+
+
+def zone_series(samples: list[Sample]) -> dict[Any, dict[str, Any]]:
+    """Per zone index: its name, its threshold over time [(t_s, m)] and its alarm state over time [(t_s, bool)]."""
+    zones: dict[Any, dict[str, Any]] = {}
+    # The ASCII serial line's zone bits name the zones that alarm: a zone seen alarming once is clear where
+    # its bit is not set.
+    seen = {z["index"] for smp in samples if smp.alarming_only for z in smp.zones}
+    for smp in samples:
+        listed = smp.zones
+        if smp.alarming_only:
+            present = {z["index"] for z in smp.zones}
+            listed = sorted(smp.zones + [{"index": k, "alarm": False} for k in seen - present],
+                            key=lambda z: z["index"])
+        for z in listed:
+            k = z.get("index", z.get("name"))
+            entry = zones.setdefault(k, {"name": str(z.get("name", f"zone {k}")), "threshold": [], "alarm": []})
+            if isinstance(z.get("threshold_m"), (int, float)):
+                entry["threshold"].append((smp.wall_s, float(z["threshold_m"])))
+            if "alarm" in z:
+                entry["alarm"].append((smp.wall_s, bool(z["alarm"])))
+    return dict(sorted(zones.items(), key=lambda kv: (not isinstance(kv[0], int), str(kv[0]).zfill(3))))
+
+
+def _dashed(img, y: int, x0: int, x1: int, colour: tuple[int, int, int], dash_px: int = 10, gap_px: int = 6) -> None:
+    import cv2
+
+    for x in range(x0, x1, dash_px + gap_px):
+        cv2.line(img, (x, y), (min(x + dash_px, x1), y), colour, 2)
+
+
+def plot(samples: list[Sample], path: Path, caption: str = "") -> None:
+    """Distance against time, as Fig. 5(b) of the first paper, drawn with OpenCV: the nearest distance, each
+    zone's threshold as a dashed line labelled with its name, and below the time axis each zone's alarm state
+    (red while it alarms). The caption says where the thresholds came from, or why there are none."""
     import cv2
     import numpy as np
 
-    w, h, m = 900, 420, 60
-    img = np.full((h, w, 3), 255, np.uint8)
+    zones = zone_series(samples)
+    strips = [z for z in zones.values() if z["alarm"]]
+    h = PLOT_BOTTOM_PX + 40 + len(strips) * (STRIP_H_PX + 4) + 30
+    img = np.full((h, PLOT_W_PX, 3), 255, np.uint8)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    cv2.putText(img, "nearest distance (m) against time (s)", (PLOT_LEFT_PX, 30), font, 0.6, (0, 0, 0), 1)
+    cv2.rectangle(img, (PLOT_LEFT_PX, PLOT_TOP_PX), (PLOT_RIGHT_PX, PLOT_BOTTOM_PX), (0, 0, 0), 1)
     pts = [(s.wall_s, s.nearest_m) for s in samples if s.nearest_m is not None]
-    cv2.putText(img, "nearest distance (m) against time (s)", (m, 30), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1)
-    cv2.rectangle(img, (m, m), (w - 20, h - m), (0, 0, 0), 1)
+    times = [s.wall_s for s in samples]
+    t0 = min(times, default=0.0)
+    tmax = max(max(times, default=0.0) - t0, 1e-6)
+    thresholds = [d for z in zones.values() for _, d in z["threshold"] if d is not None]
+    dmax = axis_max_m([d for _, d in pts], thresholds)
+
+    def x_px(t: float) -> int:
+        return int(round(PLOT_LEFT_PX + (PLOT_RIGHT_PX - PLOT_LEFT_PX) * (t - t0) / tmax))
+
+    step = next(s for s in (0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0) if dmax / s <= 8)
+    for k in range(int(dmax / step + 1e-9) + 1):
+        y = y_px(k * step, dmax)
+        cv2.line(img, (PLOT_LEFT_PX - 4, y), (PLOT_LEFT_PX, y), (0, 0, 0), 1)
+        cv2.putText(img, f"{k * step:.2f}", (8, y + 4), font, 0.4, (0, 0, 0), 1)
+    decimals = 2 if tmax < 4 else 1 if tmax < 40 else 0
+    for k in range(5):
+        x = int(PLOT_LEFT_PX + (PLOT_RIGHT_PX - PLOT_LEFT_PX) * k / 4)
+        cv2.putText(img, f"{tmax * k / 4:.{decimals}f}", (x - 10, PLOT_BOTTOM_PX + 18), font, 0.4, (0, 0, 0), 1)
+    # Thresholds under the distance line: a step line over time where one was changed while watching.
+    for i, z in enumerate(zones.values()):
+        colour = ZONE_BGR[i % len(ZONE_BGR)]
+        series = z["threshold"]
+        for j, (t, d) in enumerate(series):
+            if d is None or (j and series[j - 1][1] == d):
+                continue
+            t_next = next((u for u, e in series[j + 1:] if e != d), t0 + tmax)
+            _dashed(img, y_px(d, dmax), x_px(t) if j else PLOT_LEFT_PX, x_px(t_next), colour)
+            cv2.putText(img, f"{z['name']} {d:.2f} m", ((x_px(t) if j else PLOT_LEFT_PX) + 6, y_px(d, dmax) - 6),
+                        font, 0.45, colour, 1, cv2.LINE_AA)
     if len(pts) >= 2:
-        t0 = pts[0][0]
-        ts = [p[0] - t0 for p in pts]
-        ds = [p[1] for p in pts]
-        tmax, dmax = max(max(ts), 1e-6), max(ds) * 1.1
-        xy = [(int(m + (w - 20 - m) * t / tmax), int(h - m - (h - 2 * m) * d / dmax)) for t, d in zip(ts, ds,
-                                                                                                    strict=True)]
-        cv2.polylines(img, [np.array(xy, np.int32)], False, (200, 60, 0), 2)
-        for k in range(5):
-            y = int(h - m - (h - 2 * m) * k / 4)
-            cv2.putText(img, f"{dmax * k / 4:.2f}", (5, y + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1)
-            x = int(m + (w - 20 - m) * k / 4)
-            cv2.putText(img, f"{tmax * k / 4:.1f}", (x - 10, h - m + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1)
+        xy = [(x_px(t), y_px(d, dmax)) for t, d in pts]
+        cv2.polylines(img, [np.array(xy, np.int32)], False, DISTANCE_BGR, 2)
+    elif not samples:
+        cv2.putText(img, "no data", (PLOT_LEFT_PX + 20, PLOT_TOP_PX + 40), font, 0.6, (0, 0, 0), 1)
+    # Alarm state per zone, on the same time axis.
+    y = PLOT_BOTTOM_PX + 30
+    for z in strips:
+        cv2.putText(img, z["name"][:8], (4, y + STRIP_H_PX - 3), font, 0.4, (0, 0, 0), 1)
+        for j, (t, alarm) in enumerate(z["alarm"]):
+            t_next = z["alarm"][j + 1][0] if j + 1 < len(z["alarm"]) else t
+            cv2.rectangle(img, (x_px(t), y), (max(x_px(t_next), x_px(t) + 1), y + STRIP_H_PX),
+                          ALARM_BGR if alarm else CLEAR_BGR, -1)
+        y += STRIP_H_PX + 4
+    if strips:
+        cv2.putText(img, "alarm (red) / clear (grey) per zone", (PLOT_LEFT_PX, y + 12), font, 0.4, (0, 0, 0), 1)
+    cv2.putText(img, caption, (8, h - 10), font, 0.42, (60, 60, 60), 1, cv2.LINE_AA)
     write_image(path, img, "--plot")
+
+
+def threshold_caption(samples: list[Sample], src: Any, config: str | None) -> str:
+    """Where the plot's thresholds came from, or why there are none."""
+    named = f", names from {Path(config).name}" if config else " (give -c CONFIG for zone names)"
+    if any("threshold_m" in z for smp in samples for z in smp.zones):
+        if isinstance(src, ModbusSource) and src.thresholds_m:
+            return f"zone thresholds: the sensor's (Modbus holding registers, overrides included){named}"
+        if isinstance(src, ModbusSource):
+            return f"zone thresholds and names: from {Path(config).name if config else 'the config'} (the " \
+                   "sensor's holding registers could not be read)"
+        return f"zone thresholds and names: from {Path(config).name if config else 'the config'} (values " \
+               "changed over Modbus since are not seen over the serial line)"
+    if not any(smp.zones for smp in samples):
+        return "no zone thresholds: no zones reported"
+    if isinstance(src, ModbusSource):
+        return "no zone thresholds: the sensor's holding registers could not be read" + \
+            ("" if config else "; give -c CONFIG to draw the config's")
+    return "no zone thresholds: the serial line does not carry them (give -c CONFIG to draw them)"
 
 
 def run(args) -> int:
@@ -440,7 +598,7 @@ def run(args) -> int:
             live.stop()
         src.close()
     if plot_path:
-        plot(samples, plot_path)
+        plot(samples, plot_path, threshold_caption(samples, src, getattr(args, "config", None)))
     if not samples:
         why = getattr(src, "why", None)
         raise Failure(f"no data received from {src.where}" + (f": {why}" if why else ""))
