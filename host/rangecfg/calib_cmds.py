@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from rangecfg import calibrate as cal
-from rangecfg import preview
+from rangecfg import preview, progress
 from rangecfg.errors import Failure, UsageError, file_error, one_line
 from rangecfg.files import opencv_quiet, output_file, output_image, read_text, storage_for_writing
 
@@ -42,15 +42,19 @@ def _check_limits(args) -> None:
         raise UsageError(f"--timeout-s: expected above 0 and up to 86400 s, found {args.timeout_s}")
 
 
-def _views_from_images(files: list[str], board: cal.Board) -> tuple[list[cal.View | None], tuple[int, int]]:
+def _views_from_images(files: list[str], board: cal.Board, what: str = "images"
+                       ) -> tuple[list[cal.View | None], tuple[int, int]]:
     views, size = [], None
-    for f in files:
-        g = cal.read_gray(f)
-        s = (g.shape[1], g.shape[0])
-        if size and s != size:
-            raise UsageError(f"{f}: {s[0]}x{s[1]}, but the other images are {size[0]}x{size[1]}")
-        size = s
-        views.append(cal.detect(g, board, f))
+    # Finding a board takes up to a second an image where it is not found: a bar for a folder of them.
+    with progress.bar(f"finding the {board.spec} board", len(files), what) as advance:
+        for f in files:
+            g = cal.read_gray(f)
+            s = (g.shape[1], g.shape[0])
+            if size and s != size:
+                raise UsageError(f"{f}: {s[0]}x{s[1]}, but the other images are {size[0]}x{size[1]}")
+            size = s
+            views.append(cal.detect(g, board, f))
+            advance(1)
     assert size is not None
     return views, size
 
@@ -208,7 +212,8 @@ def cmd_calibrate(args) -> int:
             for f, v in zip(cal.expand(args.images, "--images"), found, strict=True):
                 if v is None:
                     print(f"rangecfg: {f}: no board found, skipped", file=sys.stderr)
-        r = cal.calibrate_mono(views, size, args.min_views, not args.no_reject)
+        with progress.status(f"calibrating from {len(views)} views"):
+            r = cal.calibrate_mono(views, size, args.min_views, not args.no_reject)
         cal.write_mono(out, r, board)
         if report:
             cal.mono_report(report, r, views)
@@ -233,8 +238,8 @@ def cmd_calibrate(args) -> int:
         lf, rf = cal.expand(args.left, "--left"), cal.expand(args.right, "--right")
         if len(lf) != len(rf):
             raise UsageError(f"--left matches {len(lf)} images but --right matches {len(rf)}; they must pair up")
-        la, size = _views_from_images(lf, board)
-        ra, size_r = _views_from_images(rf, board)
+        la, size = _views_from_images(lf, board, "left images")
+        ra, size_r = _views_from_images(rf, board, "right images")
         if size != size_r:
             raise UsageError(f"left images are {size[0]}x{size[1]} but right images are {size_r[0]}x{size_r[1]}")
         both = [(a, b) for a, b in zip(la, ra, strict=True) if a and b]
@@ -243,7 +248,8 @@ def cmd_calibrate(args) -> int:
         lv, rv = [a for a, _ in both], [b for _, b in both]
         names = (lf, rf)
         imgs = [cal.read_image(lf[0]), cal.read_image(rf[0])]
-    r = cal.calibrate_stereo(lv, rv, size, args.min_views, not args.no_reject)
+    with progress.status(f"calibrating the pair from {len(lv)} views"):
+        r = cal.calibrate_stereo(lv, rv, size, args.min_views, not args.no_reject)
     cal.write_stereo(out, r, board)
     if report:
         cal.stereo_report(report, r, imgs[0], imgs[1], lv)

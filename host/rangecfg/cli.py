@@ -71,7 +71,10 @@ def cmd_synth(args: argparse.Namespace) -> int:
             raise UsageError(f"--baseline-m: expected above 0 and up to 1 m, found {args.baseline_m}")
         scene.baseline_m = args.baseline_m
     out = output_folder(args.output, "-o")
-    info = synth.render_scene(scene, out, fmt=args.format)
+    from rangecfg import progress
+
+    with progress.bar(f"synth {scene.name}", scene.frames, "frames") as advance:
+        info = synth.render_scene(scene, out, fmt=args.format, on_frame=advance)
     print(json.dumps(info))
     return 0
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -290,8 +291,10 @@ def write_stereo_calibration(path: Path, cam: CameraModel, baseline_m: float) ->
     fs.release()
 
 
-def render_scene(scene: Scene, out_dir: Path, fmt: str = "video") -> dict[str, Any]:
-    """Renders every frame; writes video.mkv (or frames/*.png), truth.jsonl, calib.yaml and scene.json."""
+def render_scene(scene: Scene, out_dir: Path, fmt: str = "video",
+                 on_frame: Callable[[int], None] | None = None) -> dict[str, Any]:
+    """Renders every frame; writes video.mkv (or frames/*.png), truth.jsonl, calib.yaml and scene.json.
+    on_frame(1) is called after each frame (the CLI's progress bar)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     period = 1.0 / scene.fps
     left = Renderer(scene)
@@ -347,6 +350,8 @@ def render_scene(scene: Scene, out_dir: Path, fmt: str = "video") -> dict[str, A
                         crossings.append({"line": ln["name"], "id": o.id, "direction": "in" if side > 0 else "out"})
                     last_side[key] = (side, anchor)
             truth.write(json.dumps({"frame": i, "time_s": round(t, 6), "objects": objs, "crossings": crossings}) + "\n")
+            if on_frame:
+                on_frame(1)
     if writer:
         writer.release()
     if right:
