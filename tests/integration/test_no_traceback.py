@@ -193,6 +193,12 @@ CASES: dict[str, list[Case]] = {
         C("monitor", "--modbus", "{closed}", "-c", "{rand}.toml", rc=2, why="not a text file"),
         C("monitor", "--modbus", "{closed}", "-c", "{bad_toml}.toml", rc=2, why="not valid TOML"),
         C("monitor", "--modbus", "{closed}", "--plot", "{file}/p.png", rc=2, why="is a file"),
+        C("monitor", "--mqtt", "mqtt://{closed}", "--seconds", "1", rc=1, why="cannot connect"),
+        C("monitor", "--mqtt", "http://host", rc=2, why="mqtt://HOST"),
+        C("monitor", "--mqtt", "mqtt://host:99999", rc=2, why="--mqtt"),
+        C("monitor", "--mqtt", "mqtt://{closed}", "--modbus", "{closed}", rc=2, why="excludes"),
+        C("monitor", "--mqtt", "mqtt://{closed}", "--username", "u", "--password-file", "{tmp}/missing", rc=2,
+          why="--password-file"),
         C("monitor", "--modbus", "{closed}", "--plot", "{tmp}/p.txt", rc=2, why="extension"),
         C("monitor", "--modbus", "{garbage_server}", "--seconds", "1", "--plot", "/proc/p.png", rc=2,
           why="cannot write"),
@@ -209,6 +215,11 @@ CASES: dict[str, list[Case]] = {
         C("counts", "reset", "--modbus", "{closed}", "--line", "99", rc=2, why="--line"),
         C("counts", "reset", "--modbus", "127.0.0.1:0", rc=2, why="1 to 65535"),
         C("counts", "zero", rc=2, argparse=True),
+    ],
+    "cameras": [
+        C("cameras", rc=1, why="cannot run", env=NO_DAEMON),
+        C("cameras", "--json", rc=1, why="not JSON", env={"RANGED": "{fake_daemon}"}),
+        C("cameras", "--xml", rc=2, argparse=True),
     ],
     "registers": [
         C("registers", rc=0, env=NO_DAEMON),  # the package's copy of the map

@@ -481,7 +481,13 @@ bool MqttSink::connect_once() {
     const int rc = mosquitto_connect_async(mosq_, config_.host.c_str(), config_.port, config_.keepalive_s);
     if (rc == MOSQ_ERR_SUCCESS) return true;
     const int e = errno;
-    const std::string why = std::string("cannot connect: ") + (rc == MOSQ_ERR_ERRNO ? std::strerror(e) : mosquitto_strerror(rc));
+    std::string why = std::string("cannot connect: ") + (rc == MOSQ_ERR_ERRNO ? std::strerror(e) : mosquitto_strerror(rc));
+    // A TLS handshake the broker ends may fail here already (the socket connects at once on loopback).
+    const bool unreachable = rc == MOSQ_ERR_EAI || (rc == MOSQ_ERR_ERRNO && (e == ECONNREFUSED || e == EHOSTUNREACH ||
+                                                                             e == ENETUNREACH || e == ETIMEDOUT));
+    if (config_.tls && !unreachable)
+        why += " (TLS: does the broker require a client certificate (cert_file, key_file), and does ca_file sign its "
+               "certificate?)";
     std::string said;
     {
         std::lock_guard<std::mutex> lock(mutex_);
