@@ -67,13 +67,50 @@ def umount_api(root: Path) -> None:
         subprocess.run(["umount", "-l", str(root / target)], check=False, stderr=subprocess.DEVNULL)
 
 
+# Where the host's certificate authorities go in a root: update-ca-certificates adds every .crt under
+# /usr/local/share/ca-certificates to the bundle it regenerates, so they survive the root's own
+# ca-certificates package (its postinst rewrites /etc/ssl/certs/ca-certificates.crt from its own list).
+HOST_CA_DIR = Path("usr/local/share/ca-certificates/ranged-host")
+
+
+def host_certificates(bundle: Path) -> list[str]:
+    """The PEM blocks of a CA bundle, one certificate each."""
+    certs: list[str] = []
+    block: list[str] | None = None
+    for line in bundle.read_text().splitlines():
+        if line.startswith("-----BEGIN CERTIFICATE-----"):
+            block = [line]
+        elif block is not None:
+            block.append(line)
+            if line.startswith("-----END CERTIFICATE-----"):
+                certs.append("\n".join(block) + "\n")
+                block = None
+    return certs
+
+
 def host_network(root: Path) -> None:
-    """This machine's way out, into the root: its resolver, its CA bundle (a TLS-inspecting proxy's CA is in
-    it where there is one) and its pip settings."""
+    """This machine's way out, into the root: its resolver, its certificate authorities (a TLS-inspecting
+    proxy's CA is among them where there is one) and its pip settings.
+
+    The host's bundle is copied as is (for a root without ca-certificates yet) and also split into one
+    file per certificate under the root's /usr/local/share/ca-certificates, where update-ca-certificates
+    keeps them: installing or upgrading the root's ca-certificates regenerates the bundle from its own
+    list, which lacks a machine's local CA. Where the root already has the package (a cached root) the
+    bundle is regenerated here, so it holds them."""
     shutil.copy2("/etc/resolv.conf", root / "etc" / "resolv.conf")
     bundle = Path("/etc/ssl/certs/ca-certificates.crt")
-    if bundle.exists() and (root / "etc" / "ssl" / "certs").is_dir():
-        shutil.copy2(bundle, root / "etc" / "ssl" / "certs" / "ca-certificates.crt")
+    if bundle.exists():
+        if (root / "etc" / "ssl" / "certs").is_dir():
+            shutil.copy2(bundle, root / "etc" / "ssl" / "certs" / "ca-certificates.crt")
+        local = root / HOST_CA_DIR
+        shutil.rmtree(local, ignore_errors=True)
+        local.mkdir(parents=True)
+        for i, pem in enumerate(host_certificates(bundle)):
+            (local / f"host-{i:03d}.crt").write_text(pem)
+        if (root / "usr" / "sbin" / "update-ca-certificates").exists():
+            r = chroot(root, "update-ca-certificates --fresh > /dev/null", subprocess.PIPE)
+            if r.returncode != 0:
+                raise SystemExit(f"update-ca-certificates failed in {root}:\n{r.stdout[-2000:]}")
     if Path("/etc/pip.conf").exists():
         shutil.copy2("/etc/pip.conf", root / "etc" / "pip.conf")
 
