@@ -1,6 +1,6 @@
 # A thin front: CMake builds the daemon, pip installs the host tool into .venv. Every target is idempotent.
 .DEFAULT_GOAL := all
-.PHONY: all deps build venv test test-all soak unit integration golden lint test-vm test-rig gpio-v2 test-platforms deb test-deb demo bench fuzz install clean
+.PHONY: all deps build venv test test-all soak unit integration golden lint test-vm test-rig gpio-v2 test-platforms deb test-deb test-deb-arm64 demo bench fuzz install clean
 
 BUILD     ?= build
 VENV      ?= .venv
@@ -98,6 +98,7 @@ test-all: test
 	@$(MAKE) --no-print-directory test-vm
 	@$(MAKE) --no-print-directory test-platforms
 	@$(MAKE) --no-print-directory test-deb
+	@$(MAKE) --no-print-directory test-deb-arm64
 	@$(MAKE) --no-print-directory soak
 
 demo: all
@@ -112,17 +113,31 @@ test-platforms:
 	@tools/install-deps debootstrap
 	python3 tools/platforms.py
 
-# make deb: build/deb/ranged_VERSION_ARCH.deb with debhelper (debian/), from the same CMake install rules.
+# make deb: build/deb/ranged_VERSION_ARCH.deb and rangecfg_VERSION_all.deb with debhelper (debian/, the
+# daemon from the same CMake install rules). make deb ARCH=arm64: the daemon's package cross-built in make
+# test-platforms' bookworm-arm64 root (tools/deb_cross.py; made there when cold).
+ARCH ?= $(shell dpkg --print-architecture)
 deb: $(BUILD)/.deps-ok
-	@tools/install-deps debhelper
+ifeq ($(ARCH),$(shell dpkg --print-architecture))
+	@tools/install-deps debhelper dh-python python3-pip python3-setuptools python3-wheel
 	debian/rules clean > /dev/null
-	debian/rules binary
+	nice -n 10 debian/rules binary
+else
+	@tools/install-deps debootstrap
+	python3 tools/deb_cross.py --arch $(ARCH)
+endif
 	@ls build/deb/*.deb
 
-# make test-deb: the package installed into a clean bookworm root (debootstrap, cached) and checked there.
+# make test-deb: both packages installed into a clean bookworm root (debootstrap, cached) and checked there.
 test-deb: deb
 	@tools/install-deps debootstrap
 	python3 tools/deb_install_test.py
+
+# make test-deb-arm64: the cross-built package installed into a copy-on-write overlay of the bookworm-arm64
+# root (multiarch) and its daemon run under qemu-user.
+test-deb-arm64:
+	@$(MAKE) --no-print-directory deb ARCH=arm64
+	python3 tools/deb_install_test.py --arch arm64
 
 # make install DESTDIR=/tmp/stage: the daemon, units, sysusers/tmpfiles, udev rules, config and docs.
 PREFIX ?= /usr

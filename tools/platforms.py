@@ -36,8 +36,9 @@ MIRROR = "http://deb.debian.org/debian"
 CACHE = Path(os.environ.get("RANGED_PLATFORMS_CACHE", "/var/cache/ranged-platforms"))
 # Cross targets: the build tools of the build machine, the libraries of the target (NAME:ARCH).
 CROSS = {"arm64": "aarch64-linux-gnu"}
+# debhelper: make deb ARCH=arm64 (tools/deb_cross.py) cross-builds the package in the same root.
 CROSS_TOOLS = ["cmake", "ninja-build", "pkg-config", "git", "ca-certificates", "nlohmann-json3-dev",
-               "qemu-user-static"]
+               "qemu-user-static", "debhelper"]
 CROSS_LIBS = ["libopencv-dev", "libavformat-dev", "libavcodec-dev", "libswscale-dev", "libmodbus-dev",
               "libgpiod-dev", "libcamera-dev", "libsystemd-dev", "libtomlplusplus-dev", "libgtest-dev"]
 
