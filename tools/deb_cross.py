@@ -39,20 +39,21 @@ def main() -> int:
         try:
             src = root / "src" / "ranged-deb"
             shutil.rmtree(src, ignore_errors=True)
+            for old in src.parent.glob("ranged_*"):  # the last build's package, .buildinfo and .changes
+                old.unlink()
             src.mkdir(parents=True)
             archive = subprocess.run(["git", "-C", str(ROOT), "archive", "HEAD"], capture_output=True,
                                      check=True).stdout
             subprocess.run(["tar", "-x", "-C", str(src)], input=archive, check=True)
             # -B: the arch-dependent package only (rangecfg is Architecture: all, built by make deb on
             # any machine). -d: the build dependencies are the root's, installed for the target, which
-            # dpkg-checkbuilddeps would want as the build machine's too. The .changes and .buildinfo go
-            # beside the package (debian/rules puts it in build/deb, not in the parent folder).
-            script = (f"cd /src/ranged-deb && dpkg-buildpackage -a{args.arch} -B -d --no-sign "
-                      "--buildinfo-option=-ubuild/deb --changes-option=-ubuild/deb")
+            # dpkg-checkbuilddeps would want as the build machine's too. DEB_DESTDIR: the package goes
+            # where dpkg-buildpackage puts the .buildinfo and .changes that list it (/src in the root).
+            script = (f"cd /src/ranged-deb && DEB_DESTDIR=.. dpkg-buildpackage -a{args.arch} -B -d --no-sign")
             rc = chroot(root, script, log).returncode
         finally:
             umount_api(root)
-    debs = sorted((src / "build" / "deb").glob(f"ranged_*_{args.arch}.deb"))
+    debs = sorted(src.parent.glob(f"ranged_*_{args.arch}.deb"))
     if rc != 0 or not debs:
         print(f"deb-cross: dpkg-buildpackage failed after {time.monotonic() - t0:.0f} s; log {log_path}")
         subprocess.run(["tail", "-25", str(log_path)], check=False)
