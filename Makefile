@@ -124,7 +124,7 @@ ifeq ($(ARCH),$(shell dpkg --print-architecture))
 	nice -n 10 debian/rules binary
 else
 	@tools/install-deps debootstrap
-	python3 tools/deb_cross.py --arch $(ARCH)
+	nice -n 10 python3 tools/deb_cross.py --arch $(ARCH)
 endif
 	@ls build/deb/*.deb
 
