@@ -30,7 +30,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 BUILD_DEPS = ["build-essential", "cmake", "ninja-build", "pkg-config", "libopencv-dev", "libavformat-dev",
               "libavcodec-dev", "libswscale-dev", "libmodbus-dev", "libgpiod-dev", "libcamera-dev", "libsystemd-dev",
-              "libtomlplusplus-dev", "nlohmann-json3-dev", "libgtest-dev", "git", "ca-certificates"]
+              "libtomlplusplus-dev", "nlohmann-json3-dev", "libgtest-dev", "git", "ca-certificates",
+              "libmosquitto-dev", "libcpp-httplib-dev"]
 MIRROR = "http://deb.debian.org/debian"
 # Where the roots (and the VM's kernel, modules and root) are kept, outside any clone.
 CACHE = Path(os.environ.get("RANGED_PLATFORMS_CACHE", "/var/cache/ranged-platforms"))
@@ -40,7 +41,8 @@ CROSS = {"arm64": "aarch64-linux-gnu"}
 CROSS_TOOLS = ["cmake", "ninja-build", "pkg-config", "git", "ca-certificates", "nlohmann-json3-dev",
                "qemu-user-static", "debhelper"]
 CROSS_LIBS = ["libopencv-dev", "libavformat-dev", "libavcodec-dev", "libswscale-dev", "libmodbus-dev",
-              "libgpiod-dev", "libcamera-dev", "libsystemd-dev", "libtomlplusplus-dev", "libgtest-dev"]
+              "libgpiod-dev", "libcamera-dev", "libsystemd-dev", "libtomlplusplus-dev", "libgtest-dev",
+              "libmosquitto-dev", "libcpp-httplib-dev"]
 
 
 # The kernel file systems a booted system has (systemd-tmpfiles needs /proc, apt a pty).
