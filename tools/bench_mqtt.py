@@ -23,6 +23,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN_S = 20.0
+WARMUP_S = 8.0
 FPS = 5
 
 
@@ -90,6 +91,7 @@ class _Subscriber:
 
         self.count = 0
         self.records: dict[tuple[str, int], float] = {}  # (sensor, frame) -> receive time (monotonic)
+        self.last_frame: dict[str, int] = {}  # each sensor's newest record's frame
         self.lock = threading.Lock()
         self.client = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id="bench-subscriber")
         self.client.on_message = self._on
@@ -101,8 +103,15 @@ class _Subscriber:
         now = time.monotonic()
         with self.lock:
             self.count += 1
-            if msg.topic == "ranged/probe/record":
-                self.records[("probe", json.loads(msg.payload)["frame"])] = now
+            if msg.topic.endswith("/record"):
+                sensor, frame = msg.topic.split("/")[1], json.loads(msg.payload)["frame"]
+                self.last_frame[sensor] = max(frame, self.last_frame.get(sensor, -1))
+                if sensor == "probe":
+                    self.records[("probe", frame)] = now
+
+    def snapshot(self) -> tuple[int, dict[str, int]]:
+        with self.lock:
+            return self.count, dict(self.last_frame)
 
     def close(self) -> None:
         self.client.loop_stop()
@@ -141,12 +150,19 @@ def fleet_row(build: Path, video: Path, tmp: Path, n: int) -> str:
         args = [str(build / "ranged"), "-c", str(_config(tmp, video, sensor, broker.port)), "--loop",
                 "--summary-json", str(summary)] + (["--jsonl", str(fifo)] if k == 0 else [])
         procs.append(subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+    # Start-up (N daemons loading OpenCV at once) is not the steady state: measured from WARMUP_S on.
+    time.sleep(WARMUP_S)
     t0 = time.monotonic()
+    count0, frames0 = sub.snapshot()
+    cpu0 = sum(_cpu_s(p.pid) for p in procs), _cpu_s(broker.proc.pid)
     time.sleep(RUN_S)  # a benchmark's run length, not a test's wait
     wall = time.monotonic() - t0
-    daemon_cpu = sum(_cpu_s(p.pid) for p in procs)
-    broker_cpu = _cpu_s(broker.proc.pid)
-    messages = sub.count
+    count1, frames1 = sub.snapshot()
+    daemon_cpu = sum(_cpu_s(p.pid) for p in procs) - cpu0[0]
+    broker_cpu = _cpu_s(broker.proc.pid) - cpu0[1]
+    messages = count1 - count0
+    # The recording loops, so a frame number may start again: a sensor's rate is taken where it rose.
+    rates = [(frames1[s] - frames0[s]) / wall for s in frames1 if s in frames0 and frames1[s] > frames0[s]]
     for p in procs:
         p.terminate()
     for p in procs:
@@ -154,18 +170,17 @@ def fleet_row(build: Path, video: Path, tmp: Path, n: int) -> str:
     stop.set()
     sub.close()
     broker.stop()
-    frames, dropped = [], 0
-    for s in summaries:
-        j = json.loads(s.read_text())
-        frames.append(j.get("frames_processed", 0))
-        dropped += j.get("frames_dropped", 0)
-    expected = FPS * wall
-    keeps_up = min(frames) >= 0.9 * expected and dropped == 0
+    dropped = sum(json.loads(s.read_text()).get("frames_dropped", 0) for s in summaries)
+    # Keeps up: every sensor reported, each at the recorded rate, no frame dropped. A sensor's frame is seen
+    # once a record interval (1 s), so its rate is known to within a record interval's frames over the run.
+    slowest = min(rates) if rates else 0.0
+    tolerance_fps = (FPS * 1.0 + 1) / RUN_S
+    keeps_up = len(rates) == n and slowest >= FPS - tolerance_fps and dropped == 0
     lat = [(sub.records[("probe", f)] - w) * 1000 + latency_ms for f, (w, latency_ms) in written.items()
            if ("probe", f) in sub.records]
     return (f"| {n} | {messages / wall:.0f} | {100 * broker_cpu / wall:.1f} | {100 * daemon_cpu / wall:.1f} | "
             f"{_q(lat, 0.5):.1f} | {_q(lat, 0.99):.1f} | {len(lat)} | {'yes' if keeps_up else 'no'} "
-            f"({min(frames)} of {expected:.0f} frames, {dropped} dropped) |")
+            f"(slowest {slowest:.2f} fps of {FPS}; {len(rates)} of {n} sensors seen; {dropped} dropped) |")
 
 
 def loop_row(build: Path, video: Path, tmp: Path, with_mqtt: bool) -> str:
@@ -190,10 +205,11 @@ def mqtt_tables(build: Path, cache: Path) -> list[str]:
     with tempfile.TemporaryDirectory() as t:
         tmp = Path(t)
         rows = [f"Fleet: N daemons at {FPS} fps (160x120, motion counting), each its own sensor_id, one broker, "
-                f"{RUN_S:.0f} s each; latency = frame to subscriber (record_interval_s 1.0, on change)\n",
+                f"measured for {RUN_S:.0f} s after {WARMUP_S:.0f} s of start-up; latency = frame to subscriber "
+                "(record_interval_s 1.0, on change)\n",
                 "| daemons | messages/s at the subscriber | broker CPU % | daemons' CPU % (sum) | latency median ms "
                 "| latency p99 ms | records matched | keeps up |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
-        for n in (20, 40, 60):
+        for n in (20, 40, 80):
             rows.append(fleet_row(build, video, tmp, n))
         rows += ["", "Frame loop (process + publish to every output) per frame, one core, 3000 frames as fast as "
                  "possible, MQTT off and on (the broker on loopback):\n",
