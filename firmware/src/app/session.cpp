@@ -161,9 +161,15 @@ void Session::build_sinks(const Config& config, const Options& opt, Carry& carry
             carry.reloaded));
     if (config.serial) sinks_.push_back(std::make_unique<SerialSink>(*config.serial, lossless));
     if (opt.console) sinks_.push_back(std::make_unique<ConsoleSink>());
+    // The config file as JSON, read once for the outputs that publish the effective config.
+    nlohmann::ordered_json config_json = nlohmann::ordered_json::object();
+    if (config.http || config.mqtt) {
+        config_json = nlohmann::ordered_json::parse(config_file_as_json(config.file), nullptr, false);
+        if (config_json.is_discarded()) config_json = nlohmann::ordered_json::object();
+    }
     if (config.http) {
 #ifdef RANGED_HAVE_HTTP
-        auto h = std::make_unique<HttpSink>(*config.http, config, *control_);
+        auto h = std::make_unique<HttpSink>(*config.http, config, *control_, config_json);
         log::info(h->describe());
         sinks_.push_back(std::move(h));
 #else
@@ -175,9 +181,7 @@ void Session::build_sinks(const Config& config, const Options& opt, Carry& carry
         std::vector<std::string> zone_names, line_names;
         for (const auto& z : config.zones) zone_names.push_back(z.name);
         for (const auto& l : config.lines) line_names.push_back(l.name);
-        auto cfg = nlohmann::ordered_json::parse(config_file_as_json(config.file), nullptr, false);
-        if (cfg.is_discarded()) cfg = nlohmann::ordered_json::object();
-        auto m = std::make_unique<MqttSink>(*config.mqtt, *control_, zone_names, line_names, cfg);
+        auto m = std::make_unique<MqttSink>(*config.mqtt, *control_, zone_names, line_names, config_json);
         log::info(m->describe());
         sinks_.push_back(std::move(m));
 #else

@@ -44,6 +44,12 @@ public:
         std::lock_guard<std::mutex> lock(mutex_);
         return version_;
     }
+    // Changes with every change of the zone settings, writes and resets alike: what outputs that publish the
+    // effective config watch (version() counts writes only, which the frame loop applies).
+    uint64_t settings_changes() const {
+        std::lock_guard<std::mutex> lock(mutex_);
+        return settings_changes_;
+    }
     // `origin` says who wrote it, for the log and the overrides file ("modbus").
     void set_zone(size_t k, std::optional<double> distance_m, std::optional<double> hysteresis_m,
                   const std::string& origin = "modbus") {
@@ -53,11 +59,13 @@ public:
         if (hysteresis_m) zones_[k].hysteresis_m = *hysteresis_m;
         zones_[k].origin = origin;
         ++version_;
+        ++settings_changes_;
     }
     // Every zone back to these values (the config's), as one change; not counted as a write.
     void reset_zones(const std::vector<ZoneSetting>& zones) {
         std::lock_guard<std::mutex> lock(mutex_);
         zones_ = zones;
+        ++settings_changes_;
     }
     void request_clear_overrides(const std::string& origin) {
         std::lock_guard<std::mutex> lock(mutex_);
@@ -96,6 +104,7 @@ private:
     mutable std::mutex mutex_;
     std::vector<ZoneSetting> zones_;
     uint64_t version_ = 0;
+    uint64_t settings_changes_ = 0;
     std::vector<int> count_resets_;
     bool latch_reset_ = false;
     std::string clear_overrides_;

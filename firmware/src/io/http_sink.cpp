@@ -5,7 +5,6 @@
 
 #include <algorithm>
 #include <chrono>
-#include <fstream>
 #include <sstream>
 
 #include <opencv2/imgcodecs.hpp>
@@ -16,6 +15,8 @@
 #include "common/log.hpp"
 #include "common/startup_error.hpp"
 #include "common/text.hpp"
+#include "common/secret_file.hpp"
+#include "io/effective_config.hpp"
 #include "io/record_format.hpp"
 #include "io/register_map.hpp"
 #include "net/endpoint.hpp"
@@ -32,18 +33,12 @@ constexpr size_t kMaxBodyBytes = 16 * 1024;       // a zone write is a few dozen
 constexpr size_t kHistorySamples = 1200;          // 10 minutes at 2 a second
 
 std::string read_token(const std::string& path) {
-    std::ifstream f(path);
-    if (!f) throw StartupError("outputs.http.token_file: " + path + ": cannot read the access token");
-    std::stringstream ss;
-    ss << f.rdbuf();
-    std::string s = ss.str();
-    const auto b = s.find_first_not_of(" \t\r\n");
-    const auto e = s.find_last_not_of(" \t\r\n");
-    s = b == std::string::npos ? std::string() : s.substr(b, e - b + 1);
-    if (s.size() < 16)
-        throw StartupError("outputs.http.token_file: " + path + ": the token is " + std::to_string(s.size()) +
+    const auto token = read_secret_file(path);
+    if (!token) throw StartupError("outputs.http.token_file: " + path + ": cannot read the access token");
+    if (token->size() < 16)
+        throw StartupError("outputs.http.token_file: " + path + ": the token is " + std::to_string(token->size()) +
                            " characters; at least 16 are needed (make one: head -c 24 /dev/urandom | base64)");
-    return s;
+    return *token;
 }
 
 // Compares without stopping at the first difference, so the time taken says nothing of the token's characters.
@@ -66,11 +61,10 @@ bool is_loopback(const std::string& host) {
 
 }  // namespace
 
-HttpSink::HttpSink(const HttpConfig& http, const Config& config, ControlState& control)
-    : http_(http), config_(config), control_(control), start_ns_(monotonic_ns()) {
+HttpSink::HttpSink(const HttpConfig& http, const Config& config, ControlState& control,
+                   nlohmann::ordered_json config_json)
+    : http_(http), config_(config), control_(control), config_json_(std::move(config_json)), start_ns_(monotonic_ns()) {
     if (!http_.token_file.empty()) token_ = read_token(http_.token_file);
-    config_json_ = ordered_json::parse(config_file_as_json(config_.file), nullptr, false);
-    if (config_json_.is_discarded()) config_json_ = ordered_json::object();
     std::string error;
     const auto ep = parse_endpoint(http_.listen, error);
     if (!ep) throw StartupError("outputs.http.listen: " + error);
@@ -234,20 +228,6 @@ std::vector<uint8_t> HttpSink::draw_and_encode(const cv::Mat& image, const Repor
     return out;
 }
 
-ordered_json HttpSink::effective_config() const {
-    ordered_json c = config_json_;
-    const auto zones = control_.zones();
-    if (c.contains("zone") && c["zone"].is_array())
-        for (auto& z : c["zone"])
-            for (const auto& s : zones)
-                if (z.value("name", std::string()) == s.name) {
-                    z["distance_m"] = s.distance_m;
-                    z["hysteresis_m"] = s.hysteresis_m;
-                    if (!s.origin.empty()) z["override"] = {{"origin", s.origin}, {"time_utc", s.time_utc}};
-                }
-    return c;
-}
-
 bool HttpSink::authorized(const httplib::Request& req, httplib::Response& res) const {
     auto refuse = [&](const std::string& why) {
         ++refused_;
@@ -316,7 +296,9 @@ void HttpSink::routes() {
                     {"requests", requests_.load()},
                     {"refused", refused_.load()}});
     });
-    s.Get("/api/config", [this](const httplib::Request&, httplib::Response& res) { json_reply(res, 200, effective_config()); });
+    s.Get("/api/config", [this](const httplib::Request&, httplib::Response& res) {
+        json_reply(res, 200, with_zone_settings(config_json_, control_.zones(), true));
+    });
     s.Get("/api/registers", [](const httplib::Request&, httplib::Response& res) {
         res.set_content(register_map_json(), "application/json");
     });

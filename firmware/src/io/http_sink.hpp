@@ -35,7 +35,8 @@ namespace ranged {
 class HttpSink : public Sink {
 public:
     // Binds at start-up; throws StartupError naming the key when it cannot (address in use, token unreadable).
-    HttpSink(const HttpConfig& http, const Config& config, ControlState& control);
+    // `config_json`: the config file as JSON, served with the zones in effect as /api/config.
+    HttpSink(const HttpConfig& http, const Config& config, ControlState& control, nlohmann::ordered_json config_json);
     ~HttpSink() override;
     std::string name() const override { return "http"; }
     void publish(const Report& report) override;
@@ -55,7 +56,6 @@ private:
     bool authorized(const httplib::Request& req, httplib::Response& res) const;
     void encoder();
     std::vector<uint8_t> draw_and_encode(const cv::Mat& image, const Report& r) const;
-    nlohmann::ordered_json effective_config() const;
     void post_zone(const httplib::Request& req, httplib::Response& res);
 
     HttpConfig http_;

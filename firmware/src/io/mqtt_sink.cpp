@@ -14,6 +14,8 @@
 #include "common/log.hpp"
 #include "common/startup_error.hpp"
 #include "common/text.hpp"
+#include "common/secret_file.hpp"
+#include "io/effective_config.hpp"
 #include "io/record_format.hpp"
 
 namespace ranged {
@@ -30,17 +32,9 @@ constexpr auto kBackoffMax = std::chrono::seconds(30);
 // At most this many messages handed to libmosquitto and not yet written or acknowledged: beyond it they wait in
 // our own bounded slots, so a slow broker never grows libmosquitto's unbounded queue.
 constexpr int64_t kMaxUnacked = 200;
-
-std::string read_secret(const std::string& path) {
-    std::ifstream f(path);
-    if (!f) throw StartupError(path + ": cannot read the MQTT password file");
-    std::stringstream ss;
-    ss << f.rdbuf();
-    std::string s = ss.str();
-    const auto b = s.find_first_not_of(" \t\r\n");
-    const auto e = s.find_last_not_of(" \t\r\n");
-    return b == std::string::npos ? std::string() : s.substr(b, e - b + 1);
-}
+// A TLS handshake the broker ends shows as a protocol error or a lost connection: what to look at.
+constexpr const char* kTlsHint =
+    " (TLS: does the broker require a client certificate (cert_file, key_file), and does ca_file sign its certificate?)";
 
 void need_readable(const std::string& path, const char* what) {
     if (path.empty()) return;
@@ -69,7 +63,11 @@ MqttSink::MqttSink(const MqttConfig& config, ControlState& control, std::vector<
       line_names_(std::move(line_names)),
       config_json_(std::move(config_json)) {
     static LibInit init;
-    if (!config_.password_file.empty()) password_ = read_secret(config_.password_file);
+    if (!config_.password_file.empty()) {
+        const auto secret = read_secret_file(config_.password_file);
+        if (!secret) throw StartupError(config_.password_file + ": cannot read the MQTT password file");
+        password_ = *secret;
+    }
     need_readable(config_.ca_file, "CA file");
     need_readable(config_.cert_file, "client certificate");
     need_readable(config_.key_file, "client key");
@@ -105,14 +103,8 @@ MqttSink::MqttSink(const MqttConfig& config, ControlState& control, std::vector<
     mosquitto_publish_callback_set(mosq_, &MqttSink::on_publish);
     mosquitto_message_callback_set(mosq_, &MqttSink::on_message);
     // The zones as they are in effect (the config, with the overrides restored at start applied).
-    for (const auto& z : control_.zones()) zones_key_ += z.name + "=" + fixed(z.distance_m, 3) + "/" + fixed(z.hysteresis_m, 3) + ";";
-    if (config_json_.contains("zone") && config_json_["zone"].is_array())
-        for (auto& z : config_json_["zone"])
-            for (const auto& s : control_.zones())
-                if (z.value("name", std::string()) == s.name) {
-                    z["distance_m"] = s.distance_m;
-                    z["hysteresis_m"] = s.hysteresis_m;
-                }
+    settings_seen_ = control_.settings_changes();
+    config_json_ = with_zone_settings(std::move(config_json_), control_.zones(), false);
     pending_.config = config_json_.dump();
     stats_.failed = config_.required;  // until the first connection
     stats_.why = "not connected to " + config_.broker + " yet";
@@ -171,9 +163,7 @@ void MqttSink::stage(const Report& r, bool force_record) {
     const bool record_due = r.has_frame && (force_record || state_key != last_state_key_ ||
                                             now - last_record_at_ >= std::chrono::duration<double>(config_.record_interval_s));
     // The effective config changes when a zone's threshold does (Modbus, MQTT, HTTP, the overrides cleared).
-    std::string zones_key;
-    const auto zones_now = control_.zones();
-    for (const auto& z : zones_now) zones_key += z.name + "=" + fixed(z.distance_m, 3) + "/" + fixed(z.hysteresis_m, 3) + ";";
+    const uint64_t settings = control_.settings_changes();
     std::lock_guard<std::mutex> lock(mutex_);
     if (record_due) {
         if (pending_.record) ++replaced_;
@@ -203,15 +193,9 @@ void MqttSink::stage(const Report& r, bool force_record) {
             ++stats_.dropped;
         }
     }
-    if (zones_key != zones_key_) {
-        zones_key_ = zones_key;
-        if (config_json_.contains("zone") && config_json_["zone"].is_array())
-            for (auto& z : config_json_["zone"])
-                for (const auto& s : zones_now)
-                    if (z.value("name", std::string()) == s.name) {
-                        z["distance_m"] = s.distance_m;
-                        z["hysteresis_m"] = s.hysteresis_m;
-                    }
+    if (settings != settings_seen_) {
+        settings_seen_ = settings;
+        config_json_ = with_zone_settings(std::move(config_json_), control_.zones(), false);
         pending_.config = config_json_.dump();
     }
     wake_.notify_one();
@@ -486,8 +470,7 @@ bool MqttSink::connect_once() {
     const bool unreachable = rc == MOSQ_ERR_EAI || (rc == MOSQ_ERR_ERRNO && (e == ECONNREFUSED || e == EHOSTUNREACH ||
                                                                              e == ENETUNREACH || e == ETIMEDOUT));
     if (config_.tls && !unreachable)
-        why += " (TLS: does the broker require a client certificate (cert_file, key_file), and does ca_file sign its "
-               "certificate?)";
+        why += kTlsHint;
     std::string said;
     {
         std::lock_guard<std::mutex> lock(mutex_);
@@ -535,8 +518,7 @@ void MqttSink::run() {
                     why += std::string(": ") + (rc == MOSQ_ERR_ERRNO ? std::strerror(e) : mosquitto_strerror(rc));
                     // A TLS handshake the broker ends shows as a protocol error or a lost connection.
                     if (config_.tls && !attempt_connected)
-                        why += " (TLS: does the broker require a client certificate (cert_file, key_file), and does "
-                               "ca_file sign its certificate?)";
+                        why += kTlsHint;
                     said = note_down(why);
                 }
                 connected_ = false;

@@ -78,7 +78,7 @@ private:
     // Frame-loop side: what the last staged record said, to publish on change.
     std::string last_state_key_, last_faults_, last_counts_;
     std::chrono::steady_clock::time_point last_record_at_{};
-    std::string zones_key_;  // the zones' thresholds as last published in config
+    uint64_t settings_seen_ = 0;  // ControlState::settings_changes() as config_json_ shows it
 
     mutable std::mutex mutex_;
     std::condition_variable wake_;
