@@ -157,6 +157,22 @@ distance_m = 0.80
 """)
 
 
+def hallway_config(path: Path, extra: str = "") -> Path:
+    """Motion counting on the real hallway recording (shared data), its one line across the middle, with
+    defaults: the config several suites run the real video with."""
+    video = shared_data("video", "hallway.mpg")
+    return write_config(path, f"""[camera]
+source = "file:{video}"
+[motion]
+enabled = true
+[[line]]
+name = "middle"
+from_px = [0, 144]
+to_px = [383, 144]
+{extra}
+""")
+
+
 def calibration_1280x720(path: Path) -> Path:
     """A mono calibration made for 1280x720: the synthesized recordings are 640x480."""
     fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)

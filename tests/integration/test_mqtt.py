@@ -18,7 +18,7 @@ from pathlib import Path
 import paho.mqtt.client as mqtt
 import pytest
 
-from conftest import mono_config, shared_data
+from conftest import hallway_config, mono_config
 from ranged_test import (
     DEADLINE_S,
     free_port,
@@ -28,7 +28,6 @@ from ranged_test import (
     start_ranged,
     wait_for,
     wait_for_text,
-    write_config,
 )
 
 USER, PASSWORD = "sensor", "s3cret-pass"
@@ -166,20 +165,9 @@ class Subscriber:
         self.client.disconnect()
 
 
-def hallway(tmp: Path, mqtt_toml: str, loop: bool = False) -> tuple[Path, Path]:
-    video = shared_data("video", "hallway.mpg")
-    cfg = write_config(tmp / "ranged.toml", f"""[camera]
-source = "file:{video}"
-[motion]
-enabled = true
-[[line]]
-name = "middle"
-from_px = [0, 144]
-to_px = [383, 144]
-[outputs.mqtt]
-{mqtt_toml}
-""")
-    return cfg, tmp / "records.jsonl"
+def hallway(tmp: Path, mqtt_toml: str) -> tuple[Path, Path]:
+    """The real hallway recording with an [outputs.mqtt] table; the config and where its records go."""
+    return hallway_config(tmp / "ranged.toml", f"[outputs.mqtt]\n{mqtt_toml}"), tmp / "records.jsonl"
 
 
 def secret(tmp: Path, text: str) -> Path:

@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 
 from conftest import calibration_1280x720, mono_config, read_truth
-from ranged_test import read_jsonl, run_ranged, write_config
+from ranged_test import read_jsonl, run_ranged
 
 VOLATILE = ("latency_ms",)
 
@@ -211,18 +211,9 @@ def test_side_by_side_source_splits_frames(recordings, tmp_path: Path) -> None:
 
 
 def test_hallway_video_counts_without_error(tmp_path: Path) -> None:
-    from conftest import shared_data
+    from conftest import hallway_config
 
-    video = shared_data("video", "hallway.mpg")
-    cfg = write_config(tmp_path / "c.toml", f"""[camera]
-source = "file:{video}"
-[motion]
-enabled = true
-[[line]]
-name = "middle"
-from_px = [0, 144]
-to_px = [383, 144]
-""")
+    cfg = hallway_config(tmp_path / "c.toml")
     out = tmp_path / "o.jsonl"
     r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(out)])
     assert r.returncode == 0, r.stderr

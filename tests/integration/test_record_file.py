@@ -14,25 +14,10 @@ from pathlib import Path
 import pytest
 from pymodbus.client import ModbusTcpClient
 
-from conftest import shared_data
-from ranged_test import DEADLINE_S, free_port, run_ranged, start_ranged, wait_for, wait_for_text, write_config
+from conftest import hallway_config
+from ranged_test import DEADLINE_S, free_port, run_ranged, start_ranged, wait_for, wait_for_text
 
 SINK_FAILED_BIT = 8  # docs/faults.md
-
-
-def hallway_config(path: Path, jsonl: str = "", extra: str = "") -> Path:
-    video = shared_data("video", "hallway.mpg")
-    return write_config(path, f"""[camera]
-source = "file:{video}"
-[motion]
-enabled = true
-[[line]]
-name = "middle"
-from_px = [0, 144]
-to_px = [383, 144]
-{jsonl}
-{extra}
-""")
 
 
 def frames_of(path: Path) -> list[int]:
@@ -123,7 +108,7 @@ def test_a_full_disk_is_a_counted_fault_that_clears_and_never_stalls_frames(tmp_
         filler = fill(disk, 4096)
         rec = disk / "rec.jsonl"
         port = free_port()
-        cfg = hallway_config(tmp_path / "c.toml", extra=f"""[outputs.modbus]
+        cfg = hallway_config(tmp_path / "c.toml", f"""[outputs.modbus]
 tcp = "127.0.0.1:{port}"
 """)
         err = tmp_path / "stderr"
