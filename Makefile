@@ -104,7 +104,17 @@ test-all: test
 demo: all
 	$(PY) tools/demo.py --build $(BUILD) --dir $(DEMO_DIR)
 
-bench: all
+# The counting peers (supervision's LineZone with ByteTrack, from PyPI) live in the bench's own environment,
+# never in the product's .venv.
+BENCH_VENV := .venv-bench
+BENCH_PEERS := supervision==0.33.4 trackers==2.6.1
+
+$(BENCH_VENV)/.installed: Makefile
+	python3 -m venv $(BENCH_VENV)
+	$(BENCH_VENV)/bin/pip install -q $(BENCH_PEERS)
+	touch $@
+
+bench: all $(BENCH_VENV)/.installed
 	$(PY) tools/bench.py --build $(BUILD)
 
 # make test-platforms: the daemon built and unit-tested in debootstrap roots of other releases

@@ -441,6 +441,54 @@ def counting_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     return rows
 
 
+BENCH_VENV = ROOT / ".venv-bench"
+
+
+def counting_peers_table(build: Path, cache: Path, tmp: Path) -> list[str]:
+    """ranged beside supervision's LineZone + ByteTrack and a centroid tracker, per crossing event, on the two
+    hand-annotated real recordings and the synthesized fast clip (tools/bench_counting.py, in .venv-bench)."""
+    import score_crossings as sc
+
+    scenes = []
+    for name in sorted(sc.SCENES):
+        video = ROOT.parent / "shared" / "data" / Path(*sc.SCENES[name]["video"])
+        if not video.exists():
+            continue
+        cfg = tmp / f"{name}.toml"
+        cfg.write_text(sc.scene_config(name, video), encoding="utf-8")
+        truth = sc.truth_events(sc.truth_path(name), sc.SCENES[name]["in_is"])
+        scenes.append((name, video, cfg, sc.SCENES[name], truth, sc.LINE_NAME, 25.0))
+    info = recording(cache, "fast")
+    cfg = config_for(tmp, info, True)
+    ln = info["lines"][0]
+    truth = [sc.Event(t["frame"], c["direction"]) for t in
+             (json.loads(x) for x in Path(info["truth"]).read_text().splitlines()) for c in t["crossings"]]
+    scenes.append(("synthesized fast (640x480, up to 1/4 frame width per frame)", Path(info["source"][5:]), cfg,
+                   {"from_px": ln["from_px"], "to_px": ln["to_px"], "anchor": "centre"}, truth, ln["name"], 30.0))
+    spec = []
+    for name, video, cfg, sc_info, truth, line, fps in scenes:
+        out, summary = tmp / "peer.jsonl", tmp / "peer-summary.json"
+        r = subprocess.run(pinned([str(build / "ranged"), "-c", str(cfg), "--fast", "--jsonl", str(out),
+                                   "--summary-json", str(summary)]), capture_output=True, text=True, check=False)
+        if r.returncode != 0:
+            raise SystemExit(f"bench: ranged failed on {cfg}:\n{r.stderr}")
+        motion = json.loads(summary.read_text())["stages"]["motion"]
+        spec.append({"name": name, "video": str(video), "from_px": list(sc_info["from_px"]),
+                     "to_px": list(sc_info["to_px"]), "anchor": sc_info["anchor"], "fps": fps,
+                     "truth": [[e.frame, e.direction] for e in truth],
+                     "ranged": {"events": [[e.frame, e.direction] for e in sc.counted_events(out, line)],
+                                "motion_ms": motion["median_ms"], "motion_p99_ms": motion["p99_ms"]}})
+    (tmp / "peers.json").write_text(json.dumps({"scenes": spec}), encoding="utf-8")
+    py = BENCH_VENV / "bin" / "python"
+    if not py.exists():
+        return [f"(the peers' environment {BENCH_VENV} is missing: make bench makes it)"]
+    r = subprocess.run(pinned([str(py), str(ROOT / "tools" / "bench_counting.py"), str(tmp / "peers.json")]),
+                       capture_output=True, text=True, check=False)
+    if r.returncode != 0:
+        raise SystemExit(f"bench: bench_counting.py failed:\n{r.stderr}")
+    return r.stdout.rstrip("\n").splitlines()
+
+
 def response_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     """Frame arrival to output change on the simulated GPIO chip, for an intruder that appears suddenly."""
     info = recording(cache, "intruder")
@@ -662,6 +710,11 @@ def main() -> int:
         if args.only in (None, "counting"):
             print("## Line counting on synthesized recordings with known crossings (640x480, the daemon)\n")
             print("\n".join(counting_table(build, cache, tmp)))
+            print()
+            print("## Counting per crossing event against the hand-made truth (tests/data/crossings), beside the peers "
+                  "a user would pick, fed the same MOG2 detections; one core; the tracker's time beside the shared "
+                  "detector's\n")
+            print("\n".join(counting_peers_table(build, cache, tmp)))
             print()
         if args.only in (None, "response"):
             print("## Response time: an intruder appears suddenly at 0.6 m in a 0.8 m stop zone (the daemon at its "

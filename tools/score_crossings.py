@@ -20,6 +20,29 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+# The hand-annotated real recordings (tests/data/crossings/NAME/README.md): the video under ../shared/data, the
+# counting line and anchor the truth was made for, and the truth's direction that the line counts as "in". Tests
+# and the bench run the daemon on these with the default motion settings: only the line is the scene's.
+SCENES: dict[str, dict] = {
+    "hallway": {"video": ("video", "hallway.mpg"), "from_px": (0, 240), "to_px": (383, 240), "anchor": "bottom",
+                "in_is": "down"},
+    "crowd_topdown": {"video": ("video", "crowd_topdown.mp4"), "from_px": (0, 460), "to_px": (1279, 460),
+                      "anchor": "centre", "in_is": "down"},
+}
+LINE_NAME = "door"
+
+
+def scene_config(name: str, video: Path) -> str:
+    """The daemon's config for a scene: its video, motion with defaults but the anchor, its line."""
+    sc = SCENES[name]
+    return (f'[camera]\nsource = "file:{video}"\n[motion]\nenabled = true\nanchor = "{sc["anchor"]}"\n'
+            f'[[line]]\nname = "{LINE_NAME}"\nfrom_px = [{sc["from_px"][0]}, {sc["from_px"][1]}]\n'
+            f'to_px = [{sc["to_px"][0]}, {sc["to_px"][1]}]\n')
+
+
+def truth_path(name: str) -> Path:
+    return Path(__file__).resolve().parents[1] / "tests" / "data" / "crossings" / name / "truth.csv"
+
 
 @dataclass(frozen=True)
 class Event:

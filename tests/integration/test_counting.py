@@ -72,7 +72,10 @@ def test_each_crossing_is_an_event_on_the_record_where_its_count_rises(recording
         got = {name: (sum(e["line"] == name and e["dir"] == "in" for e in x.get("events", [])),
                       sum(e["line"] == name and e["dir"] == "out" for e in x.get("events", []))) for name in rose}
         assert got == rose, x
-        assert all(e["frame"] == x["frame"] and isinstance(e["track"], int) for e in x.get("events", [])), x
+        # The event's frame is the one on which it crossed; the count rises once the object has settled on the
+        # new side, a few frames on (2 observations beyond the band; later only for a track lost meanwhile).
+        assert all(x["frame"] - 8 <= e["frame"] <= x["frame"] and isinstance(e["track"], int)
+                   for e in x.get("events", [])), x
         assert "events" not in x or x["events"], x  # no empty list: the key is there only with crossings
         events += x.get("events", [])
         before = {ln["name"]: (ln["in"], ln["out"]) for ln in x["lines"]}

@@ -205,8 +205,9 @@ Report FrameProcessor::process(const Frame& frame, const FrameContext& context) 
     const auto t2 = Clock::now();
     if (motion_) {
         r.lines = motion_->process(frame.image);
-        for (auto& e : motion_->take_events()) {
-            e.frame = frame.index;
+        for (auto& c : motion_->take_events()) {
+            CrossingEvent e = c.event;
+            e.frame = frame.index - c.frames_ago;
             r.events.push_back(e);
             ++events_total_;
             last_event_ = e;

@@ -1,6 +1,7 @@
 // Moving objects (MOG2 with shadow detection), a tracker with stable ids, and line-crossing counts.
 #pragma once
 
+#include <cstdint>
 #include <utility>
 #include <vector>
 
@@ -19,6 +20,33 @@ struct MotionTrack {
     bool confirmed;
 };
 
+// A counted crossing: the event, and how many frames before the current one the object crossed (a crossing is
+// counted once the object has settled on the new side, so its frame is a little earlier than the count's).
+struct CountedCrossing {
+    CrossingEvent event;
+    int frames_ago = 0;
+};
+
+// What the counter has learnt of one person's size in this scene: the width and height of blobs that were one
+// object (tracked alone and steady), as a function of the image row, for perspective.
+class SceneScale {
+public:
+    explicit SceneScale(int image_rows = 0);
+    void learn(const cv::Rect& bbox);
+    // The expected single-object size at a row (centre of the box), or 0 x 0 while too little is known.
+    cv::Size2d expected(double row) const;
+    size_t samples() const { return samples_; }
+
+private:
+    struct Band {
+        std::vector<double> width, height;  // the newest samples, a ring
+        size_t next = 0;
+    };
+    int rows_ = 0;
+    std::vector<Band> bands_;
+    size_t samples_ = 0;
+};
+
 class MotionCounter {
 public:
     MotionCounter(std::vector<LineConfig> lines, MotionConfig config = {});
@@ -29,34 +57,58 @@ public:
     void set_counts(const std::vector<LineReport>& counts);  // restored state, matched by line name
     void reset(int line);                                     // one line's counts, or every line's with -1
     std::vector<MotionTrack> tracks() const;
-    // The crossings counted since the last call (their frame is the caller's to set).
-    std::vector<CrossingEvent> take_events() { return std::exchange(events_, {}); }
+    // The crossings counted since the last call.
+    std::vector<CountedCrossing> take_events() { return std::exchange(events_, {}); }
+    const SceneScale& scene_scale() const { return scale_model_; }
 
 private:
     struct Blob {
         cv::Point2d anchor;
-        cv::Rect bbox;
+        cv::Rect bbox;                  // full resolution
+        std::vector<cv::Point> pixels;  // the filled shape, at the processing scale
+    };
+    struct LineState {
+        int side = 0;              // -1 or +1: the settled side, 0 unknown
+        cv::Point2d last_outside;  // where it last was outside the band on the settled side
+        int pending = 0;           // observations beyond the band on the other side, not yet a count
+        int64_t crossed_frame = -1;  // the first frame it was seen across the line from its settled side
     };
     struct Track {
         int id;
         cv::Point2d anchor, velocity;
         cv::Rect bbox;
         int seen = 1, missed = 0;
+        cv::Rect body;               // the whole object, where a part of it was not seen
+        std::vector<int> heights;    // recent whole, unclipped box heights
         bool confirmed = false;
-        std::vector<int> side;                 // per line: -1 or +1 once outside the band, 0 unknown
-        std::vector<cv::Point2d> last_outside;  // per line: where it last was outside the band
+        bool absorbed = false;  // merged into another track (pieces of one object): ends without a count
+        bool own_blob = false;  // matched last to a blob of its own (not shared, not missed)
+        int alone = 0;  // consecutive frames matched to a blob of its own, away from the border
+        std::vector<LineState> lines;
     };
 
     std::vector<Blob> find_blobs(const cv::Mat& bgr);
-    void observe(Track& t, cv::Point2d p);
+    std::vector<Blob> split(const Blob& blob, const std::vector<cv::Point2d>& seeds_px) const;
+    std::vector<Blob> split_oversized(std::vector<Blob> blobs) const;
+    std::vector<Blob> merge_fragments(std::vector<Blob> blobs) const;
+    Blob blob_from_points(const std::vector<cv::Point>& points) const;
+    void observe(Track& t, cv::Point2d p, bool left_view = false);
+    void commit(Track& t, size_t k, int side);
+    void update(Track& t, const Blob& b);
+    static double body_height(const Track& t);
+    static bool moving_together(const Track& a, const Track& b);
+    double band(size_t k, const Track& t) const;
     double lines_band_max() const;
 
     std::vector<LineConfig> lines_;
     MotionConfig config_;
     std::vector<LineReport> counts_;
-    std::vector<CrossingEvent> events_;
+    std::vector<CountedCrossing> events_;
     cv::Ptr<cv::BackgroundSubtractorMOG2> mog2_;
     std::vector<Track> tracks_;
+    SceneScale scale_model_;
+    cv::Size frame_size_;
+    int64_t frame_ = -1;
     int next_id_ = 1;
 };
 
