@@ -98,7 +98,11 @@ target_link_libraries(ranged_core PUBLIC ${OpenCV_LIBS} PkgConfig::TOMLPP PkgCon
 # Library headers are not ours to fix: include them as system headers so our warning level applies to our code.
 target_include_directories(ranged_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 if(HTTPLIB_FOUND)
-  target_link_libraries(ranged_core PUBLIC PkgConfig::HTTPLIB)
+  # Its pkg-config file compiles the header with OpenSSL support (CPPHTTPLIB_OPENSSL_SUPPORT) but names OpenSSL
+  # only as a private requirement; the header's inline code calls OpenSSL itself (trixie's 0.18 does), so the
+  # daemon links it too.
+  pkg_check_modules(HTTPLIB_OPENSSL REQUIRED IMPORTED_TARGET openssl)
+  target_link_libraries(ranged_core PUBLIC PkgConfig::HTTPLIB PkgConfig::HTTPLIB_OPENSSL)
   target_compile_definitions(ranged_core PUBLIC RANGED_HAVE_HTTP=1)
 endif()
 if(MOSQUITTO_FOUND)

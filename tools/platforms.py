@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 BUILD_DEPS = ["build-essential", "cmake", "ninja-build", "pkg-config", "libopencv-dev", "libavformat-dev",
               "libavcodec-dev", "libswscale-dev", "libmodbus-dev", "libgpiod-dev", "libcamera-dev", "libsystemd-dev",
               "libtomlplusplus-dev", "nlohmann-json3-dev", "libgtest-dev", "git", "ca-certificates",
-              "libmosquitto-dev", "libcpp-httplib-dev"]
+              "libmosquitto-dev", "libcpp-httplib-dev", "libssl-dev"]
 MIRROR = "http://deb.debian.org/debian"
 # Where the roots (and the VM's kernel, modules and root) are kept, outside any clone.
 CACHE = Path(os.environ.get("RANGED_PLATFORMS_CACHE", "/var/cache/ranged-platforms"))
@@ -42,7 +42,7 @@ CROSS_TOOLS = ["cmake", "ninja-build", "pkg-config", "git", "ca-certificates", "
                "qemu-user-static", "debhelper"]
 CROSS_LIBS = ["libopencv-dev", "libavformat-dev", "libavcodec-dev", "libswscale-dev", "libmodbus-dev",
               "libgpiod-dev", "libcamera-dev", "libsystemd-dev", "libtomlplusplus-dev", "libgtest-dev",
-              "libmosquitto-dev", "libcpp-httplib-dev"]
+              "libmosquitto-dev", "libcpp-httplib-dev", "libssl-dev"]
 
 
 # The kernel file systems a booted system has (systemd-tmpfiles needs /proc, apt a pty).

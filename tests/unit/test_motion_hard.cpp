@@ -105,7 +105,7 @@ TEST(MotionHard, AStepOverTheLineAndBackIsNoCrossing) {
 TEST(MotionHard, CrossingAndComingBackAreTwoEvents) {
     MotionCounter m({middle()}, config());
     warm_up(m);
-    std::vector<CountedCrossing> events;
+    std::vector<CrossingEvent> events;
     for (int x = 60; x <= 240; x += 8) {
         m.process(draw({square(x, 120)}));
         for (auto& e : m.take_events()) events.push_back(e);
@@ -115,25 +115,26 @@ TEST(MotionHard, CrossingAndComingBackAreTwoEvents) {
         for (auto& e : m.take_events()) events.push_back(e);
     }
     ASSERT_EQ(events.size(), 2u);
-    EXPECT_FALSE(events[0].event.in);
-    EXPECT_TRUE(events[1].event.in);
-    EXPECT_EQ(events[0].event.track, events[1].event.track);
+    EXPECT_FALSE(events[0].in);
+    EXPECT_TRUE(events[1].in);
+    EXPECT_EQ(events[0].track, events[1].track);
 }
 
 TEST(MotionHard, AnEventGivesTheFrameOnWhichItCrossed) {
     // 8 px a frame across x = 160 with a 4 px band: x = 164 is the first frame across the line (inside the band),
-    // 172 and 180 beyond it; the count is decided on 180, two frames after the crossing.
+    // 172 and 180 beyond it; the count is decided on 180, two frames after the crossing. The frames are numbered
+    // as a capture numbers them, with gaps where frames were dropped: the event gives the crossing frame's number.
     MotionCounter m({middle()}, config());
     warm_up(m);
-    int frame = 0, crossed_at = -1, counted_at = -1, frames_ago = -1;
-    for (int x = 60; x <= 260; x += 8, ++frame) {
-        m.process(draw({square(x, 120)}));
-        if (x == 164) crossed_at = frame;
-        for (auto& e : m.take_events()) counted_at = frame, frames_ago = e.frames_ago;
+    int64_t index = 100, crossed_at = -1, counted_at = -1, event_frame = -1;
+    for (int x = 60; x <= 260; x += 8, index += (x == 172 ? 3 : 1)) {
+        m.process(draw({square(x, 120)}), index);
+        if (x == 164) crossed_at = index;
+        for (auto& e : m.take_events()) counted_at = index, event_frame = e.frame;
     }
     ASSERT_GE(counted_at, 0);
-    EXPECT_EQ(counted_at - frames_ago, crossed_at);
-    EXPECT_EQ(frames_ago, 2);
+    EXPECT_EQ(event_frame, crossed_at);
+    EXPECT_EQ(counted_at, crossed_at + 1 + 3);  // two frames on, one of them three numbers later
 }
 
 TEST(SceneScale, LearnsOnePersonsSizeByRowAndInterpolates) {

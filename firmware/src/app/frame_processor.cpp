@@ -204,10 +204,8 @@ Report FrameProcessor::process(const Frame& frame, const FrameContext& context) 
     ranging.zone_depth_m.resize(zones_.size());
     const auto t2 = Clock::now();
     if (motion_) {
-        r.lines = motion_->process(frame.image);
-        for (auto& c : motion_->take_events()) {
-            CrossingEvent e = c.event;
-            e.frame = frame.index - c.frames_ago;
+        r.lines = motion_->process(frame.image, frame.index);
+        for (auto& e : motion_->take_events()) {
             r.events.push_back(e);
             ++events_total_;
             last_event_ = e;

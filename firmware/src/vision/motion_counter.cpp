@@ -23,6 +23,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <tuple>
 
 #include <opencv2/imgproc.hpp>
 
@@ -50,6 +51,7 @@ constexpr double kPieceArea = 0.25;
 // The body model: a box under this fraction of the body's height lost a part; heights kept, and needed.
 constexpr double kPartial = 0.8;
 constexpr size_t kBodyRing = 15, kBodyMinSamples = 3;
+constexpr int kPartialRun = 25;  // frames seen shorter after which that is the body
 // Fragments: the largest gap between pieces (of the taller piece's height), and the largest height of the
 // whole, of its width: a person is at most about 4 times as tall as wide, two in file are more.
 constexpr double kFragmentGap = 0.3, kFragmentOverlap = 0.6, kFragmentMaxAspect = 4.0, kFragmentMax = 1.35;
@@ -161,20 +163,24 @@ void SceneScale::learn(const cv::Rect& bbox) {
         band.next = (band.next + 1) % kScaleRing;
     }
     ++samples_;
+    dirty_ = true;
+}
+
+const std::vector<SceneScale::Known>& SceneScale::known() const {
+    if (!dirty_) return known_;
+    known_.clear();
+    for (int b = 0; b < kScaleBands; ++b) {
+        const Band& band = bands_[static_cast<size_t>(b)];
+        if (band.width.size() < kScaleMinSamples) continue;
+        known_.push_back({(b + 0.5) * rows_ / kScaleBands, {median(band.width), median(band.height)}});
+    }
+    dirty_ = false;
+    return known_;
 }
 
 cv::Size2d SceneScale::expected(double row) const {
     // Bands with enough samples, by their centre row; between two of them linear, beyond the ends the nearest.
-    struct Known {
-        double row;
-        cv::Size2d size;
-    };
-    std::vector<Known> known;
-    for (int b = 0; b < kScaleBands; ++b) {
-        const Band& band = bands_[static_cast<size_t>(b)];
-        if (band.width.size() < kScaleMinSamples) continue;
-        known.push_back({(b + 0.5) * rows_ / kScaleBands, {median(band.width), median(band.height)}});
-    }
+    const std::vector<Known>& known = this->known();
     if (known.empty()) return {};
     if (row <= known.front().row) return known.front().size;
     if (row >= known.back().row) return known.back().size;
@@ -221,7 +227,9 @@ MotionCounter::Blob MotionCounter::blob_from_points(const std::vector<cv::Point>
     cv::Point2d mean(0, 0);
     for (const auto& p : points) mean += cv::Point2d(p.x, p.y);
     mean *= 1.0 / static_cast<double>(std::max<size_t>(1, points.size()));
-    cv::Point2d anchor(mean.x / s, mean.y / s);
+    // The same point update() follows: the centroid's x, the middle of the box in y (the midpoint of head and
+    // feet, which a light shirt or dark trousers do not pull as they pull a centroid).
+    cv::Point2d anchor(mean.x / s, full.y + full.height / 2.0);
     if (config_.anchor_bottom) anchor = {full.x + full.width / 2.0, static_cast<double>(full.y + full.height)};
     return {anchor, full, points};
 }
@@ -312,17 +320,24 @@ std::vector<MotionCounter::Blob> MotionCounter::split_oversized(std::vector<Blob
             data.at<float>(i, 0) = static_cast<float>(points[static_cast<size_t>(i)].x / s / e.width);
             data.at<float>(i, 1) = static_cast<float>(points[static_cast<size_t>(i)].y / s / e.height);
         }
+        const uint64 saved = cv::theRNG().state;
         cv::theRNG().state = 0x2545F4914F6CDD1DULL;
         cv::Mat labels;
         cv::kmeans(data, n, labels, cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 10, 0.01), 2,
                    cv::KMEANS_PP_CENTERS);
+        cv::theRNG().state = saved;
         std::vector<std::vector<cv::Point>> parts(static_cast<size_t>(n));
         for (int i = 0; i < labels.rows; ++i) parts[static_cast<size_t>(labels.at<int>(i))].push_back(points[static_cast<size_t>(i)]);
         const double min_part = config_.min_area_px * s * s * 0.5;
+        std::vector<Blob> kept;
         for (const auto& part : parts)
-            if (static_cast<double>(part.size()) >= min_part) {
-                out.push_back(blob_from_points(part));
-            }
+            if (static_cast<double>(part.size()) >= min_part) kept.push_back(blob_from_points(part));
+        // A wide, sparse blob whose parts are all small is kept whole: a person must not vanish for a frame.
+        if (kept.size() < 2) {
+            out.push_back(std::move(b));
+            continue;
+        }
+        for (auto& k : kept) out.push_back(std::move(k));
     }
     return out;
 }
@@ -338,6 +353,7 @@ std::vector<MotionCounter::Blob> MotionCounter::merge_fragments(std::vector<Blob
             for (size_t j = i + 1; j < blobs.size() && !merged; ++j) {
                 // Two people in file are as upright as one: where the scene's size is known, the whole must not be
                 // taller than one person there.
+                if (!pieces_of_one(blobs[i].bbox, blobs[j].bbox)) continue;  // the cheap test first
                 const cv::Rect u = blobs[i].bbox | blobs[j].bbox;
                 if (!pieces_of_one(blobs[i].bbox, blobs[j].bbox, scale_model_.expected(centre(u).y).height)) continue;
                 std::vector<cv::Point> pixels = std::move(blobs[i].pixels);
@@ -358,13 +374,13 @@ double MotionCounter::lines_band_max() const {
     return band;
 }
 
-void MotionCounter::commit(Track& t, size_t k, int side) {
+void MotionCounter::commit(Track& t, size_t k, int side, cv::Point2d p) {
     LineState& ls = t.lines[k];
     if (side > 0) ++counts_[k].in;
     else ++counts_[k].out;
-    const int64_t crossed = ls.crossed_frame >= 0 ? ls.crossed_frame : frame_;
-    events_.push_back({{static_cast<int>(k), side > 0, t.id, 0}, static_cast<int>(frame_ - crossed)});
+    events_.push_back({static_cast<int>(k), side > 0, t.id, ls.crossed_frame >= 0 ? ls.crossed_frame : index_});
     ls.side = side;
+    ls.last_outside = p;  // the path back starts here: a quick return is a crossing too
     ls.pending = 0;
     ls.crossed_frame = -1;
 }
@@ -375,8 +391,10 @@ void MotionCounter::observe(Track& t, cv::Point2d p, bool left_view) {
         const double d = signed_distance(lines_[k], p);
         const double bnd = band(k, t);
         const int across = d > 0 ? 1 : -1;
-        // The first frame on the other side of the line itself is when it crossed (the truth's frame).
-        if (ls.side != 0 && across != ls.side && ls.crossed_frame < 0 && t.confirmed) ls.crossed_frame = frame_;
+        // The first frame on the other side of the line itself is when it crossed (the truth's frame); back on its
+        // own side, even inside the band, that was a dip, not the crossing.
+        if (ls.side != 0 && across != ls.side && ls.crossed_frame < 0) ls.crossed_frame = index_;
+        if (ls.side != 0 && across == ls.side) ls.crossed_frame = -1;
         if (std::abs(d) <= bnd) continue;  // inside the band: no decision
         const int side = across;
         if (ls.side == 0 || !t.confirmed) {
@@ -405,12 +423,14 @@ void MotionCounter::observe(Track& t, cv::Point2d p, bool left_view) {
             ls.crossed_frame = -1;
             continue;
         }
-        if (++ls.pending >= kSettleObservations || left_view) commit(t, k, side);
+        if (++ls.pending >= kSettleObservations || left_view) commit(t, k, side, p);
     }
 }
 
 bool MotionCounter::moving_together(const Track& a, const Track& b) {
-    // Pieces of one object share its motion; two people who meet do not, even walking the same way.
+    // Pieces of one object share its motion; two people who meet do not, even walking the same way. A track seen
+    // once has no velocity yet: it is not known to move together with anything.
+    if (a.seen <= 1 || b.seen <= 1) return false;
     const double speed = std::max(cv::norm(a.velocity), cv::norm(b.velocity));
     return cv::norm(a.velocity - b.velocity) <= std::max(kTogetherPx, kTogether * speed);
 }
@@ -439,7 +459,13 @@ void MotionCounter::update(Track& t, const Blob& b) {
         const int h = std::max(m.height, static_cast<int>(std::lround(h_body)));
         body = keep_top ? cv::Rect(m.x, m.y, m.width, h) : cv::Rect(m.x, m.y + m.height - h, m.width, h);
     }
-    if (!clip_bottom && !clip_top && !partial) {
+    // Seen shorter for long (a person walking away shrinks), the body is what is seen now.
+    t.partial_run = partial && !clip_bottom && !clip_top ? t.partial_run + 1 : 0;
+    if (t.partial_run > kPartialRun) {
+        t.heights.clear();
+        t.partial_run = 0;
+    }
+    if (!clip_bottom && !clip_top && (!partial || t.heights.empty())) {
         if (t.heights.size() < kBodyRing) t.heights.push_back(m.height);
         else t.heights[static_cast<size_t>(t.seen) % kBodyRing] = m.height;
     }
@@ -456,8 +482,9 @@ void MotionCounter::update(Track& t, const Blob& b) {
     observe(t, t.anchor);
 }
 
-std::vector<LineReport> MotionCounter::process(const cv::Mat& bgr) {
+std::vector<LineReport> MotionCounter::process(const cv::Mat& bgr, int64_t frame_index) {
     ++frame_;
+    index_ = frame_index >= 0 ? frame_index : frame_;
     if (frame_size_ != bgr.size()) {
         frame_size_ = bgr.size();
         scale_model_ = SceneScale(bgr.rows);
@@ -488,7 +515,8 @@ std::vector<LineReport> MotionCounter::process(const cv::Mat& bgr) {
             if (d < gate) pairs.push_back({d, i, j});
         }
     }
-    std::sort(pairs.begin(), pairs.end(), [](const Pair& a, const Pair& b) { return a.d < b.d; });
+    std::sort(pairs.begin(), pairs.end(),
+              [](const Pair& a, const Pair& b) { return std::tie(a.d, a.t, a.b) < std::tie(b.d, b.t, b.b); });
     std::vector<bool> b_used(blobs.size(), false);
     std::vector<int> track_blob(tracks_.size(), -1);
     std::vector<std::vector<size_t>> claimants(blobs.size());
@@ -502,9 +530,14 @@ std::vector<LineReport> MotionCounter::process(const cv::Mat& bgr) {
     // someone: the two share that blob.
     for (size_t i = 0; i < tracks_.size(); ++i) {
         if (track_blob[i] >= 0 || !tracks_[i].confirmed) continue;
-        const cv::Rect pbox = tracks_[i].bbox + cv::Point(static_cast<int>(tracks_[i].velocity.x),
-                                                          static_cast<int>(tracks_[i].velocity.y));
+        // Where it is now: moved on its velocity for every frame it has been missed, and one more. A track
+        // missed for longer, or gone out of view, has no say over a follower's blob.
+        const Track& tr = tracks_[i];
+        if (tr.missed > 1) continue;
+        const cv::Point2d shift = tr.velocity * (tr.missed + 1.0);
+        const cv::Rect pbox = tr.bbox + cv::Point(static_cast<int>(shift.x), static_cast<int>(shift.y));
         const cv::Point2d pc = centre(pbox);
+        if (!frame_rect.contains(cv::Point(pc))) continue;
         for (size_t j = 0; j < blobs.size(); ++j) {
             if (!b_used[j]) continue;
             const cv::Rect& bb = blobs[j].bbox;
@@ -544,8 +577,9 @@ std::vector<LineReport> MotionCounter::process(const cv::Mat& bgr) {
             const cv::Size2d e = scale_model_.expected(centre(blobs[j].bbox).y);
             const bool one_wide = e.width > 0 && blobs[j].bbox.width <= kOversize * e.width;
             for (size_t& k : kept)
-                if (moving_together(tracks_[k], tracks_[i]) &&
-                    (one_wide || pieces_of_one(tracks_[k].bbox, tracks_[i].bbox))) {
+                if ((pieces_of_one(tracks_[k].bbox, tracks_[i].bbox, e.height) &&
+                     (moving_together(tracks_[k], tracks_[i]) || tracks_[k].seen <= 1 || tracks_[i].seen <= 1)) ||
+                    (one_wide && moving_together(tracks_[k], tracks_[i]))) {
                     piece = true;
                     if (tracks_[i].seen > tracks_[k].seen) std::swap(k, i);
                     tracks_[i].missed = std::numeric_limits<int>::max() / 2;
@@ -566,14 +600,16 @@ std::vector<LineReport> MotionCounter::process(const cv::Mat& bgr) {
         std::vector<cv::Point2d> seeds;
         for (size_t i : cl) {
             const Track& t = tracks_[i];
-            seeds.push_back(centre(t.bbox) + t.velocity);
+            seeds.push_back(centre(t.bbox) + t.velocity * (t.missed + 1.0));
         }
         const std::vector<Blob> parts = split(blobs[j], seeds);
         for (size_t k = 0; k < cl.size(); ++k) {
             Track& t = tracks_[cl[k]];
             t.alone = 0;
             t.own_blob = false;
-            if (parts[k].bbox.area() == 0) continue;  // got no pixels: unseen this frame
+            // A sliver is no sighting: unseen this frame.
+            if (static_cast<double>(parts[k].pixels.size()) < kPieceArea * config_.min_area_px * config_.scale * config_.scale)
+                continue;
             update(t, parts[k]);
             t_used[cl[k]] = true;
         }
@@ -598,7 +634,7 @@ std::vector<LineReport> MotionCounter::process(const cv::Mat& bgr) {
     for (auto& t : tracks_) {
         if (t.missed <= config_.max_missed_frames || t.absorbed) continue;
         for (size_t k = 0; k < lines_.size(); ++k)
-            if (t.lines[k].pending > 0) commit(t, k, -t.lines[k].side);
+            if (t.lines[k].pending > 0) commit(t, k, -t.lines[k].side, t.anchor);
     }
     tracks_.erase(std::remove_if(tracks_.begin(), tracks_.end(),
                                  [&](const Track& t) {
@@ -607,7 +643,7 @@ std::vector<LineReport> MotionCounter::process(const cv::Mat& bgr) {
                   tracks_.end());
     for (size_t j = 0; j < blobs.size(); ++j) {
         if (b_used[j]) continue;
-        Track t{next_id_++, blobs[j].anchor, {0, 0}, blobs[j].bbox, 1, 0, blobs[j].bbox, {}, config_.confirm_frames <= 1,
+        Track t{next_id_++, blobs[j].anchor, {0, 0}, blobs[j].bbox, 1, 0, blobs[j].bbox, {}, 0, config_.confirm_frames <= 1,
                 false, true, 0, std::vector<LineState>(lines_.size())};
         const cv::Rect& bb = blobs[j].bbox;
         if (bb.y > 1 && bb.y + bb.height < bgr.rows - 2) t.heights.push_back(bb.height);

@@ -20,13 +20,6 @@ struct MotionTrack {
     bool confirmed;
 };
 
-// A counted crossing: the event, and how many frames before the current one the object crossed (a crossing is
-// counted once the object has settled on the new side, so its frame is a little earlier than the count's).
-struct CountedCrossing {
-    CrossingEvent event;
-    int frames_ago = 0;
-};
-
 // What the counter has learnt of one person's size in this scene: the width and height of blobs that were one
 // object (tracked alone and steady), as a function of the image row, for perspective.
 class SceneScale {
@@ -42,23 +35,32 @@ private:
         std::vector<double> width, height;  // the newest samples, a ring
         size_t next = 0;
     };
+    struct Known {
+        double row;
+        cv::Size2d size;
+    };
+    const std::vector<Known>& known() const;
     int rows_ = 0;
     std::vector<Band> bands_;
     size_t samples_ = 0;
+    mutable std::vector<Known> known_;  // the bands' medians, made again after a learn()
+    mutable bool dirty_ = true;
 };
 
 class MotionCounter {
 public:
     MotionCounter(std::vector<LineConfig> lines, MotionConfig config = {});
 
-    // One frame: updates the background, the tracks and the counts; returns the counts per line.
-    std::vector<LineReport> process(const cv::Mat& bgr);
+    // One frame: updates the background, the tracks and the counts; returns the counts per line. frame_index is
+    // the frame's number for the events (the capture's, which skips dropped frames); -1 counts the calls.
+    std::vector<LineReport> process(const cv::Mat& bgr, int64_t frame_index = -1);
     std::vector<LineReport> counts() const { return counts_; }
     void set_counts(const std::vector<LineReport>& counts);  // restored state, matched by line name
     void reset(int line);                                     // one line's counts, or every line's with -1
     std::vector<MotionTrack> tracks() const;
-    // The crossings counted since the last call.
-    std::vector<CountedCrossing> take_events() { return std::exchange(events_, {}); }
+    // The crossings counted since the last call, each with the frame on which the object crossed: a crossing is
+    // counted once the object has settled on the new side, so that frame is a little earlier than the count's.
+    std::vector<CrossingEvent> take_events() { return std::exchange(events_, {}); }
     const SceneScale& scene_scale() const { return scale_model_; }
 
 private:
@@ -80,6 +82,7 @@ private:
         int seen = 1, missed = 0;
         cv::Rect body;               // the whole object, where a part of it was not seen
         std::vector<int> heights;    // recent whole, unclipped box heights
+        int partial_run = 0;         // consecutive frames seen shorter than the body
         bool confirmed = false;
         bool absorbed = false;  // merged into another track (pieces of one object): ends without a count
         bool own_blob = false;  // matched last to a blob of its own (not shared, not missed)
@@ -93,7 +96,7 @@ private:
     std::vector<Blob> merge_fragments(std::vector<Blob> blobs) const;
     Blob blob_from_points(const std::vector<cv::Point>& points) const;
     void observe(Track& t, cv::Point2d p, bool left_view = false);
-    void commit(Track& t, size_t k, int side);
+    void commit(Track& t, size_t k, int side, cv::Point2d p);
     void update(Track& t, const Blob& b);
     static double body_height(const Track& t);
     static bool moving_together(const Track& a, const Track& b);
@@ -103,12 +106,13 @@ private:
     std::vector<LineConfig> lines_;
     MotionConfig config_;
     std::vector<LineReport> counts_;
-    std::vector<CountedCrossing> events_;
+    std::vector<CrossingEvent> events_;
     cv::Ptr<cv::BackgroundSubtractorMOG2> mog2_;
     std::vector<Track> tracks_;
     SceneScale scale_model_;
     cv::Size frame_size_;
-    int64_t frame_ = -1;
+    int64_t frame_ = -1;  // calls to process
+    int64_t index_ = -1;  // this frame's number for events
     int next_id_ = 1;
 };
 
