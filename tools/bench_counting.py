@@ -13,7 +13,8 @@ events and times), and prints one table row per scene and counter:
 The peers' detections are the daemon's MOG2 stage as a peer is given it: OpenCV MOG2 (history 500, variance
 threshold 16, shadows marked and dropped) at half resolution, a 3x3 opening and a 7x7 closing, outer contours of
 at least min_area_px, their boxes at full resolution. What ranged does after that stage (shadow regions inside a
-person kept, pieces of a person joined, shared blobs) is its counting, so it is in ranged's row only. Scored per event like the tests (direction, frame within 5).
+person kept, pieces of a person joined, shared blobs) is its counting, so it is in ranged's row only.
+Scored per event like the tests (direction, frame within 5).
 """
 
 from __future__ import annotations
