@@ -140,7 +140,9 @@ def prepare(root: Path, suite: str, arch: str, log) -> str | None:
             return f"debootstrap {suite} failed (see the log)"
     mount_api(root)
     host_network(root)
-    want = packages(arch)
+    # trixie keeps systemd's and udev's pkg-config files (the unit, sysusers and tmpfiles folders) in systemd-dev;
+    # bookworm's systemd package has them.
+    want = packages(arch) + (["systemd-dev"] if suite != "bookworm" else [])
     if not stamp.exists() or stamp.read_text() != " ".join(want):
         add_arch = f"dpkg --add-architecture {arch} && " if arch != "amd64" else ""
         install = "apt-get install -y -qq --no-install-recommends " + " ".join(want)

@@ -27,8 +27,10 @@ def test_staged_install_verifies(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stdout + r.stderr
     # The unit, sysusers, tmpfiles and udev folders are this release's, from systemd's and udev's .pc files.
     unitdir = pkg_dir("systemd", "systemdsystemunitdir", "/lib/systemd/system")
-    for f in ("usr/bin/ranged", f"{unitdir}/ranged.service", f"{pkg_dir('systemd', 'sysusersdir', '')}/ranged.conf",
-              f"{pkg_dir('systemd', 'tmpfilesdir', '')}/ranged.conf",
+    # Without the .pc files (trixie's systemd-dev not installed) the same folders CMake falls back to.
+    for f in ("usr/bin/ranged", f"{unitdir}/ranged.service",
+              f"{pkg_dir('systemd', 'sysusersdir', '/usr/lib/sysusers.d')}/ranged.conf",
+              f"{pkg_dir('systemd', 'tmpfilesdir', '/usr/lib/tmpfiles.d')}/ranged.conf",
               f"{pkg_dir('udev', 'udevdir', '/lib/udev')}/rules.d/60-ranged.rules", "etc/ranged/ranged.toml",
               "usr/share/ranged/config.schema.json", "usr/share/doc/ranged/modbus.md",
               "usr/share/man/man1/rangecfg.1", "usr/share/man/man8/ranged.8",
