@@ -571,11 +571,11 @@ std::vector<LineReport> MotionCounter::process(const cv::Mat& bgr, int64_t frame
         // and now share its blob become one: the one followed longest keeps its id, the other ends without a
         // count. Pieces move together and make up one object's size; two people who meet do not.
         std::vector<size_t> kept;
+        // Side by side they are one object when the blob is no wider than one person there: a group is wider.
+        const cv::Size2d e = scale_model_.expected(centre(blobs[j].bbox).y);
+        const bool one_wide = e.width > 0 && blobs[j].bbox.width <= kOversize * e.width;
         for (size_t i : cl) {
             bool piece = false;
-            // Side by side they are one object when the blob is no wider than one person there: a group is wider.
-            const cv::Size2d e = scale_model_.expected(centre(blobs[j].bbox).y);
-            const bool one_wide = e.width > 0 && blobs[j].bbox.width <= kOversize * e.width;
             for (size_t& k : kept)
                 if ((pieces_of_one(tracks_[k].bbox, tracks_[i].bbox, e.height) &&
                      (moving_together(tracks_[k], tracks_[i]) || tracks_[k].seen <= 1 || tracks_[i].seen <= 1)) ||
