@@ -183,6 +183,91 @@ def accuracy_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     return rows
 
 
+OUTLINE_ANGLES = {1: 0.0, 2: 25.0, 3: -40.0}  # synth's outline preset: object id -> its turn, degrees
+
+
+def _plain_outline(frames: list[Path], calib: Path, obj: dict) -> list[float | None]:
+    """The plain outline method a user would write with OpenCV: the class's HSV mask, its largest outer contour
+    (undistorted), cv2.minAreaRect, the side nearer the image's horizontal as the width, D = f L / w."""
+    import cv2
+    import numpy as np
+
+    fs = cv2.FileStorage(str(calib), cv2.FILE_STORAGE_READ)
+    k, d = fs.getNode("camera_matrix").mat(), fs.getNode("distortion_coefficients").mat()
+    (h0, s0, v0), (h1, s1, v1) = obj["hsv_min"], obj["hsv_max"]
+    out: list[float | None] = []
+    for f in frames:
+        hsv = cv2.cvtColor(cv2.imread(str(f)), cv2.COLOR_BGR2HSV)
+        mask = cv2.inRange(hsv, (h0, s0, v0), (179, s1, v1)) | cv2.inRange(hsv, (0, s0, v0), (h1, s1, v1))
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        if not contours:
+            out.append(None)
+            continue
+        c = max(contours, key=cv2.contourArea).reshape(-1, 1, 2).astype(np.float64)
+        und = cv2.undistortPoints(c, k, d, P=k).astype(np.float32)
+        (_, _), (w, h), angle = cv2.minAreaRect(und)
+        # OpenCV 4.5+: the first side is at `angle` from the horizontal, in [0, 90).
+        side = w if angle < 45 else h
+        out.append(float(k[0, 0]) * obj["size_m"] / side if side > 0 else None)
+    return out
+
+
+def outline_table(build: Path, cache: Path, tmp: Path) -> list[str]:
+    """Mono on printed, turned boxes (synth preset outline): the daemon's outline measurement beside the plain
+    OpenCV outline method and the first paper's pipeline, at three exposures."""
+    box = red_box(size_m=synth.OUTLINE_BOX_M[0], v_min=40)
+    variants = {"ours": box, "ours + other_size_m": {**box, "other_size_m": synth.OUTLINE_BOX_M[1]},
+                "ours, method difference": {"name": "red_box", "method": "difference", "channel": "red",
+                                            "size_m": synth.OUTLINE_BOX_M[0], "other_size_m": synth.OUTLINE_BOX_M[1]}}
+    names = [*variants, "plain outline (OpenCV minAreaRect)", "paper"]
+    head = " | ".join(f"{n}: measured % / median % / p90 %" for n in names)
+    rows = [f"| exposure | turn deg | frames | {head} |",
+            "| --- | --- | --- | " + " | ".join("---" for _ in names) + " |"]
+    for exposure in (1.0, 0.25, 4.0):
+        info = recording(cache, "outline", exposure=exposure)
+        truth = [json.loads(x) for x in Path(info["truth"]).read_text().splitlines()]
+        measured: dict[str, list[float | None]] = {}
+        for name, obj in variants.items():
+            cfg = tmp / "outline.toml"
+            cfg.write_text(f'[camera]\nsource = "{info["source"]}"\ncalibration = "{info["calibration"]}"\n\n'
+                           + object_toml(obj))
+            measured[name] = [r["objects"][0]["distance_m"] if r["objects"] else None
+                              for r in daemon_records(build, cfg, tmp)]
+        frames_dir = Path(info["source"][5:]).parent
+        video = Path(info["source"][5:])
+        if video.suffix == ".mkv":  # the plain method reads frames; decode the lossless video once
+            import cv2
+
+            frames_dir = video.parent / "frames-decoded"
+            if not (frames_dir / ".ok").is_file():
+                frames_dir.mkdir(exist_ok=True)
+                cap = cv2.VideoCapture(str(video))
+                i = 0
+                while True:
+                    ok, img = cap.read()
+                    if not ok:
+                        break
+                    cv2.imwrite(str(frames_dir / f"frame_{i:06d}.png"), img)
+                    i += 1
+                (frames_dir / ".ok").write_text("")
+        measured[names[-2]] = _plain_outline(sorted(frames_dir.glob("frame_*.png")), Path(info["calibration"]), box)
+        cfg = tmp / "outline.toml"
+        cfg.write_text(f'[camera]\nsource = "{info["source"]}"\ncalibration = "{info["calibration"]}"\n\n'
+                       + object_toml(box))
+        measured["paper"] = [f["distance_m"] for f in run_bench(build, "paper", info, cfg)["frames"]]
+        for oid, angle in OUTLINE_ANGLES.items():
+            idx = [i for i, t in enumerate(truth) if t["objects"] and t["objects"][0]["id"] == oid
+                   and t["objects"][0]["in_full_view"] and _settled(truth, i)]
+            if not idx:
+                continue
+            cells = []
+            for n in names:
+                m, e = _errors(truth, idx, measured[n])
+                cells.append(f"{m:.0f} / {statistics.median(e):.2f} / {_q(e, 0.9)}" if e else f"{m:.0f} / - / -")
+            rows.append(f"| {exposure}x | {angle:g} | {len(idx)} | " + " | ".join(cells) + " |")
+    return rows
+
+
 def _poll_clients(port: int, n: int, seconds: float, rtts: list[float]) -> None:
     import socket
     import struct
@@ -683,8 +768,8 @@ def main() -> int:
     ap.add_argument("--build", default="build")
     ap.add_argument("--baseline", type=Path, help="another ranged binary to run beside this build's (attacks table)")
     ap.add_argument("--cache", default=os.environ.get("RANGED_BENCH_CACHE", "/tmp/ranged-bench"))
-    ap.add_argument("--only", choices=["speed", "stereo", "middlebury", "accuracy", "counting", "response", "modbus",
-                                       "attacks", "board", "mqtt"],
+    ap.add_argument("--only", choices=["speed", "stereo", "middlebury", "accuracy", "outline", "counting", "response",
+                                       "modbus", "attacks", "board", "mqtt"],
                     help="print one table only")
     args = ap.parse_args()
     build = ROOT / args.build
@@ -747,6 +832,12 @@ def main() -> int:
                   "noise), settled frames of each hold; ours = the daemon, paper = the first paper's pipeline with the "
                   "same focal length\n")
             print("\n".join(accuracy_table(build, cache, tmp)))
+            print()
+        if args.only in (None, "outline"):
+            print("## Mono on printed, turned boxes (0.30 x 0.18 m, a dark label band and a white logo inside; 0.6 to "
+                  "3 m; f = 600 px, 640x480, lens distortion, noise), settled frames of each hold; measured % of "
+                  "frames, median and p90 absolute distance error %\n")
+            print("\n".join(outline_table(build, cache, tmp)))
     return 0
 
 

@@ -109,7 +109,7 @@ _rangecfg_value() {
 # What positional N of PATH|N completes to.
 _rangecfg_positional() {
     case "$1" in
-        'synth|0') echo '@files demo approach fast crowd flicker intruder distances multi empty crossing stereo-approach' ;;
+        'synth|0') echo '@files demo approach fast crowd flicker intruder distances multi empty crossing stereo-approach outline' ;;
         'focal|0') echo '@files' ;;
         'config check|0') echo '@files' ;;
         'config show|0') echo '@files' ;;

@@ -62,6 +62,15 @@ class SceneObject:
     keyframes: list[tuple[float, float, float, float]]  # (t_s, x_m, y_m, z_m) of the centre
     colour: tuple[float, float, float] | None = None
     textured: bool = False
+    angle_deg: float = 0.0  # turned about the camera's axis: the width side's angle from the image's horizontal
+    printed: bool = False  # a dark label band and a white logo inside, as print on a real box
+
+    def to_object(self, px: np.ndarray, py: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Offsets from the centre in the camera's x, y (metres, on the object's plane) to the object's own axes."""
+        if not self.angle_deg:
+            return px, py
+        a = math.radians(self.angle_deg)
+        return math.cos(a) * px + math.sin(a) * py, -math.sin(a) * px + math.cos(a) * py
 
     def position(self, t_s: float) -> tuple[float, float, float]:
         kf = self.keyframes
@@ -174,6 +183,9 @@ class Renderer:
         edge = np.concatenate([
             np.stack([hw * s, np.full_like(s, -hh)], 1), np.stack([hw * s, np.full_like(s, hh)], 1),
             np.stack([np.full_like(s, -hw), hh * s], 1), np.stack([np.full_like(s, hw), hh * s], 1)])
+        if obj.angle_deg:
+            a = math.radians(obj.angle_deg)
+            edge = edge @ np.array([[math.cos(a), math.sin(a)], [-math.sin(a), math.cos(a)]])
         pts3 = np.concatenate([edge[:, :1] + x - self.x_offset_m, edge[:, 1:] + y, np.full((len(edge), 1), z)], 1)
         img, _ = cv2.projectPoints(pts3, np.zeros(3), np.zeros(3), self.k, self.d)
         img = img.reshape(-1, 2)
@@ -186,6 +198,19 @@ class Renderer:
         if xb < xa or yb < ya:
             return None
         return int(xa), int(ya), int(xb - xa + 1), int(yb - ya + 1)
+
+    @staticmethod
+    def _print(obj: SceneObject, px: np.ndarray, py: np.ndarray, cov: np.ndarray, col: np.ndarray) -> np.ndarray:
+        """Print on the object, clear of its outline by a tenth of its short side: a dark label band across its
+        width (it cuts every row of a colour mask) and a white logo, as on a real box."""
+        w, h = obj.size_m
+        m = 0.1 * min(w, h)
+        band = (np.abs(px) <= w / 2 - m) & (np.abs(py - 0.1 * h) <= 0.12 * h)
+        logo = (px - 0.2 * w) ** 2 + (py + 0.22 * h) ** 2 <= (0.15 * min(w, h)) ** 2
+        col = col.copy()
+        col[band & (cov > 0)] = (0.03, 0.03, 0.04)
+        col[logo & (cov > 0)] = (0.85, 0.85, 0.85)
+        return col
 
     def render(self, t_s: float, frame_period_s: float) -> np.ndarray:
         """Linear radiance image (float32 BGR) integrated over the exposure."""
@@ -218,7 +243,7 @@ class Renderer:
             acc_col = np.zeros((yb - ya, xb - xa, 3), np.float32)
             for t in times:
                 x, y, z = obj.position(t)
-                px, py = xn * z + self.x_offset_m - x, yn * z - y
+                px, py = obj.to_object(xn * z + self.x_offset_m - x, yn * z - y)
                 inside = (np.abs(px) <= obj.size_m[0] / 2) & (np.abs(py) <= obj.size_m[1] / 2)
                 cov = inside.astype(np.float32)
                 if obj.textured:
@@ -228,6 +253,8 @@ class Renderer:
                 else:
                     shade = np.ones_like(cov)
                 col = cov[..., None] * shade[..., None] * colour[None, None, :]
+                if obj.printed:
+                    col = self._print(obj, px, py, cov, col)
                 acc_cov += cov.reshape(yb - ya, ss, xb - xa, ss).mean(axis=(1, 3))
                 acc_col += col.reshape(yb - ya, ss, xb - xa, ss, 3).mean(axis=(1, 3))
             acc_cov /= n_t
@@ -456,9 +483,13 @@ def scene_from_dict(d: dict[str, Any], where: str = "scene") -> Scene:
         if colour is not None and not (isinstance(colour, list) and len(colour) == 3
                                        and all(isinstance(v, (int, float)) for v in colour)):
             raise SceneError(f"{w}.colour: expected [B, G, R] linear radiance, 0 to 1")
+        angle = o.get("angle_deg", 0.0)
+        if not isinstance(angle, (int, float)) or not -180 <= angle <= 180:
+            raise SceneError(f"{w}.angle_deg: expected -180 to 180 degrees, found {angle!r}")
         objs.append(SceneObject(id=int(o.get("id", i + 1)), cls=cls, size_m=size_t, keyframes=kfs,  # type: ignore[arg-type]
                                 colour=tuple(o["colour"]) if "colour" in o else None,  # type: ignore[arg-type]
-                                textured=bool(o.get("textured", False))))
+                                textured=bool(o.get("textured", False)), angle_deg=float(angle),
+                                printed=bool(o.get("printed", False))))
     frames = int(_require(d, "frames", where))
     if frames < 1:
         raise SceneError(f"{where}: frames: expected at least 1")
@@ -528,6 +559,39 @@ def _distances() -> dict[str, Any]:
         kfs.append([t0, x, y, z])
         kfs.append([t0 + (hold - 0.5) / 30.0, x, y, z])
     return {"name": "distances", "frames": hold * len(dists), "fps": 30.0, "objects": [_red_box(kfs)]}
+
+
+# The outline preset's box: a printed 0.30 x 0.18 m box in the demo class's paint.
+OUTLINE_BOX_M = (0.30, 0.18)
+
+
+def _outline() -> dict[str, Any]:
+    # Holds of a printed rectangular box turned about the camera's axis (0, 25 and -40 degrees) at 0.6 to 3 m:
+    # the print cuts the colour mask's rows, the turn defeats a measure along image rows.
+    kfs: list[list[float]] = []
+    angles: list[float] = []
+    hold = 15
+    j = 0
+    for z in (0.6, 1.0, 1.5, 2.0, 3.0):
+        for angle in (0.0, 25.0, -40.0):
+            t0 = j * hold / 30.0
+            x = 0.15 * z * math.sin(j * 1.7) * 0.6
+            y = 0.12 * z * math.cos(j * 2.3) * 0.5
+            kfs += [[t0, x, y, z], [t0 + (hold - 0.5) / 30.0, x, y, z]]
+            angles.append(angle)
+            j += 1
+    # One object per turn, each present only during its own holds (elsewhere far behind the camera's back).
+    objs = []
+    for k, angle in enumerate((0.0, 25.0, -40.0)):
+        mine: list[list[float]] = []
+        for h in range(len(angles)):
+            t0, t1 = kfs[2 * h][0], kfs[2 * h + 1][0]
+            if angles[h] == angle:
+                mine += [kfs[2 * h], kfs[2 * h + 1]]
+            else:
+                mine += [[t0, 0.0, 0.0, -1.0], [t1, 0.0, 0.0, -1.0]]
+        objs.append(_red_box(mine, id=k + 1, size_m=list(OUTLINE_BOX_M), angle_deg=angle, printed=True))
+    return {"name": "outline", "frames": hold * len(angles), "fps": 30.0, "objects": objs}
 
 
 def _multi() -> dict[str, Any]:
@@ -630,7 +694,7 @@ def _stereo_approach() -> dict[str, Any]:
 PRESETS = {"demo": _demo, "approach": _approach, "fast": _fast, "crowd": _crowd, "flicker": _flicker,
            "intruder": _intruder,
            "distances": _distances, "multi": _multi, "empty": _empty,
-           "crossing": _crossing, "stereo-approach": _stereo_approach}
+           "crossing": _crossing, "stereo-approach": _stereo_approach, "outline": _outline}
 
 
 def load_scene(spec: str) -> Scene:

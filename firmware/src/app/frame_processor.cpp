@@ -200,6 +200,7 @@ Report FrameProcessor::process(const Frame& frame, const FrameContext& context) 
         set_cause(causes, Fault::CorruptFrame, *why + ": not measured");
     }
     faults |= ranging.faults;
+    for (auto& [fault, why] : ranging.causes) set_cause(causes, fault, std::move(why));
     r.objects = std::move(ranging.objects);
     ranging.zone_depth_m.resize(zones_.size());
     const auto t2 = Clock::now();

@@ -21,6 +21,7 @@ enum class Fault : uint8_t {
     CorruptFrame = 9,
     StateUnwritable = 10,
     StateInvalid = 11,
+    ClassNotVisible = 12,
 };
 
 struct FaultInfo {
@@ -30,7 +31,7 @@ struct FaultInfo {
 };
 
 // Order is bit order; append only, never renumber: PLC programs test these bits.
-inline constexpr std::array<FaultInfo, 12> kFaultTable{{
+inline constexpr std::array<FaultInfo, 13> kFaultTable{{
     {Fault::StaleFrames, "stale_frames", "no new frame for [faults] stale_ms"},
     {Fault::CameraLost, "camera_lost", "the camera could not be read; it is re-opened with backoff"},
     {Fault::NoCalibration, "no_calibration", "ranging needs a calibration that is missing or invalid"},
@@ -47,6 +48,8 @@ inline constexpr std::array<FaultInfo, 12> kFaultTable{{
     {Fault::StateInvalid, "state_invalid",
      "a saved file in [state] was refused (unreadable, damaged, out of range) and kept aside; cleared by a count "
      "reset (counts) or a zone write (settings)"},
+    {Fault::ClassNotVisible, "class_not_visible",
+     "the scene is too dark, too bright or too flat for an object class to be seen at all: never read as clear"},
 }};
 
 using FaultBits = uint32_t;

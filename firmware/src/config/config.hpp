@@ -53,6 +53,8 @@ struct ObjectClass {
     int channel = 2;  // BGR index for method difference: 0 blue, 1 green, 2 red
     double size_m = 0;
     Dimension dimension = Dimension::Width;
+    // The object's other side (its aspect is then known): tells which side of a turned outline size_m is.
+    std::optional<double> other_size_m;
     int min_area_px = 40;
     int max_area_px = 100000000;
     int max_count = 4;

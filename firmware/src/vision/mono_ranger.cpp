@@ -40,7 +40,8 @@ double trimmed_mean(std::vector<double> v) {
 // colour o and the background's b, the covered fraction of sample i is s_i = (p_i - b).(o - b) / |o - b|^2;
 // over a window that holds the whole transition, sum(s_i) equals the covered length, whatever the blur.
 // `rising`: the object lies at higher indices. Returns the edge position in sample units.
-std::optional<double> area_edge(const cv::Vec3f* p, int n, int edge, bool rising) {
+// `min_contrast`: the least |o - b| in levels at which the edge is measured.
+std::optional<double> area_edge(const cv::Vec3f* p, int n, int edge, bool rising, double min_contrast) {
     const int w = kEdgeWindowPx;
     const int a = edge - w, b = edge + w;  // integration window [a, b]
     if (a - 3 < 0 || b + 3 >= n) return std::nullopt;
@@ -53,7 +54,8 @@ std::optional<double> area_edge(const cv::Vec3f* p, int n, int edge, bool rising
     ob *= 1.0f / 3;
     const cv::Vec3f d = ob - bg;
     const float dd = d.dot(d);
-    if (dd < 400.f) return std::nullopt;  // under 20 levels of contrast the edge is not measurable
+    // Under the frame's least measurable contrast (a multiple of its noise) the edge is not measured.
+    if (static_cast<double>(dd) < min_contrast * min_contrast) return std::nullopt;
     double covered = 0;
     for (int i = a; i <= b; ++i) {
         double s = (p[i] - bg).dot(d) / dd;
@@ -83,9 +85,10 @@ void MonoRanger::class_mask(const ObjectClass& c, const cv::Mat& bgr, const cv::
         cv::extractChannel(bgr, chan, c.channel);
         cv::subtract(chan, grey, diff);
         cv::threshold(diff, mask, 0, 255, cv::THRESH_BINARY | cv::THRESH_OTSU);
-        // Otsu always splits; a frame without the colour must not become an object.
+        // Otsu always splits; a frame without the colour must not become an object. The floor follows the
+        // frame's own light and noise (measure_levels), so a dim scene is not blind.
         cv::Mat strong;
-        cv::threshold(diff, strong, 30, 255, cv::THRESH_BINARY);
+        cv::threshold(diff, strong, levels_.diff_floor, 255, cv::THRESH_BINARY);
         cv::bitwise_and(mask, strong, mask);
         return;
     }
@@ -132,26 +135,82 @@ static bool longest_run(const uchar* m, size_t stride, int lo, int hi, int& star
     return best > 0;
 }
 
+namespace {
+
+// The outline's own axes: `u` the one nearer the image's horizontal (pointing right), `v` across it (pointing
+// down), and the outline's extent along each from `centre`. A turned object is measured along these, not
+// along image rows.
+struct OutlineAxes {
+    cv::Point2d centre, u, v;
+    double u_lo = 0, u_hi = 0, v_lo = 0, v_hi = 0;
+    double u_extent() const { return u_hi - u_lo; }
+    double v_extent() const { return v_hi - v_lo; }
+};
+
+OutlineAxes outline_axes(const std::vector<cv::Point>& outline) {
+    const cv::RotatedRect rr = cv::minAreaRect(outline);
+    const double a = static_cast<double>(rr.angle) * CV_PI / 180.0;
+    cv::Point2d u(std::cos(a), std::sin(a)), v(-std::sin(a), std::cos(a));
+    if (std::abs(u.x) < std::abs(u.y)) std::swap(u, v);
+    if (u.x < 0) u = -u;
+    if (v.y < 0) v = -v;
+    OutlineAxes ax;
+    ax.centre = rr.center;
+    // Within 1.5 degrees of the image's axes an outline is measured along whole pixel rows and columns: the
+    // samples are then the pixels themselves, not interpolations between them.
+    if (std::abs(u.y) < std::sin(1.5 * CV_PI / 180.0)) {
+        u = {1, 0}, v = {0, 1};
+        ax.centre = {std::round(rr.center.x), std::round(rr.center.y)};
+    }
+    ax.u = u, ax.v = v;
+    ax.u_lo = ax.v_lo = 1e9, ax.u_hi = ax.v_hi = -1e9;
+    for (const auto& p : outline) {
+        const cv::Point2d d = cv::Point2d(p) - ax.centre;
+        const double t = d.dot(u), s = d.dot(v);
+        ax.u_lo = std::min(ax.u_lo, t), ax.u_hi = std::max(ax.u_hi, t);
+        ax.v_lo = std::min(ax.v_lo, s), ax.v_hi = std::max(ax.v_hi, s);
+    }
+    return ax;
+}
+
+}  // namespace
+
 std::optional<MonoRanger::Candidate> MonoRanger::measure(size_t ci, const cv::Mat& bgr, cv::Rect roi) const {
     const ObjectClass& c = classes_[ci];
-    roi &= cv::Rect(0, 0, bgr.cols, bgr.rows);
+    const cv::Rect image(0, 0, bgr.cols, bgr.rows);
+    roi &= image;
     if (roi.width < 3 || roi.height < 3) return std::nullopt;
-    const cv::Mat patch = bgr(roi);
-    cv::Mat hsv, mask;
-    if (c.method == DetectMethod::Hsv) cv::cvtColor(patch, hsv, cv::COLOR_BGR2HSV);
-    class_mask(c, patch, hsv, mask);
-
-    // The largest outer contour in the patch is the object.
+    cv::Mat patch, hsv, mask;
     std::vector<std::vector<cv::Point>> contours;
-    cv::findContours(mask, contours, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_SIMPLE);
     int best = -1;
-    double best_area = 0;
-    for (size_t i = 0; i < contours.size(); ++i) {
-        const double a = cv::contourArea(contours[i]);
-        if (a > best_area) best_area = a, best = static_cast<int>(i);
+    // The largest outer contour in the patch is the object. The coarse blob may be only a part of it (print
+    // across the object splits the 1/4-scale mask): an outline that runs into the patch's edge grows the patch
+    // to hold it, twice at most.
+    for (int grow = 0;; ++grow) {
+        patch = bgr(roi);
+        if (c.method == DetectMethod::Hsv) cv::cvtColor(patch, hsv, cv::COLOR_BGR2HSV);
+        class_mask(c, patch, hsv, mask);
+        contours.clear();
+        cv::findContours(mask, contours, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_SIMPLE);
+        best = -1;
+        double best_area = 0;
+        for (size_t i = 0; i < contours.size(); ++i) {
+            const double a = cv::contourArea(contours[i]);
+            if (a > best_area) best_area = a, best = static_cast<int>(i);
+        }
+        if (best < 0 || best_area < c.min_area_px || best_area > c.max_area_px) return std::nullopt;
+        const cv::Rect b = cv::boundingRect(contours[static_cast<size_t>(best)]) + roi.tl();
+        const bool at_edge = (b.x <= roi.x && roi.x > 0) || (b.y <= roi.y && roi.y > 0) ||
+                             (b.br().x >= roi.br().x && roi.br().x < bgr.cols) ||
+                             (b.br().y >= roi.br().y && roi.br().y < bgr.rows);
+        if (!at_edge || grow == 2) break;
+        const int margin = kEdgeWindowPx + 8;
+        const cv::Rect grown = cv::Rect(b.x - margin, b.y - margin, b.width + 2 * margin, b.height + 2 * margin) & image;
+        if (grown == roi || grown.area() > 4 * roi.area()) break;
+        roi = grown | roi;
     }
-    if (best < 0 || best_area < c.min_area_px || best_area > c.max_area_px) return std::nullopt;
-    const cv::Rect box = cv::boundingRect(contours[static_cast<size_t>(best)]);
+    const std::vector<cv::Point>& outline = contours[static_cast<size_t>(best)];
+    const cv::Rect box = cv::boundingRect(outline);
 
     Candidate cand;
     cand.class_index = ci;
@@ -162,63 +221,94 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure(size_t ci, const cv::Ma
                    (c.dimension == Dimension::Max && (touch_x || touch_y));
     if (!calibration_) return cand;
 
-    // Edge pairs across the middle three fifths of the object (corners are rounded by blur), at most 48.
-    std::vector<cv::Vec3f> line;
-    auto edges_along = [&](bool horizontal, std::vector<cv::Point2d>& first, std::vector<cv::Point2d>& second) {
-        const int extent = horizontal ? box.height : box.width;
-        const int lo = (horizontal ? box.y : box.x) + extent / 5;
-        const int hi = (horizontal ? box.y : box.x) + extent - extent / 5;
-        const int step = std::max(1, (hi - lo) / 48);
-        const int len = horizontal ? patch.cols : patch.rows;
-        line.assign(static_cast<size_t>(len), cv::Vec3f());
-        for (int k = lo; k < hi; k += step) {
-            int start = -1, end = -1;
-            const bool found = horizontal ? longest_run(mask.ptr<uchar>(k), 1, box.x, box.x + box.width, start, end)
-                                          : longest_run(mask.ptr<uchar>(0) + k, mask.step, box.y,
-                                                        box.y + box.height, start, end);
-            if (!found) continue;
-            // Only the samples around the two edges are converted to float.
-            auto load = [&](int from, int to) {
-                for (int i = std::max(0, from); i <= std::min(len - 1, to); ++i) {
-                    const cv::Vec3b& p = horizontal ? patch.at<cv::Vec3b>(k, i) : patch.at<cv::Vec3b>(i, k);
-                    line[static_cast<size_t>(i)] = cv::Vec3f(p[0], p[1], p[2]);
-                }
-            };
-            const int reach = kEdgeWindowPx + 3;
-            load(start - reach, start + reach);
-            load(end - reach, end + reach);
-            auto e1 = area_edge(line.data(), len, start, true);
-            auto e2 = area_edge(line.data(), len, end, false);
-            if (!e1 || !e2) continue;
-            if (horizontal) {
-                first.emplace_back(*e1 + roi.x, k + roi.y);
-                second.emplace_back(*e2 + roi.x, k + roi.y);
-            } else {
-                first.emplace_back(k + roi.x, *e1 + roi.y);
-                second.emplace_back(k + roi.x, *e2 + roi.y);
+    // The object is its outer outline, filled: print, labels, logos and highlights inside it cut the colour
+    // mask's rows, but they are not edges of the object.
+    cv::Mat filled = cv::Mat::zeros(mask.size(), CV_8U);
+    cv::drawContours(filled, contours, best, cv::Scalar(255), cv::FILLED);
+    const OutlineAxes ax = outline_axes(outline);
+    cv::Mat patch_f;
+    patch.convertTo(patch_f, CV_32FC3);
+
+    // Edge pairs along `a` on lines across the middle three fifths of the other extent (corners are rounded by
+    // blur), at most 48 lines. Each line is sampled one pixel apart, the colours bilinearly, the filled outline
+    // by nearest neighbour; its first and last samples inside the outline seed the sub-pixel area edges.
+    double sd_norm = 0;
+    auto extent_norm = [&](bool along_u) -> std::optional<double> {
+        const cv::Point2d a = along_u ? ax.u : ax.v, b = along_u ? ax.v : ax.u;
+        const double t_lo = along_u ? ax.u_lo : ax.v_lo, t_hi = along_u ? ax.u_hi : ax.v_hi;
+        const double s_lo = along_u ? ax.v_lo : ax.u_lo, s_hi = along_u ? ax.v_hi : ax.u_hi;
+        const double span = s_hi - s_lo;
+        const double lo = s_lo + span / 5, hi = s_hi - span / 5;
+        const double step = std::max(1.0, (hi - lo) / 48);
+        const int margin = kEdgeWindowPx + 5;
+        const int t0 = static_cast<int>(std::floor(t_lo)) - margin;
+        const int len = static_cast<int>(std::ceil(t_hi)) + margin - t0 + 1;
+        std::vector<double> offsets;
+        for (double s = lo; s < hi; s += step) offsets.push_back(std::round(s));
+        if (offsets.size() < 3 || len < 2 * margin) return std::nullopt;
+        cv::Mat map(static_cast<int>(offsets.size()), len, CV_32FC2);
+        for (int r = 0; r < map.rows; ++r) {
+            auto* m = map.ptr<cv::Vec2f>(r);
+            for (int i = 0; i < len; ++i) {
+                const cv::Point2d p = ax.centre + (t0 + i) * a + offsets[static_cast<size_t>(r)] * b;
+                m[i] = cv::Vec2f(static_cast<float>(p.x), static_cast<float>(p.y));
             }
         }
-    };
-    double sd_norm = 0;
-    auto extent_norm = [&](bool horizontal) -> std::optional<double> {
-        std::vector<cv::Point2d> a, b;
-        edges_along(horizontal, a, b);
-        if (a.size() < 3) return std::nullopt;
+        cv::Mat colours, inside, own;
+        cv::remap(patch_f, colours, map, cv::noArray(), cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+        cv::remap(filled, inside, map, cv::noArray(), cv::INTER_NEAREST, cv::BORDER_CONSTANT, cv::Scalar(0));
+        cv::remap(mask, own, map, cv::noArray(), cv::INTER_NEAREST, cv::BORDER_CONSTANT, cv::Scalar(0));
+        // The area method takes the object's colour from the samples just inside the edge and the background's
+        // from those just outside: a line where print comes that near the edge, or something else lies just
+        // outside, would bias it, so it is left out (one stray sample of noise is allowed on each side).
+        constexpr int kReach = kEdgeWindowPx + 3;
+        auto count_set = [&](const uchar* m, int from, int to) {
+            int n = 0;
+            for (int i = std::max(0, from); i <= std::min(len - 1, to); ++i) n += m[i] != 0;
+            return n;
+        };
+        std::vector<cv::Point2d> first, second;
+        for (int r = 0; r < map.rows; ++r) {
+            int start = -1, end = -1;
+            const uchar* in = inside.ptr<uchar>(r);
+            if (!longest_run(in, 1, 0, len, start, end) || end - start < 2 * kReach) continue;
+            const uchar* o = own.ptr<uchar>(r);
+            if (count_set(o, start + 1, start + kReach) < kReach - 1 || count_set(o, end - kReach, end - 1) < kReach - 1 ||
+                count_set(o, start - kReach, start - 2) > 1 || count_set(o, end + 2, end + kReach) > 1)
+                continue;
+            const auto* line = colours.ptr<cv::Vec3f>(r);
+            auto e1 = area_edge(line, len, start, true, levels_.contrast_min);
+            auto e2 = area_edge(line, len, end, false, levels_.contrast_min);
+            if (!e1 || !e2) continue;
+            const cv::Point2d base = ax.centre + offsets[static_cast<size_t>(r)] * b + cv::Point2d(roi.tl());
+            first.push_back(base + (t0 + *e1) * a);
+            second.push_back(base + (t0 + *e2) * a);
+        }
+        if (first.size() < 3) return std::nullopt;
         std::vector<cv::Point2d> ua, ub;
-        cv::undistortPoints(a, ua, calibration_->camera_matrix, calibration_->distortion_coefficients);
-        cv::undistortPoints(b, ub, calibration_->camera_matrix, calibration_->distortion_coefficients);
+        cv::undistortPoints(first, ua, calibration_->camera_matrix, calibration_->distortion_coefficients);
+        cv::undistortPoints(second, ub, calibration_->camera_matrix, calibration_->distortion_coefficients);
         std::vector<double> w(ua.size());
-        for (size_t i = 0; i < ua.size(); ++i) w[i] = horizontal ? ub[i].x - ua[i].x : ub[i].y - ua[i].y;
+        for (size_t i = 0; i < ua.size(); ++i) w[i] = cv::norm(ub[i] - ua[i]);
         const double m = trimmed_mean(w);
         double var = 0;
         for (double x : w) var += (x - m) * (x - m);
         sd_norm = std::sqrt(var / static_cast<double>(std::max<size_t>(1, w.size() - 1)) / static_cast<double>(w.size()));
         return m > 0 ? std::optional<double>(m) : std::nullopt;
     };
+    // Which side is size_m: with the other side known, the one whose ratio to the other matches the class's
+    // (a square's sides are told apart by nothing, so then the dimension decides); else the dimension.
+    Dimension dim = c.dimension;
+    if (c.other_size_m && std::abs(std::log(c.size_m / *c.other_size_m)) > 0.1 && ax.u_extent() > 0 &&
+        ax.v_extent() > 0) {
+        const double want = std::log(c.size_m / *c.other_size_m);
+        const double seen = std::log(ax.u_extent() / ax.v_extent());
+        dim = std::abs(seen - want) <= std::abs(-seen - want) ? Dimension::Width : Dimension::Height;
+    }
     std::optional<double> ext;
-    if (c.dimension == Dimension::Width) {
+    if (dim == Dimension::Width) {
         ext = extent_norm(true);
-    } else if (c.dimension == Dimension::Height) {
+    } else if (dim == Dimension::Height) {
         ext = extent_norm(false);
     } else {
         auto w = extent_norm(true), h = extent_norm(false);
@@ -283,6 +373,107 @@ std::vector<ObjectReport> MonoRanger::track(std::vector<Candidate>& cands) {
     return out;
 }
 
+namespace {
+
+// The value under which `fraction` of a 256-bin histogram's samples lie.
+int percentile(const std::array<int, 256>& hist, double fraction) {
+    long total = 0;
+    for (int h : hist) total += h;
+    const double want = fraction * static_cast<double>(total);
+    long seen = 0;
+    for (int v = 0; v < 256; ++v) {
+        seen += hist[static_cast<size_t>(v)];
+        if (static_cast<double>(seen) >= want) return v;
+    }
+    return 255;
+}
+
+}  // namespace
+
+void MonoRanger::measure_levels(const cv::Mat& bgr, const cv::Mat& small) {
+    // Noise from the median absolute difference of adjacent green samples on every 8th row: for Gaussian noise
+    // of sd s that median is 0.954 s. Texture and edges raise it a little, which errs toward a higher floor.
+    std::array<int, 256> diffs{};
+    for (int y = 0; y < bgr.rows; y += 8) {
+        const auto* row = bgr.ptr<cv::Vec3b>(y);
+        for (int x = 0; x + 1 < bgr.cols; x += 2) ++diffs[static_cast<size_t>(std::abs(row[x][1] - row[x + 1][1]))];
+    }
+    long total = 0;
+    for (int h : diffs) total += h;
+    const double half = static_cast<double>(total) / 2;
+    // The median of integer differences, interpolated within its bin (bin k spans k - 0.5 to k + 0.5).
+    double median = 0;
+    long below = 0;
+    for (int k = 0; k < 256 && total > 0; ++k) {
+        const long h = diffs[static_cast<size_t>(k)];
+        if (static_cast<double>(below + h) >= half) {
+            const double lo = k == 0 ? 0.0 : k - 0.5, width = k == 0 ? 0.5 : 1.0;
+            median = lo + width * (half - static_cast<double>(below)) / static_cast<double>(std::max(1L, h));
+            break;
+        }
+        below += h;
+    }
+    levels_.noise_sd = median / 0.954;
+    std::array<int, 256> grey{}, value{};
+    std::array<std::array<int, 256>, 3> channel{};
+    long white = 0;
+    for (int y = 0; y < small.rows; ++y) {
+        const auto* row = small.ptr<cv::Vec3b>(y);
+        for (int x = 0; x < small.cols; ++x) {
+            const cv::Vec3b& p = row[x];
+            ++grey[static_cast<size_t>((p[0] * 29 + p[1] * 150 + p[2] * 77) >> 8)];
+            ++value[std::max({p[0], p[1], p[2]})];
+            for (size_t k = 0; k < 3; ++k) ++channel[k][p[static_cast<int>(k)]];
+            if (std::min({p[0], p[1], p[2]}) >= 250) ++white;
+        }
+    }
+    levels_.grey_span = percentile(grey, 0.99) - percentile(grey, 0.01);
+    levels_.value_top = percentile(value, 0.995);
+    for (size_t k = 0; k < 3; ++k) levels_.channel_top[k] = percentile(channel[k], 0.99);
+    levels_.white_fraction = static_cast<double>(white) / static_cast<double>(std::max<size_t>(1, small.total()));
+    // A colour's excess over grey scales with the light: the first paper's floor of 30 levels holds for a
+    // frame whose bright surfaces reach 200, and falls with the light, but never under five noise sds.
+    const double bright = percentile(grey, 0.95);
+    levels_.diff_floor = std::max({6.0, 5 * levels_.noise_sd, 30 * std::min(1.0, bright / 200)});
+    levels_.contrast_min = std::max(8.0, 6 * levels_.noise_sd);
+}
+
+// A class is not visible when nothing in this frame's light could pass its thresholds: too dark (even the
+// brightest surfaces could not reach them), too bright (the frame is blown out to white, where colours are
+// lost) or too flat (no picture at all). Measured on the 1/4-scale image, by measure_levels.
+std::string MonoRanger::visibility(const ObjectClass& c) const {
+    const Levels& l = levels_;
+    const std::string name = "class '" + c.name + "': ";
+    const bool needs_colour = c.method == DetectMethod::Difference || c.hsv_min[1] > 0;
+    if (needs_colour && l.white_fraction > 0.5)
+        return name + "too bright: " + std::to_string(static_cast<int>(std::lround(100 * l.white_fraction))) +
+               " % of the frame is blown out to white, where colours are lost";
+    if (c.method == DetectMethod::Difference) {
+        // A saturated colour stands out from grey by at most 0.7 of its channel (pure red: R - 0.3 R).
+        const int top = l.channel_top[static_cast<size_t>(c.channel)];
+        if (0.7 * top < l.diff_floor) {
+            static const char* kChannel[] = {"blue", "green", "red"};
+            return name + "too dark: the brightest 1 % of the frame's " + kChannel[c.channel] + " channel is at " +
+                   std::to_string(top) + ", so a " + kChannel[c.channel] + " object could stand out from grey by " +
+                   cv::format("%.0f", 0.7 * top) + " levels at most, under the detection floor of " +
+                   cv::format("%.0f", l.diff_floor);
+        }
+    } else {
+        int v_min = c.hsv_min[2];
+        for (const auto& r : c.extra_ranges) v_min = std::min(v_min, r[2]);
+        const int top = l.value_top;
+        if (top < v_min)
+            return name + "too dark: the brightest 0.5 % of the frame has V " + std::to_string(top) +
+                   ", under the class's least V of " + std::to_string(v_min);
+    }
+    // A plain wall with sensor noise spans several levels and an object would stand out on it; a frame that
+    // spans under 3 levels carries no picture at all (a uniform field, a constant frame).
+    if (l.grey_span < 3)
+        return name + "too flat: the frame's grey levels span " + std::to_string(l.grey_span) +
+               " (1st to 99th percentile): no picture; fogged, covered or a constant frame";
+    return {};
+}
+
 std::vector<ObjectReport> MonoRanger::process(const cv::Mat& bgr, MonoTimings* timings) {
     const auto t0 = Clock::now();
     scale_ = bgr.cols >= 1600 ? 8 : 4;
@@ -292,6 +483,12 @@ std::vector<ObjectReport> MonoRanger::process(const cv::Mat& bgr, MonoTimings* t
     bool need_hsv = false;
     for (const auto& c : classes_) need_hsv = need_hsv || c.method == DetectMethod::Hsv;
     if (need_hsv) cv::cvtColor(small, small_hsv, cv::COLOR_BGR2HSV);
+    measure_levels(bgr, small);
+    not_visible_.clear();
+    for (const auto& c : classes_) {
+        const std::string why = visibility(c);
+        if (!why.empty()) not_visible_ += (not_visible_.empty() ? "" : "; ") + why;
+    }
     std::vector<cv::Mat> masks;
     build_masks(small, small_hsv, masks);
 
@@ -322,8 +519,17 @@ std::vector<ObjectReport> MonoRanger::process(const cv::Mat& bgr, MonoTimings* t
     }
     const auto t1 = Clock::now();
     std::vector<Candidate> cands;
-    for (const auto& b : blobs)
-        if (auto c = measure(b.ci, bgr, b.roi)) cands.push_back(*c);
+    for (const auto& b : blobs) {
+        auto c = measure(b.ci, bgr, b.roi);
+        if (!c) continue;
+        // Coarse blobs that are parts of one object (print across it splits the 1/4-scale mask) grow into the
+        // same outline: it is one object, measured once (from the largest part, which comes first).
+        const bool seen = std::any_of(cands.begin(), cands.end(), [&](const Candidate& o) {
+            return o.class_index == c->class_index &&
+                   (o.bbox & c->bbox).area() > std::min(o.bbox.area(), c->bbox.area()) / 2;
+        });
+        if (!seen) cands.push_back(*c);
+    }
     auto out = track(cands);
     if (timings) {
         timings->detect_ms = std::chrono::duration<double, std::milli>(t1 - t0).count();

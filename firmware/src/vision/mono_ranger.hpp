@@ -1,8 +1,10 @@
 // Mono ranging of known-size objects: find them cheaply at low resolution, measure them precisely at full.
 #pragma once
 
+#include <array>
 #include <deque>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -32,7 +34,12 @@ public:
     // Lag of the temporal filter in frames (it enters the response time).
     int filter_lag_frames() const;
 
-    // The class's colour mask of a BGR image (hsv: its HSV, needed for method hsv). Used by the stereo ranger.
+    // Why the last processed frame was too dark, too bright or too flat for some class to be seen at all
+    // (fault class_not_visible), one phrase per such class; empty when every class could be seen.
+    const std::string& not_visible() const { return not_visible_; }
+
+    // The class's colour mask of a BGR image (hsv: its HSV, needed for method hsv), with the detection floor of
+    // the last processed frame. Used by the stereo ranger.
     void class_mask(const ObjectClass& c, const cv::Mat& bgr, const cv::Mat& hsv, cv::Mat& mask) const;
 
 private:
@@ -51,6 +58,19 @@ private:
         std::optional<double> extent_px, extent_sd_px;
     };
 
+    // What the last frame's own light allows, measured once per frame on cheap samples.
+    struct Levels {
+        double noise_sd = 1;        // grey noise, levels (from adjacent-pixel differences)
+        double diff_floor = 30;     // method difference: the least excess of the channel over grey that counts
+        double contrast_min = 20;   // the least object-to-background contrast at which an edge is measured
+        int grey_span = 255;        // 1st to 99th percentile of grey
+        int value_top = 255;        // 99.5th percentile of HSV's V (the brightest channel)
+        std::array<int, 3> channel_top{255, 255, 255};  // 99th percentile of blue, green, red
+        double white_fraction = 0;  // share of pixels with every channel at 250 or more
+    };
+    void measure_levels(const cv::Mat& bgr, const cv::Mat& small);
+    std::string visibility(const ObjectClass& c) const;
+
     void build_masks(const cv::Mat& small_bgr, const cv::Mat& small_hsv, std::vector<cv::Mat>& masks) const;
     std::optional<Candidate> measure(size_t class_index, const cv::Mat& bgr, cv::Rect roi) const;
     std::vector<ObjectReport> track(std::vector<Candidate>& candidates);
@@ -60,6 +80,8 @@ private:
     std::vector<Track> tracks_;
     int next_id_ = 1;
     int scale_ = 4;
+    Levels levels_;
+    std::string not_visible_;
 };
 
 }  // namespace ranged

@@ -6,6 +6,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "capture/frame.hpp"
@@ -21,6 +22,7 @@ struct RangingResult {
     FaultBits faults = 0;                             // corrupt_frame (a frame that does not fit), low_valid_disparity
     std::vector<StageTiming> stages;                  // its own stages, in order (mono: detect, measure)
     std::optional<std::string> misfit;                // why the frame was not measured (see Ranging::misfit)
+    std::vector<std::pair<Fault, std::string>> causes;  // why each fault in `faults` is raised, where known
 };
 
 class Ranging {

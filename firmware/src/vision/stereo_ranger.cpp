@@ -120,6 +120,7 @@ StereoResult StereoRanger::process(const cv::Mat& left_bgr, const cv::Mat& right
     std::vector<cv::Rect> rect_boxes;  // rect_boxes[i]: found[i].bbox (raw, as reported) rectified
     if (!classes_.empty()) {
         found = detector_.process(left_bgr);
+        out.not_visible = detector_.not_visible();
         for (const auto& o : found) rect_boxes.push_back(to_rectified(o.bbox));
     }
     // The band: the union of the stereo zones' regions and the objects' boxes.

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <optional>
+#include <string>
 #include <vector>
 
 #include <opencv2/calib3d.hpp>
@@ -18,6 +19,7 @@ struct StereoResult {
     std::vector<ObjectReport> objects;              // nearest first
     std::vector<std::optional<double>> zone_depth_m;  // per config zone; stereo zones only
     bool low_valid_disparity = false;
+    std::string not_visible;  // MonoRanger::not_visible of the object classes on the left image
     double rectify_ms = 0, match_ms = 0, measure_ms = 0;
     cv::Rect band;  // the matched region of the rectified image
 };
