@@ -5,7 +5,7 @@ from __future__ import annotations
 import statistics
 from pathlib import Path
 
-from rangecfg.demo_object import RED_BOX
+from rangecfg.demo_object import RED_BOX, object_toml, red_box
 
 from conftest import read_truth
 from ranged_test import read_jsonl, run_ranged, write_config
@@ -72,3 +72,85 @@ def test_a_second_hsv_range_finds_a_second_shade(recordings, tmp_path: Path) -> 
     assert run_ranged(["-c", str(two), "--fast", "--jsonl", str(b)]).returncode == 0
     assert all(len(x["objects"]) == 1 for x in read_jsonl(a))
     assert all(len(x["objects"]) == 2 for x in read_jsonl(b))
+
+
+def _settled(truth: list[dict], i: int) -> bool:
+    """The object has not moved for 3 frames: the frames of a jump between holds mix two positions."""
+    o = truth[i]["objects"]
+    return i >= 2 and bool(o) and all(truth[j]["objects"] and truth[j]["objects"][0]["bbox"] == o[0]["bbox"]
+                                      for j in (i - 1, i - 2))
+
+
+def test_printed_turned_boxes_are_measured_along_their_sides(recordings, tmp_path: Path) -> None:
+    """synth's outline preset, its first holds: a printed 0.30 x 0.18 m box at 0.6 m, turned 0, 25 and -40
+    degrees. The print cuts every row of the colour mask; a measure along image rows would be off by a third."""
+    rec = recordings("outline", frames=45)
+    cfg = write_config(tmp_path / "outline.toml",
+                       f'[camera]\nsource = "{rec["source"]}"\ncalibration = "{rec["calibration"]}"\n\n'
+                       + object_toml(red_box(size_m=0.30, other_size_m=0.18)))
+    out = tmp_path / "o.jsonl"
+    r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(out)])
+    assert r.returncode == 0, r.stderr
+    records, truth = read_jsonl(out), read_truth(rec)
+    errors: dict[int, list[float]] = {}
+    for i, (x, t) in enumerate(zip(records, truth, strict=True)):
+        if not _settled(truth, i):  # a jump between holds shows both places in one exposure
+            continue
+        assert len(x["objects"]) == 1, (x["frame"], x["objects"])  # one box, one object, print or not
+        o = t["objects"][0]
+        assert x["objects"] and x["objects"][0]["distance_m"] is not None, x["frame"]
+        errors.setdefault(o["id"], []).append(abs(x["objects"][0]["distance_m"] - o["distance_m"]) / o["distance_m"])
+    assert sorted(errors) == [1, 2, 3]
+    for turn, e in errors.items():
+        print(f"turn {turn}: {len(e)} frames, median error {100 * statistics.median(e):.2f} %, "
+              f"worst {100 * max(e):.2f} %")
+        assert statistics.median(e) < 0.005, turn
+        assert max(e) < 0.01, turn
+
+
+def test_a_dim_scene_is_seen_and_its_zone_alarms(recordings, tmp_path: Path) -> None:
+    """The approach at a quarter of the exposure, method difference (the first paper's), a 1.0 m stop zone:
+    the box is found and measured, and the zone alarms while it is inside; never blind and "clear"."""
+    rec = recordings("approach", exposure=0.25)
+    cfg = write_config(tmp_path / "dim.toml",
+                       f'[camera]\nsource = "{rec["source"]}"\ncalibration = "{rec["calibration"]}"\n\n'
+                       '[[object]]\nname = "box"\nmethod = "difference"\nchannel = "red"\nsize_m = 0.20\n\n'
+                       '[[zone]]\nname = "stop"\nkind = "stop"\ndistance_m = 1.0\n')
+    out = tmp_path / "o.jsonl"
+    r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(out)])
+    assert r.returncode == 0, r.stderr
+    records, truth = read_jsonl(out), read_truth(rec)
+    errors = []
+    inside = 0
+    for i, (x, t) in enumerate(zip(records, truth, strict=True)):
+        assert "class_not_visible" not in x["faults"], x
+        if not t["objects"] or not t["objects"][0]["in_full_view"] or i < 3:
+            continue
+        z = t["objects"][0]["distance_m"]
+        assert x["objects"], (x["frame"], z)
+        d = x["objects"][0]["distance_m"]
+        errors.append(abs(d - z) / z)
+        if z < 0.9:  # well inside, past the on-delay and the filter's lag
+            inside += 1
+            assert x["zones"][0]["alarm"] and x["zones"][0]["output"] == "off", x
+    print(f"{len(errors)} frames, median error {100 * statistics.median(errors):.2f} %, {inside} frames inside")
+    assert inside > 30
+    assert statistics.median(errors) < 0.02
+
+
+def test_a_scene_too_dark_for_a_class_is_a_fault_that_names_it(recordings, tmp_path: Path) -> None:
+    """The same class at 0.05x: nothing in the frame could show it. Fault class_not_visible, its cause naming
+    the class, and every output de-energized: never "clear"."""
+    rec = recordings("approach", frames=30, exposure=0.05)
+    cfg = write_config(tmp_path / "dark.toml",
+                       f'[camera]\nsource = "{rec["source"]}"\ncalibration = "{rec["calibration"]}"\n\n'
+                       + object_toml(red_box()) + '\n[[zone]]\nname = "stop"\nkind = "stop"\ndistance_m = 1.0\n'
+                       '\n[faults]\ndark_level = 0\n')
+    out = tmp_path / "o.jsonl"
+    r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(out)])
+    assert r.returncode == 0, r.stderr
+    records = read_jsonl(out)
+    for x in records:
+        assert "class_not_visible" in x["faults"], x
+        assert x["zones"][0]["output"] == "off", x
+    assert "fault raised: class_not_visible" in r.stderr and "class 'red_box': too dark" in r.stderr, r.stderr

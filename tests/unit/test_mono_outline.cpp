@@ -178,3 +178,55 @@ TEST(MonoOutline, AClassThatCannotBeSeenSaysWhy) {
         EXPECT_EQ(why, "");
     }
 }
+
+namespace {
+
+// The box of `s` (no print) standing on a shelf of a darker red, inside the class's colour range too: the
+// colour mask holds both as one blob, more than twice the object's height; only the step in brightness
+// between them (a strong edge) parts them.
+cv::Mat on_a_red_shelf(const Shape& s) {
+    cv::Mat img = render(s, 1.0, 2.0, false);
+    const int bottom = static_cast<int>(std::lround(s.centre.y + s.short_px / 2));
+    cv::rectangle(img, cv::Rect(static_cast<int>(s.centre.x - s.long_px / 2 - 60), bottom,
+                                static_cast<int>(s.long_px + 120), 120), cv::Scalar(45, 40, 140), cv::FILLED);
+    return img;
+}
+
+}  // namespace
+
+TEST(MonoShape, AShapeSetPartsTheObjectFromItsColourBesideIt) {
+    ObjectClass c = red_class(DetectMethod::Hsv);
+    c.other_size_m = 0.18;
+    const Shape s{{320, 200}, 180, 108, 0};
+    const cv::Mat img = on_a_red_shelf(s);
+    // Without a shape the box and the shelf are one blob, measured as one: too wide, too near.
+    const auto merged = range_once(c, img);
+    ASSERT_TRUE(merged.has_value());
+    EXPECT_LT(*merged, 0.9 * truth_m(c, 180));
+    c.shape = ObjectShape::Rectangle;
+    const auto parted = range_once(c, img);
+    ASSERT_TRUE(parted.has_value());
+    EXPECT_NEAR(*parted / truth_m(c, 180) - 1, 0, 0.01);
+}
+
+TEST(MonoShape, ABlobOfTheColourButNotTheShapeIsNeverTheClass) {
+    ObjectClass c = red_class(DetectMethod::Hsv);
+    cv::Mat disc = render({{320, 240}, 10, 10, 0}, 1.0, 2.0, false);
+    cv::circle(disc, {320, 240}, 70, kRed, cv::FILLED, cv::LINE_AA);
+    c.shape = ObjectShape::Rectangle;
+    EXPECT_FALSE(range_once(c, disc).has_value());
+    c.shape = ObjectShape::Ellipse;
+    EXPECT_TRUE(range_once(c, disc).has_value());
+    // And a rectangle is no ellipse.
+    EXPECT_FALSE(range_once(c, render({{320, 240}, 180, 110, 0})).has_value());
+}
+
+TEST(MonoShape, AClassLooksOnlyInItsRegion) {
+    ObjectClass c = red_class(DetectMethod::Hsv);
+    const cv::Mat img = render({{480, 240}, 120, 80, 0});
+    EXPECT_TRUE(range_once(c, img).has_value());
+    c.region_px = {{0, 0}, {320, 0}, {320, 480}, {0, 480}};  // the left half; the box is on the right
+    EXPECT_FALSE(range_once(c, img).has_value());
+    c.region_px = {{400, 0}, {640, 0}, {640, 480}, {400, 480}};
+    EXPECT_TRUE(range_once(c, img).has_value());
+}

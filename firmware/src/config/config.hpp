@@ -43,6 +43,7 @@ struct StereoConfig {
 
 enum class Dimension { Width, Height, Max };
 enum class DetectMethod { Hsv, Difference };
+enum class ObjectShape { Any, Rectangle, Ellipse };
 
 struct ObjectClass {
     std::string name;
@@ -55,6 +56,10 @@ struct ObjectClass {
     Dimension dimension = Dimension::Width;
     // The object's other side (its aspect is then known): tells which side of a turned outline size_m is.
     std::optional<double> other_size_m;
+    // The outline's expected shape: a blob of the class's colour but not its shape is split along strong edges
+    // inside it or rejected, never measured as the class.
+    ObjectShape shape = ObjectShape::Any;
+    std::vector<PointPx> region_px;  // empty: the whole image
     int min_area_px = 40;
     int max_area_px = 100000000;
     int max_count = 4;

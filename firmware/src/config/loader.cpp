@@ -800,6 +800,9 @@ LoadResult load_from(const std::string& text, const std::string& file) {
         const std::string dim = v.str("dimension");
         o.dimension = dim == "height" ? Dimension::Height : dim == "max" ? Dimension::Max : Dimension::Width;
         o.other_size_m = v.opt_num("other_size_m");
+        const std::string shape = v.str("shape");
+        o.shape = shape == "rectangle" ? ObjectShape::Rectangle : shape == "ellipse" ? ObjectShape::Ellipse : ObjectShape::Any;
+        o.region_px = v.polygon("region_px");
         o.min_area_px = v.integer("min_area_px");
         o.max_area_px = v.integer("max_area_px");
         o.max_count = v.integer("max_count");

@@ -9,6 +9,8 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "common/region.hpp"
+
 namespace ranged {
 
 namespace {
@@ -175,6 +177,63 @@ OutlineAxes outline_axes(const std::vector<cv::Point>& outline) {
 
 }  // namespace
 
+// The shape check of a class with a shape: the outline's fill of its minimum-area rectangle (a rectangle fills
+// it, an ellipse fills pi/4 of it), its solidity (area over convex hull: notches and bites lower it) and, with
+// other_size_m, its aspect within 30 %.
+bool MonoRanger::shape_fits(const ObjectClass& c, const std::vector<cv::Point>& outline) const {
+    if (outline.size() < 3) return false;
+    const double area = cv::contourArea(outline);
+    const cv::RotatedRect rr = cv::minAreaRect(outline);
+    const double rect_area = static_cast<double>(rr.size.width) * static_cast<double>(rr.size.height);
+    std::vector<cv::Point> hull;
+    cv::convexHull(outline, hull);
+    const double hull_area = cv::contourArea(hull);
+    if (rect_area <= 0 || hull_area <= 0) return false;
+    const double fill = area / rect_area, solidity = area / hull_area;
+    if (solidity < 0.9) return false;
+    if (c.shape == ObjectShape::Rectangle && fill < 0.85) return false;
+    if (c.shape == ObjectShape::Ellipse && (fill < 0.68 || fill > 0.88)) return false;
+    if (c.other_size_m) {
+        const double lo = std::min<double>(rr.size.width, rr.size.height), hi = std::max<double>(rr.size.width, rr.size.height);
+        const double want = std::max(c.size_m, *c.other_size_m) / std::min(c.size_m, *c.other_size_m);
+        if (lo <= 0 || std::abs(std::log(hi / lo / want)) > std::log(1.3)) return false;
+    }
+    return true;
+}
+
+// Parts the class's mask along the strong edges inside it (Canny, thresholds from the frame's noise) and
+// returns the largest part's outline that has the class's shape. Each part's outline is filled, so print
+// inside the object (whose edges the cut follows too) does not part the object itself.
+std::optional<std::vector<cv::Point>> MonoRanger::part_with_shape(const ObjectClass& c, const cv::Mat& patch,
+                                                                  const cv::Mat& mask) const {
+    cv::Mat grey, edges;
+    cv::cvtColor(patch, grey, cv::COLOR_BGR2GRAY);
+    const double high = std::max(40.0, 12 * levels_.noise_sd);
+    cv::Canny(grey, edges, high / 2, high);
+    cv::dilate(edges, edges, cv::getStructuringElement(cv::MORPH_RECT, {3, 3}));
+    cv::Mat parted = mask & ~edges;
+    std::vector<std::vector<cv::Point>> parts;
+    cv::findContours(parted, parts, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_SIMPLE);
+    std::sort(parts.begin(), parts.end(), [](const auto& a, const auto& b) { return cv::contourArea(a) > cv::contourArea(b); });
+    for (auto& p : parts) {
+        const double a = cv::contourArea(p);
+        if (a < c.min_area_px) break;
+        if (a > c.max_area_px) continue;
+        // The cut took about 1.5 px off every side the edge ran along: grow the part back into the mask.
+        cv::Mat one = cv::Mat::zeros(mask.size(), CV_8U);
+        cv::drawContours(one, std::vector<std::vector<cv::Point>>{p}, 0, cv::Scalar(255), cv::FILLED);
+        cv::dilate(one, one, cv::getStructuringElement(cv::MORPH_RECT, {5, 5}));
+        one &= mask;  // regrown only into the class's colour: the cut's own pixels
+        std::vector<std::vector<cv::Point>> grown;
+        cv::findContours(one, grown, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_SIMPLE);
+        if (grown.empty()) continue;
+        auto& g = *std::max_element(grown.begin(), grown.end(),
+                                    [](const auto& x, const auto& y) { return cv::contourArea(x) < cv::contourArea(y); });
+        if (shape_fits(c, g)) return std::move(g);
+    }
+    return std::nullopt;
+}
+
 std::optional<MonoRanger::Candidate> MonoRanger::measure(size_t ci, const cv::Mat& bgr, cv::Rect roi) const {
     const ObjectClass& c = classes_[ci];
     const cv::Rect image(0, 0, bgr.cols, bgr.rows);
@@ -209,7 +268,14 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure(size_t ci, const cv::Ma
         if (grown == roi || grown.area() > 4 * roi.area()) break;
         roi = grown | roi;
     }
-    const std::vector<cv::Point>& outline = contours[static_cast<size_t>(best)];
+    std::vector<cv::Point> outline = std::move(contours[static_cast<size_t>(best)]);
+    if (c.shape != ObjectShape::Any && !shape_fits(c, outline)) {
+        // The class's colour but not its shape: the object with something of its colour beside it, parted by
+        // a strong edge, or not the object at all. The largest part that has the shape is the object.
+        auto part = part_with_shape(c, patch, mask);
+        if (!part) return std::nullopt;
+        outline = std::move(*part);
+    }
     const cv::Rect box = cv::boundingRect(outline);
 
     Candidate cand;
@@ -224,7 +290,7 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure(size_t ci, const cv::Ma
     // The object is its outer outline, filled: print, labels, logos and highlights inside it cut the colour
     // mask's rows, but they are not edges of the object.
     cv::Mat filled = cv::Mat::zeros(mask.size(), CV_8U);
-    cv::drawContours(filled, contours, best, cv::Scalar(255), cv::FILLED);
+    cv::drawContours(filled, std::vector<std::vector<cv::Point>>{outline}, 0, cv::Scalar(255), cv::FILLED);
     const OutlineAxes ax = outline_axes(outline);
     cv::Mat patch_f;
     patch.convertTo(patch_f, CV_32FC3);
@@ -508,6 +574,10 @@ std::vector<ObjectReport> MonoRanger::process(const cv::Mat& bgr, MonoTimings* t
             const int area = std::max(static_cast<int>(cv::contourArea(ct)), b.area() / 2) * s2;
             // The small image underestimates thin objects: accept down to half the minimum, measure decides.
             if (area * 2 < classes_[ci].min_area_px || area > classes_[ci].max_area_px * 2) continue;
+            // A class with a region looks only there (a blob counts when its box overlaps it, as for a zone).
+            if (!box_in_region(classes_[ci].region_px, cv::Rect(b.x * scale_, b.y * scale_, b.width * scale_,
+                                                                 b.height * scale_)))
+                continue;
             const int margin = 2 * scale_ + kEdgeWindowPx + 4;
             found.push_back({ci, cv::Rect(b.x * scale_ - margin, b.y * scale_ - margin, b.width * scale_ + 2 * margin,
                                           b.height * scale_ + 2 * margin),

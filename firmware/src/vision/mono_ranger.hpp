@@ -72,6 +72,9 @@ private:
     std::string visibility(const ObjectClass& c) const;
 
     void build_masks(const cv::Mat& small_bgr, const cv::Mat& small_hsv, std::vector<cv::Mat>& masks) const;
+    bool shape_fits(const ObjectClass& c, const std::vector<cv::Point>& outline) const;
+    std::optional<std::vector<cv::Point>> part_with_shape(const ObjectClass& c, const cv::Mat& patch,
+                                                          const cv::Mat& mask) const;
     std::optional<Candidate> measure(size_t class_index, const cv::Mat& bgr, cv::Rect roi) const;
     std::vector<ObjectReport> track(std::vector<Candidate>& candidates);
 

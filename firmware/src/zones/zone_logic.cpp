@@ -5,6 +5,8 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "common/region.hpp"
+
 namespace ranged {
 
 ZoneReport ZoneLogic::update(std::optional<double> distance_m, bool intrusion, double time_s, bool ok) {
@@ -33,24 +35,11 @@ ZoneReport ZoneLogic::update(std::optional<double> distance_m, bool intrusion, d
 
 ZoneInput zone_input(const ZoneConfig& zone, const std::vector<ObjectReport>& objects) {
     ZoneInput in;
-    std::vector<cv::Point2f> poly;
-    for (const auto& p : zone.region_px) poly.emplace_back(static_cast<float>(p.x), static_cast<float>(p.y));
     for (const auto& o : objects) {
         if (!zone.objects.empty() &&
             std::find(zone.objects.begin(), zone.objects.end(), o.class_name) == zone.objects.end())
             continue;
-        if (!poly.empty()) {
-            // The object is in the region when its box overlaps it: test the box corners and centre.
-            const cv::Rect& b = o.bbox;
-            const cv::Point2f pts[] = {{float(b.x), float(b.y)},
-                                       {float(b.x + b.width), float(b.y)},
-                                       {float(b.x), float(b.y + b.height)},
-                                       {float(b.x + b.width), float(b.y + b.height)},
-                                       {float(b.x + b.width / 2.0), float(b.y + b.height / 2.0)}};
-            bool inside = false;
-            for (const auto& p : pts) inside = inside || cv::pointPolygonTest(poly, p, false) >= 0;
-            if (!inside) continue;
-        }
+        if (!box_in_region(zone.region_px, o.bbox)) continue;
         if (o.cut_off) in.intrusion = true;
         if (o.distance_m && (!in.distance_m || *o.distance_m < *in.distance_m)) in.distance_m = o.distance_m;
     }
