@@ -205,9 +205,9 @@ def _plain_outline(frames: list[Path], calib: Path, obj: dict) -> list[float | N
             continue
         c = max(contours, key=cv2.contourArea).reshape(-1, 1, 2).astype(np.float64)
         und = cv2.undistortPoints(c, k, d, P=k).astype(np.float32)
-        (_, _), (w, h), angle = cv2.minAreaRect(und)
-        # OpenCV 4.5+: the first side is at `angle` from the horizontal, in [0, 90).
-        side = w if angle < 45 else h
+        p = cv2.boxPoints(cv2.minAreaRect(und))
+        a, b = p[1] - p[0], p[2] - p[1]  # two sides of the rectangle; the width is the one nearer horizontal
+        side = float(np.hypot(*a)) if abs(a[0]) >= abs(a[1]) else float(np.hypot(*b))
         out.append(float(k[0, 0]) * obj["size_m"] / side if side > 0 else None)
     return out
 

@@ -244,7 +244,7 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure(size_t ci, const cv::Ma
     int best = -1;
     // The largest outer contour in the patch is the object. The coarse blob may be only a part of it (print
     // across the object splits the 1/4-scale mask): an outline that runs into the patch's edge grows the patch
-    // to hold it, twice at most.
+    // to hold it, three times at most.
     for (int grow = 0;; ++grow) {
         patch = bgr(roi);
         if (c.method == DetectMethod::Hsv) cv::cvtColor(patch, hsv, cv::COLOR_BGR2HSV);
@@ -259,14 +259,20 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure(size_t ci, const cv::Ma
         }
         if (best < 0 || best_area < c.min_area_px || best_area > c.max_area_px) return std::nullopt;
         const cv::Rect b = cv::boundingRect(contours[static_cast<size_t>(best)]) + roi.tl();
-        const bool at_edge = (b.x <= roi.x && roi.x > 0) || (b.y <= roi.y && roi.y > 0) ||
-                             (b.br().x >= roi.br().x && roi.br().x < bgr.cols) ||
-                             (b.br().y >= roi.br().y && roi.br().y < bgr.rows);
-        if (!at_edge || grow == 2) break;
+        const bool left = b.x <= roi.x && roi.x > 0, top = b.y <= roi.y && roi.y > 0;
+        const bool right = b.br().x >= roi.br().x && roi.br().x < bgr.cols;
+        const bool bottom = b.br().y >= roi.br().y && roi.br().y < bgr.rows;
+        if (!(left || top || right || bottom) || grow == 3) break;
+        // Beyond the patch's edge the outline may run on as far again as it is seen (a part of a third of the
+        // object grows to the whole in two steps).
         const int margin = kEdgeWindowPx + 8;
-        const cv::Rect grown = cv::Rect(b.x - margin, b.y - margin, b.width + 2 * margin, b.height + 2 * margin) & image;
-        if (grown == roi || grown.area() > 4 * roi.area()) break;
-        roi = grown | roi;
+        const int gx = std::max(margin, b.width), gy = std::max(margin, b.height);
+        cv::Rect grown(b.x - (left ? gx : margin), b.y - (top ? gy : margin), 0, 0);
+        grown.width = b.br().x + (right ? gx : margin) - grown.x;
+        grown.height = b.br().y + (bottom ? gy : margin) - grown.y;
+        grown = (grown | roi) & image;
+        if (grown == roi) break;
+        roi = grown;
     }
     std::vector<cv::Point> outline = std::move(contours[static_cast<size_t>(best)]);
     if (c.shape != ObjectShape::Any && !shape_fits(c, outline)) {
@@ -292,8 +298,6 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure(size_t ci, const cv::Ma
     cv::Mat filled = cv::Mat::zeros(mask.size(), CV_8U);
     cv::drawContours(filled, std::vector<std::vector<cv::Point>>{outline}, 0, cv::Scalar(255), cv::FILLED);
     const OutlineAxes ax = outline_axes(outline);
-    cv::Mat patch_f;
-    patch.convertTo(patch_f, CV_32FC3);
 
     // Edge pairs along `a` on lines across the middle three fifths of the other extent (corners are rounded by
     // blur), at most 48 lines. Each line is sampled one pixel apart, the colours bilinearly, the filled outline
@@ -320,8 +324,12 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure(size_t ci, const cv::Ma
                 m[i] = cv::Vec2f(static_cast<float>(p.x), static_cast<float>(p.y));
             }
         }
-        cv::Mat colours, inside, own;
-        cv::remap(patch_f, colours, map, cv::noArray(), cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+        // Sampled from the 8-bit patch and converted only along the lines: on whole pixels (an outline along the
+        // image's axes) the samples are the pixels themselves; between them the rounding (sd 0.3 levels) is far
+        // under the sensor's noise.
+        cv::Mat colours8, colours, inside, own;
+        cv::remap(patch, colours8, map, cv::noArray(), cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+        colours8.convertTo(colours, CV_32FC3);
         cv::remap(filled, inside, map, cv::noArray(), cv::INTER_NEAREST, cv::BORDER_CONSTANT, cv::Scalar(0));
         cv::remap(mask, own, map, cv::noArray(), cv::INTER_NEAREST, cv::BORDER_CONSTANT, cv::Scalar(0));
         // The area method takes the object's colour from the samples just inside the edge and the background's
@@ -482,10 +490,11 @@ void MonoRanger::measure_levels(const cv::Mat& bgr, const cv::Mat& small) {
     levels_.noise_sd = median / 0.954;
     std::array<int, 256> grey{}, value{};
     std::array<std::array<int, 256>, 3> channel{};
-    long white = 0;
-    for (int y = 0; y < small.rows; ++y) {
+    long white = 0, samples = 0;
+    // Every other pixel of every other row: 1/64 of the frame's pixels is plenty for percentiles.
+    for (int y = 0; y < small.rows; y += 2) {
         const auto* row = small.ptr<cv::Vec3b>(y);
-        for (int x = 0; x < small.cols; ++x) {
+        for (int x = 0; x < small.cols; x += 2, ++samples) {
             const cv::Vec3b& p = row[x];
             ++grey[static_cast<size_t>((p[0] * 29 + p[1] * 150 + p[2] * 77) >> 8)];
             ++value[std::max({p[0], p[1], p[2]})];
@@ -494,14 +503,17 @@ void MonoRanger::measure_levels(const cv::Mat& bgr, const cv::Mat& small) {
         }
     }
     levels_.grey_span = percentile(grey, 0.99) - percentile(grey, 0.01);
-    levels_.value_top = percentile(value, 0.995);
-    for (size_t k = 0; k < 3; ++k) levels_.channel_top[k] = percentile(channel[k], 0.99);
-    levels_.white_fraction = static_cast<double>(white) / static_cast<double>(std::max<size_t>(1, small.total()));
+    // The brightest 0.1 %: about 300 pixels of a 640x480 frame, a patch of 17 x 17, the least that is seen.
+    levels_.value_top = percentile(value, 0.999);
+    for (size_t k = 0; k < 3; ++k) levels_.channel_top[k] = percentile(channel[k], 0.999);
+    levels_.white_fraction = static_cast<double>(white) / static_cast<double>(std::max(1L, samples));
     // A colour's excess over grey scales with the light: the first paper's floor of 30 levels holds for a
     // frame whose bright surfaces reach 200, and falls with the light, but never under five noise sds.
     const double bright = percentile(grey, 0.95);
     levels_.diff_floor = std::max({6.0, 5 * levels_.noise_sd, 30 * std::min(1.0, bright / 200)});
-    levels_.contrast_min = std::max(8.0, 6 * levels_.noise_sd);
+    // At four noise sds an edge's area sum is off by under a pixel on one line, and the trimmed mean over
+    // the lines takes that down to a tenth; lower, background texture starts to pass for the object's edge.
+    levels_.contrast_min = std::max(8.0, 4 * levels_.noise_sd);
 }
 
 // A class is not visible when nothing in this frame's light could pass its thresholds: too dark (even the
@@ -519,7 +531,7 @@ std::string MonoRanger::visibility(const ObjectClass& c) const {
         const int top = l.channel_top[static_cast<size_t>(c.channel)];
         if (0.7 * top < l.diff_floor) {
             static const char* kChannel[] = {"blue", "green", "red"};
-            return name + "too dark: the brightest 1 % of the frame's " + kChannel[c.channel] + " channel is at " +
+            return name + "too dark: the brightest 0.1 % of the frame's " + kChannel[c.channel] + " channel is at " +
                    std::to_string(top) + ", so a " + kChannel[c.channel] + " object could stand out from grey by " +
                    cv::format("%.0f", 0.7 * top) + " levels at most, under the detection floor of " +
                    cv::format("%.0f", l.diff_floor);
@@ -529,7 +541,7 @@ std::string MonoRanger::visibility(const ObjectClass& c) const {
         for (const auto& r : c.extra_ranges) v_min = std::min(v_min, r[2]);
         const int top = l.value_top;
         if (top < v_min)
-            return name + "too dark: the brightest 0.5 % of the frame has V " + std::to_string(top) +
+            return name + "too dark: the brightest 0.1 % of the frame has V " + std::to_string(top) +
                    ", under the class's least V of " + std::to_string(v_min);
     }
     // A plain wall with sensor noise spans several levels and an object would stand out on it; a frame that
@@ -550,11 +562,6 @@ std::vector<ObjectReport> MonoRanger::process(const cv::Mat& bgr, MonoTimings* t
     for (const auto& c : classes_) need_hsv = need_hsv || c.method == DetectMethod::Hsv;
     if (need_hsv) cv::cvtColor(small, small_hsv, cv::COLOR_BGR2HSV);
     measure_levels(bgr, small);
-    not_visible_.clear();
-    for (const auto& c : classes_) {
-        const std::string why = visibility(c);
-        if (!why.empty()) not_visible_ += (not_visible_.empty() ? "" : "; ") + why;
-    }
     std::vector<cv::Mat> masks;
     build_masks(small, small_hsv, masks);
 
@@ -586,6 +593,14 @@ std::vector<ObjectReport> MonoRanger::process(const cv::Mat& bgr, MonoTimings* t
         std::sort(found.begin(), found.end(), [](const Blob& a, const Blob& b) { return a.area > b.area; });
         if (static_cast<int>(found.size()) > classes_[ci].max_count) found.resize(static_cast<size_t>(classes_[ci].max_count));
         blobs.insert(blobs.end(), found.begin(), found.end());
+    }
+    // A class with a blob in this frame is seen, whatever the statistics say (a small bright object in a dark
+    // scene lifts no percentile).
+    not_visible_.clear();
+    for (size_t ci = 0; ci < classes_.size(); ++ci) {
+        if (std::any_of(blobs.begin(), blobs.end(), [&](const Blob& b) { return b.ci == ci; })) continue;
+        const std::string why = visibility(classes_[ci]);
+        if (!why.empty()) not_visible_ += (not_visible_.empty() ? "" : "; ") + why;
     }
     const auto t1 = Clock::now();
     std::vector<Candidate> cands;

@@ -64,8 +64,8 @@ private:
         double diff_floor = 30;     // method difference: the least excess of the channel over grey that counts
         double contrast_min = 20;   // the least object-to-background contrast at which an edge is measured
         int grey_span = 255;        // 1st to 99th percentile of grey
-        int value_top = 255;        // 99.5th percentile of HSV's V (the brightest channel)
-        std::array<int, 3> channel_top{255, 255, 255};  // 99th percentile of blue, green, red
+        int value_top = 255;        // 99.9th percentile of HSV's V (the brightest channel)
+        std::array<int, 3> channel_top{255, 255, 255};  // 99.9th percentile of blue, green, red
         double white_fraction = 0;  // share of pixels with every channel at 250 or more
     };
     void measure_levels(const cv::Mat& bgr, const cv::Mat& small);
