@@ -154,3 +154,21 @@ def test_a_scene_too_dark_for_a_class_is_a_fault_that_names_it(recordings, tmp_p
         assert "class_not_visible" in x["faults"], x
         assert x["zones"][0]["output"] == "off", x
     assert "fault raised: class_not_visible" in r.stderr and "class 'red_box': too dark" in r.stderr, r.stderr
+
+
+def test_a_shape_without_its_other_side_is_refused_at_start(tmp_path: Path) -> None:
+    """The aspect is part of a shape: shape = "rectangle" without other_size_m is refused with the file, the line
+    and the key, by the daemon and by rangecfg, which read one schema."""
+    import subprocess
+    import sys
+
+    cfg = write_config(tmp_path / "shape.toml",
+                       '[camera]\nsource = "file:/nonexistent.mkv"\nfocal_px = 600\n\n'
+                       + object_toml(red_box(shape="rectangle")))
+    r = run_ranged(["--check-config", "-c", str(cfg)])
+    out = r.stdout + r.stderr
+    assert r.returncode == 2, out
+    assert f"{cfg}:" in out and 'object.red_box.shape: shape "rectangle" needs other_size_m' in out, out
+    host = subprocess.run([sys.executable, "-m", "rangecfg.cli", "config", "check", str(cfg)], capture_output=True,
+                          text=True, check=False)
+    assert host.returncode != 0 and 'needs other_size_m' in host.stdout + host.stderr, host

@@ -289,8 +289,9 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure(size_t ci, const cv::Ma
     cand.bbox = box + roi.tl();
     const bool touch_x = cand.bbox.x <= 0 || cand.bbox.x + cand.bbox.width >= bgr.cols;
     const bool touch_y = cand.bbox.y <= 0 || cand.bbox.y + cand.bbox.height >= bgr.rows;
+    // With other_size_m either side may be the one measured, so any border cuts it.
     cand.cut_off = (c.dimension == Dimension::Width && touch_x) || (c.dimension == Dimension::Height && touch_y) ||
-                   (c.dimension == Dimension::Max && (touch_x || touch_y));
+                   ((c.dimension == Dimension::Max || c.other_size_m) && (touch_x || touch_y));
     if (!calibration_) return cand;
 
     // The object is its outer outline, filled: print, labels, logos and highlights inside it cut the colour
