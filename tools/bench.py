@@ -212,6 +212,14 @@ def _plain_outline(frames: list[Path], calib: Path, obj: dict) -> list[float | N
     return out
 
 
+def _class_config(tmp: Path, info: dict, obj: dict) -> Path:
+    """A config of the recording's camera and one object class."""
+    cfg = tmp / "outline.toml"
+    cfg.write_text(f'[camera]\nsource = "{info["source"]}"\ncalibration = "{info["calibration"]}"\n\n'
+                   + object_toml(obj))
+    return cfg
+
+
 def outline_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     """Mono on printed, turned boxes (synth preset outline): the daemon's outline measurement beside the plain
     OpenCV outline method and the first paper's pipeline, at three exposures."""
@@ -228,11 +236,8 @@ def outline_table(build: Path, cache: Path, tmp: Path) -> list[str]:
         truth = [json.loads(x) for x in Path(info["truth"]).read_text().splitlines()]
         measured: dict[str, list[float | None]] = {}
         for name, obj in variants.items():
-            cfg = tmp / "outline.toml"
-            cfg.write_text(f'[camera]\nsource = "{info["source"]}"\ncalibration = "{info["calibration"]}"\n\n'
-                           + object_toml(obj))
             measured[name] = [r["objects"][0]["distance_m"] if r["objects"] else None
-                              for r in daemon_records(build, cfg, tmp)]
+                              for r in daemon_records(build, _class_config(tmp, info, obj), tmp)]
         frames_dir = Path(info["source"][5:]).parent
         video = Path(info["source"][5:])
         if video.suffix == ".mkv":  # the plain method reads frames; decode the lossless video once
@@ -251,10 +256,8 @@ def outline_table(build: Path, cache: Path, tmp: Path) -> list[str]:
                     i += 1
                 (frames_dir / ".ok").write_text("")
         measured[names[-2]] = _plain_outline(sorted(frames_dir.glob("frame_*.png")), Path(info["calibration"]), box)
-        cfg = tmp / "outline.toml"
-        cfg.write_text(f'[camera]\nsource = "{info["source"]}"\ncalibration = "{info["calibration"]}"\n\n'
-                       + object_toml(box))
-        measured["paper"] = [f["distance_m"] for f in run_bench(build, "paper", info, cfg)["frames"]]
+        paper = run_bench(build, "paper", info, _class_config(tmp, info, box))
+        measured["paper"] = [f["distance_m"] for f in paper["frames"]]
         for oid, angle in OUTLINE_ANGLES.items():
             idx = [i for i, t in enumerate(truth) if t["objects"] and t["objects"][0]["id"] == oid
                    and t["objects"][0]["in_full_view"] and _settled(truth, i)]

@@ -76,10 +76,7 @@ public:
         MonoTimings mt;
         out.objects = ranger_.process(frame.image, &mt);
         // A class that this light cannot show is never "clear": the fault de-energizes every output.
-        if (!ranger_.not_visible().empty()) {
-            out.faults |= fault_bit(Fault::ClassNotVisible);
-            out.causes.emplace_back(Fault::ClassNotVisible, ranger_.not_visible());
-        }
+        if (!ranger_.not_visible().empty()) out.raise(Fault::ClassNotVisible, ranger_.not_visible());
         out.stages = {{"detect", mt.detect_ms}, {"measure", mt.measure_ms}};
         return out;
     }

@@ -23,6 +23,12 @@ struct RangingResult {
     std::vector<StageTiming> stages;                  // its own stages, in order (mono: detect, measure)
     std::optional<std::string> misfit;                // why the frame was not measured (see Ranging::misfit)
     std::vector<std::pair<Fault, std::string>> causes;  // why each fault in `faults` is raised, where known
+
+    // Raises `fault` with its cause.
+    void raise(Fault fault, std::string why) {
+        faults |= fault_bit(fault);
+        causes.emplace_back(fault, std::move(why));
+    }
 };
 
 class Ranging {

@@ -74,10 +74,7 @@ public:
         out.objects = std::move(sr.objects);
         out.zone_depth_m = std::move(sr.zone_depth_m);
         if (sr.low_valid_disparity) out.faults |= fault_bit(Fault::LowValidDisparity);
-        if (!sr.not_visible.empty()) {
-            out.faults |= fault_bit(Fault::ClassNotVisible);
-            out.causes.emplace_back(Fault::ClassNotVisible, std::move(sr.not_visible));
-        }
+        if (!sr.not_visible.empty()) out.raise(Fault::ClassNotVisible, std::move(sr.not_visible));
         out.stages = {{"rectify", sr.rectify_ms}, {"match", sr.match_ms}, {"measure", sr.measure_ms}};
         return out;
     }
