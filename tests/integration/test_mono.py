@@ -172,3 +172,19 @@ def test_a_shape_without_its_other_side_is_refused_at_start(tmp_path: Path) -> N
     host = subprocess.run([sys.executable, "-m", "rangecfg.cli", "config", "check", str(cfg)], capture_output=True,
                           text=True, check=False)
     assert host.returncode != 0 and 'needs other_size_m' in host.stdout + host.stderr, host
+
+
+def test_bad_outline_keys_are_refused_with_the_key_and_what_was_expected(tmp_path: Path) -> None:
+    """other_size_m, shape and region_px: a bad value names the file, the key and what was expected."""
+    cases: list[tuple[dict, str]] = [
+        ({"other_size_m": 0}, "object.red_box.other_size_m"),
+        ({"other_size_m": 0.1, "shape": "square"}, "object.red_box.shape"),
+        ({"region_px": [[0, 0], [10, 0]]}, "object.red_box.region_px"),
+    ]
+    for keys, key in cases:
+        cfg = write_config(tmp_path / "bad.toml", '[camera]\nsource = "file:/nonexistent.mkv"\nfocal_px = 600\n\n'
+                           + object_toml(red_box(**keys)))
+        r = run_ranged(["--check-config", "-c", str(cfg)])
+        out = r.stdout + r.stderr
+        assert r.returncode == 2 and f"{cfg}:" in out and key in out, (keys, out)
+        print(out.strip())
