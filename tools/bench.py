@@ -376,6 +376,8 @@ source = "{source}"
 calibration = "{calib}"
 num_disparities = {ndisp}
 block_size = 15
+search = "{search}"
+threads = {threads}
 
 """ + STEREO_OBJECT + """
 [[zone]]
@@ -388,58 +390,144 @@ min_area_px = 400
 """
 
 
-# callgrind's functions for the instruction counts of the stereo table (ranged_bench's baseline is a function
-# of its own for this).
-STEREO_TOGGLES = {"stereo": "ranged::StereoRanger::process*", "bm": "*full_frame_disparity*"}
+def default_stereo_config(source: str, calib: str, ndisp: int, w: int, h: int, search: str, threads: int) -> str:
+    """`rangecfg init --use stereo`'s config, as a user starts from it: its zone (region scaled to the size) on
+    the recording, its matcher settings, the number of disparities for the same metric range."""
+    import tomllib
+
+    from rangecfg.config_cmds import TEMPLATES
+
+    t = tomllib.loads(TEMPLATES["stereo"].format(camera="v4l2:/dev/video0"))
+    z = t["zone"][0]
+    region = [[round(x * w / 640), round(y * h / 480)] for x, y in z["region_px"]]
+    return (f'[stereo]\nsource = "{source}"\ncalibration = "{calib}"\nmatcher = "{t["stereo"]["matcher"]}"\n'
+            f'num_disparities = {ndisp}\nblock_size = {t["stereo"]["block_size"]}\nsearch = "{search}"\n'
+            f'threads = {threads}\n\n[[zone]]\nname = "{z["name"]}"\nkind = "{z["kind"]}"\nsource = "stereo"\n'
+            f'distance_m = {z["distance_m"]}\nregion_px = {region}\nmin_area_px = {z["min_area_px"]}\n')
+
+
 STEREO_ROUNDS = 3
+STEREO_SIZES = (("640x480", 96), ("1280x720", 192))  # the same metric range: f doubles, so do disparities
+
+
+def stereo_configs(tmp: Path, info: dict, size: str, ndisp: int, search: str, threads: int) -> dict[str, Path]:
+    w, h = (int(v) for v in size.split("x"))
+    region = {"x0": w * 5 // 16, "y0": h // 4, "x1": w * 11 // 16, "y1": h * 3 // 4}
+    texts = {"default zone": default_stereo_config(info["source"], info["calibration"], ndisp, w, h, search, threads),
+             "zone + object": STEREO_CONFIG.format(source=info["source"], calib=info["calibration"], ndisp=ndisp,
+                                                   search=search, threads=threads, **region)}
+    out = {}
+    for name, text in texts.items():
+        f = tmp / f"stereo-{name.replace(' ', '').replace('+', '-')}-{size}-{search}-{threads}.toml"
+        f.write_text(text)
+        out[name] = f
+    return out
+
+
+def best_of(cmds: dict[str, list[str]], rounds: int) -> dict[str, dict]:
+    """Runs each command in turn, `rounds` times, keeping each one's run with the lowest median: a slow spell of
+    a shared machine then cannot land on one side of a ratio only."""
+    res: dict[str, dict] = {}
+    for _ in range(rounds):
+        for k, cmd in cmds.items():
+            r = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            if r.returncode != 0:
+                raise SystemExit(f"bench: {' '.join(cmd)} failed:\n{r.stderr[-2000:]}")
+            run = json.loads(r.stdout)
+            if k not in res or run["median_ms"] < res[k]["median_ms"]:
+                res[k] = run
+    return res
+
+
+def daemon_processing_ms(build: Path, cfg: Path, tmp: Path, rounds: int) -> float:
+    """The daemon's own processing median (its --summary-json: health, ranging, zones), one core; the best of
+    `rounds` runs."""
+    best = float("inf")
+    for _ in range(rounds):
+        summary = tmp / "stereo-summary.json"
+        r = subprocess.run(pinned([str(build / "ranged"), "-c", str(cfg), "--fast", "--summary-json", str(summary)]),
+                           capture_output=True, text=True, check=False)
+        if r.returncode != 0:
+            raise SystemExit(f"bench: ranged -c {cfg} failed:\n{r.stderr[-2000:]}")
+        best = min(best, json.loads(summary.read_text())["processing_ms"]["median"])
+    return best
+
+
+def arm64_qemu() -> tuple[list[str], Path] | None:
+    """qemu-user and the arm64 cross build of make test-platforms (its bookworm root), if there is one."""
+    root = PLATFORMS_CACHE / "bookworm-arm64"
+    build_arm = root / "src" / "ranged" / "build"
+    if not (build_arm / "ranged_bench").exists() or not shutil.which("qemu-aarch64"):
+        return None
+    libs = ":".join(f"/usr/lib/aarch64-linux-gnu/{d}" for d in ("lapack", "blas"))
+    return ["qemu-aarch64", "-L", str(root), "-E", f"LD_LIBRARY_PATH={libs}"], build_arm
+
+
+def _ratio(counts: dict[str, float], arch: str) -> str:
+    b, f = counts.get(f"{arch} before"), counts.get(f"{arch} after")
+    return f"{b / f:.1f}x" if b and f else "-"
 
 
 def stereo_table(build: Path, cache: Path, tmp: Path) -> list[str]:
-    # Times on a shared VM move with its neighbours (full-frame BM 19 to 28 ms at 640x480 within minutes), so
-    # the ratio is also given in instructions, which do not: callgrind inside the two functions, on a shorter
-    # recording of the same approach (20 frames, 4 m to 0.5 m).
-    cg = shutil.which("valgrind") is not None
-    rows = ["| size | ours: zone + object (stages median/p99 ms) | ours median / p99 ms | full-frame BM median ms "
-            "| full-frame SGBM (3x3) median ms | BM / ours | SGBM / ours | instructions per frame, ours / BM "
-            "(callgrind) | BM / ours, instructions |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
-    # The same metric range at both sizes: the focal length doubles at 1280x720, so do the disparities.
-    for size, ndisp in (("640x480", 96), ("1280x720", 192)):
-        w, h = (int(v) for v in size.split("x"))
-        region = {"ndisp": ndisp, "x0": w * 5 // 16, "y0": h // 4, "x1": w * 11 // 16, "y1": h * 3 // 4}
-        info = recording(cache, "stereo-approach", size, frames=150)
-        cfg = tmp / f"stereo-{size}.toml"
-        cfg.write_text(STEREO_CONFIG.format(source=info["source"], calib=info["calibration"], **region))
-        # Ours and BM in turn, STEREO_ROUNDS times, each keeping its run with the lowest median: a slow spell
-        # of the machine then cannot land on one side of the ratio only. SGBM, far slower, runs once.
-        res: dict[str, dict] = {}
-        for p in [*("stereo", "bm") * STEREO_ROUNDS, "sgbm"]:
-            cmd = pinned([str(build / "ranged_bench"), "--pipeline", p, "--source", info["source"], "-c", str(cfg)])
-            r = subprocess.run(cmd, capture_output=True, text=True, check=False)
-            if r.returncode != 0:
-                raise SystemExit(f"bench: {' '.join(cmd)} failed:\n{r.stderr}")
-            run = json.loads(r.stdout)
-            if p not in res or run["median_ms"] < res[p]["median_ms"]:
-                res[p] = run
-        counts: dict[str, float | str] = {p: "n/a (no valgrind)" for p in STEREO_TOGGLES}
-        if cg:
-            short = recording(cache, "stereo-approach", size, frames=20)
-            scfg = tmp / f"stereo-{size}-short.toml"
-            scfg.write_text(STEREO_CONFIG.format(source=short["source"], calib=short["calibration"], **region))
-            for p, toggle in STEREO_TOGGLES.items():
-                counts[p] = callgrind_per_frame(bench_cmd(str(build / "ranged_bench"), p, short, scfg), toggle, tmp)
-        ours, bm = counts["stereo"], counts["bm"]
-        if isinstance(ours, float) and isinstance(bm, float):
-            insns = f"{ours / 1e6:.1f} M / {bm / 1e6:.1f} M | {bm / ours:.2f}x"
-        else:
-            insns = f"{ours} / {bm} | -"
-        a = res["stereo"]
-        stages = ", ".join(f"{k} {v['median_ms']:.2f}/{v['p99_ms']:.2f}" for k, v in a["stages"].items())
-        rows.append(f"| {w}x{h}, {ndisp} disparities, block 15 | {stages} | {a['median_ms']:.2f} / "
-                    f"{a['p99_ms']:.2f} | {res['bm']['median_ms']:.2f} | {res['sgbm']['median_ms']:.2f} | "
-                    f"{res['bm']['median_ms'] / a['median_ms']:.2f}x | "
-                    f"{res['sgbm']['median_ms'] / a['median_ms']:.2f}x | {insns} |")
-    return rows
+    """Before (search = "full": every region at full resolution over the configured window) and after (search =
+    "needed"), for the default zone config and for zone + object, at two sizes: instructions per frame (qemu's
+    counter, main thread, on 20 frames), ms per frame here with 1 and 2 matcher threads (150 frames), and the
+    daemon's processing median against plain rectify + full-frame BM on the same frames."""
+    plugin = qemu_insn_plugin(cache)
+    arm = arm64_qemu()
+    insn_rows = ["| config | size | amd64 before | amd64 after | before / after | arm64 before | arm64 after | "
+                 "before / after | arm64: full-frame BM |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    ms_rows = ["| config | size | before (full) ms | after, threads 1: median / p99 ms (stages) | after, threads 2 ms "
+               "| plain rectify + full-frame BM ms | daemon's processing median ms (--summary-json) | "
+               "plain / daemon |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for size, ndisp in STEREO_SIZES:
+        long_rec = recording(cache, "stereo-approach", size, frames=150)
+        short = recording(cache, "stereo-approach", size, frames=20)
+        cfgs = {(s, t): stereo_configs(tmp, long_rec, size, ndisp, s, t) for s, t in (("full", 1), ("needed", 1),
+                                                                                       ("needed", 2))}
+        short_cfgs = {s: stereo_configs(tmp, short, size, ndisp, s, 1) for s in ("full", "needed")}
+        for name in ("default zone", "zone + object"):
+            bench_bin = str(build / "ranged_bench")
+            cmds = {
+                "before": pinned([bench_bin, "--pipeline", "stereo", "--source", long_rec["source"], "-c",
+                                  str(cfgs["full", 1][name])]),
+                "after": pinned([bench_bin, "--pipeline", "stereo", "--source", long_rec["source"], "-c",
+                                 str(cfgs["needed", 1][name])]),
+                # Two threads need two cores.
+                "after2": ["taskset", "-c", "0,1", bench_bin, "--pipeline", "stereo", "--source",
+                           long_rec["source"], "-c", str(cfgs["needed", 2][name])],
+                "bm": pinned([bench_bin, "--pipeline", "bm", "--source", long_rec["source"], "-c",
+                              str(cfgs["full", 1][name])]),
+            }
+            res = best_of(cmds, STEREO_ROUNDS)
+            daemon = daemon_processing_ms(build, cfgs["needed", 1][name], tmp, STEREO_ROUNDS)
+            a = res["after"]
+            stages = ", ".join(f"{k} {v['median_ms']:.2f}" for k, v in a["stages"].items())
+            ms_rows.append(f"| {name} | {size}, {ndisp} disparities | {res['before']['median_ms']:.2f} | "
+                           f"{a['median_ms']:.2f} / {a['p99_ms']:.2f} ({stages}) | {res['after2']['median_ms']:.2f} | "
+                           f"{res['bm']['median_ms']:.2f} | {daemon:.2f} | {res['bm']['median_ms'] / daemon:.1f}x |")
+            counts: dict[str, float] = {}
+            for label, search in (("before", "full"), ("after", "needed")):
+                cmd = bench_cmd(str(build / "ranged_bench"), "stereo", short, short_cfgs[search][name])
+                counts[f"amd64 {label}"] = insns_per_frame_m(["qemu-x86_64"], plugin, cmd)
+                if arm:
+                    qemu, build_arm = arm
+                    cmd = bench_cmd(str(build_arm / "ranged_bench"), "stereo", short, short_cfgs[search][name])
+                    counts[f"arm64 {label}"] = insns_per_frame_m(qemu, plugin, cmd)
+            if arm:
+                qemu, build_arm = arm
+                cmd = bench_cmd(str(build_arm / "ranged_bench"), "bm", short, short_cfgs["full"][name])
+                counts["arm64 bm"] = insns_per_frame_m(qemu, plugin, cmd)
+
+            c = {k: f"{v:.1f} M" for k, v in counts.items()}
+            no_arm = "- (no arm64 build: make test-platforms)"
+            insn_rows.append(f"| {name} | {size} | {c['amd64 before']} | {c['amd64 after']} | "
+                             f"{_ratio(counts, 'amd64')} | {c.get('arm64 before', no_arm)} | "
+                             f"{c.get('arm64 after', no_arm)} | {_ratio(counts, 'arm64')} | "
+                             f"{c.get('arm64 bm', no_arm)} |")
+    return ["Instructions per frame (qemu's counter, the main thread; threads = 1):", "", *insn_rows, "",
+            "Time per frame on this machine (ranged_bench, best of "
+            f"{STEREO_ROUNDS} runs taken in turn; one core, two for threads 2):", "", *ms_rows]
 
 
 # Middlebury scenes (../shared/data/middlebury, SOURCES.md): left, right, ground truth, its scale, border.
@@ -630,8 +718,8 @@ def board_inputs(cache: Path, tmp: Path) -> dict[str, tuple[dict, Path]]:
     motion = recording(cache, "crossing", frames=BOARD_FRAMES)
     stereo = recording(cache, "stereo-approach", frames=BOARD_FRAMES)
     scfg = tmp / "board-stereo.toml"
-    scfg.write_text(STEREO_CONFIG.format(source=stereo["source"], calib=stereo["calibration"], ndisp=96, x0=200,
-                                         y0=120, x1=440, y1=360))
+    scfg.write_text(STEREO_CONFIG.format(source=stereo["source"], calib=stereo["calibration"], ndisp=96,
+                                         search="needed", threads=1, x0=200, y0=120, x1=440, y1=360))
     return {"mono": (mono, config_for(tmp, mono, False)), "motion": (motion, config_for(tmp, motion, True)),
             "stereo": (stereo, scfg)}
 
@@ -713,12 +801,16 @@ def qemu_insns(qemu: list[str], plugin: Path, cmd: list[str]) -> int:
     return main_thread
 
 
-def insns_per_frame(qemu: list[str], plugin: Path, cmd: list[str]) -> str:
-    """(count with every frame processed 3 times - count with once) / (2 x frames): start-up and decoding
-    cancel out, what is left is the pipeline's own work."""
+def insns_per_frame_m(qemu: list[str], plugin: Path, cmd: list[str]) -> float:
+    """(count with every frame processed 3 times - count with once) / (2 x frames), in millions."""
     once = qemu_insns(qemu, plugin, [*cmd, "--repeat", "1"])
     thrice = qemu_insns(qemu, plugin, [*cmd, "--repeat", "3"])
-    return f"{(thrice - once) / (2 * BOARD_FRAMES) / 1e6:.2f} M"
+    return (thrice - once) / (2 * BOARD_FRAMES) / 1e6
+
+
+def insns_per_frame(qemu: list[str], plugin: Path, cmd: list[str]) -> str:
+    """Start-up and decoding cancel out of insns_per_frame_m: what is left is the pipeline's own work."""
+    return f"{insns_per_frame_m(qemu, plugin, cmd):.2f} M"
 
 
 def board_table(build: Path, cache: Path, tmp: Path) -> list[str]:
@@ -785,9 +877,9 @@ def main() -> int:
             print("\n".join(speed_table(build, cache, tmp)))
             print()
         if args.only in (None, "stereo"):
-            print("## Stereo: one core, rectification included; a stop zone over the middle quarter of the image and "
-                  "one object class (synthesized pair, B = 6 cm, f = 700 px); times: the best of "
-                  f"{STEREO_ROUNDS} runs taken in turn with BM's\n")
+            print("## Stereo: before (search = \"full\") and after (search = \"needed\"), the default zone config "
+                  "(rangecfg init --use stereo) and a stop zone over the middle quarter with one object class; "
+                  "synthesized approach, B = 6 cm, f = 700 px at 640x480\n")
             print("\n".join(stereo_table(build, cache, tmp)))
             print()
         if args.only in (None, "middlebury"):

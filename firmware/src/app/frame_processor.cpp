@@ -20,7 +20,10 @@ FrameProcessor::FrameProcessor(const Config& config, std::unique_ptr<Ranging> ra
       health_(config.faults),
       applied_version_(control.version()) {
     if (config_.motion.enabled) motion_.emplace(config_.lines, config_.motion);
-    for (const auto& z : config_.zones) zones_.emplace_back(z);
+    for (const auto& z : config_.zones) {
+        zones_.emplace_back(z);
+        ranged_thresholds_.emplace_back(z.distance_m, z.hysteresis_m);  // what the ranging was made with
+    }
 }
 
 void FrameProcessor::apply_zone_settings(const std::vector<ZoneSetting>& saved) {
@@ -192,6 +195,13 @@ Report FrameProcessor::process(const Frame& frame, const FrameContext& context) 
         set_cause(causes, Fault::ProcessingOverrun,
                   "the last " + std::to_string(overrun_run_) + " frames each took over the budget of " +
                       fixed(budget_ms_.value_or(0), 1) + " ms");
+    }
+    // The ranging plans its search from the zones' thresholds: it hears of every change, whichever path made it.
+    for (size_t k = 0; k < zones_.size(); ++k) {
+        const std::pair<double, double> now{zones_[k].config().distance_m, zones_[k].config().hysteresis_m};
+        if (ranged_thresholds_[k] == now) continue;
+        ranging_->zone_thresholds(k, now.first, now.second);
+        ranged_thresholds_[k] = now;
     }
     RangingResult ranging = ranging_->process(frame);
     if (const auto& why = ranging.misfit) {

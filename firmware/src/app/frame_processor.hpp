@@ -73,6 +73,7 @@ private:
 
     Config config_;
     std::unique_ptr<Ranging> ranging_;
+    std::vector<std::pair<double, double>> ranged_thresholds_;  // the zones' (distance, hysteresis) it last heard
     ControlState& control_;
     const StateStore& store_;
     std::optional<double> budget_ms_;

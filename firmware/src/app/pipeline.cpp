@@ -9,6 +9,8 @@
 #include <future>
 #include <optional>
 
+#include <opencv2/core/utility.hpp>
+
 #include "app/notify.hpp"
 #include "app/run_summary.hpp"
 #include "common/clock.hpp"
@@ -44,6 +46,9 @@ void request_stop() { g_stop = true; }
 void request_reload() { g_reload = true; }
 
 int run_daemon(const Config& config, const Options& opt, Carry& carry, Config& reloaded) {
+    // The frame loop's OpenCV work stays on its thread, so a frame's time does not depend on what else the
+    // board runs; only the stereo matcher spreads over [stereo] threads, in bands of its own.
+    cv::setNumThreads(1);
     std::unique_ptr<Session> session;
     try {
         session = std::make_unique<Session>(config, opt, carry);

@@ -39,6 +39,10 @@ struct StereoConfig {
     int texture_threshold = 10;
     int speckle_window_px = 100;
     int speckle_range = 32;
+    // needed: each region searched over the depths its outputs need (a zone at half resolution, refined near
+    // its thresholds); full: every region at full resolution over the configured window.
+    std::string search = "needed";
+    int threads = 1;  // the matcher's threads (bands of rows); the frame loop's other work stays on its thread
 };
 
 enum class Dimension { Width, Height, Max };
@@ -56,6 +60,9 @@ struct ObjectClass {
     Dimension dimension = Dimension::Width;
     // The object's other side (its aspect is then known): tells which side of a turned outline size_m is.
     std::optional<double> other_size_m;
+    // Stereo: the farthest distance at which the class is ranged (its box searched no farther); unset: the
+    // whole configured window.
+    std::optional<double> max_distance_m;
     // The outline's expected shape: a blob of the class's colour but not its shape is split along strong edges
     // inside it or rejected, never measured as the class.
     ObjectShape shape = ObjectShape::Any;

@@ -773,6 +773,8 @@ LoadResult load_from(const std::string& text, const std::string& file) {
         s.texture_threshold = v.integer("texture_threshold");
         s.speckle_window_px = v.integer("speckle_window_px");
         s.speckle_range = v.integer("speckle_range");
+        s.search = v.str("search");
+        s.threads = v.integer("threads");
         c.stereo = s;
     }
     auto each = [&](const char* name, auto&& fn) {
@@ -800,6 +802,7 @@ LoadResult load_from(const std::string& text, const std::string& file) {
         const std::string dim = v.str("dimension");
         o.dimension = dim == "height" ? Dimension::Height : dim == "max" ? Dimension::Max : Dimension::Width;
         o.other_size_m = v.opt_num("other_size_m");
+        o.max_distance_m = v.opt_num("max_distance_m");
         const std::string shape = v.str("shape");
         o.shape = shape == "rectangle" ? ObjectShape::Rectangle : shape == "ellipse" ? ObjectShape::Ellipse : ObjectShape::Any;
         o.region_px = v.polygon("region_px");

@@ -52,6 +52,9 @@ public:
     // in RangingResult::misfit.
     virtual std::optional<std::string> misfit(const Frame& frame) const = 0;
     virtual RangingResult process(const Frame& frame) = 0;
+    // A zone's thresholds changed at run time (a Modbus or page write, an override restored at start): a
+    // ranging that plans its work from them re-plans. Called at a frame boundary.
+    virtual void zone_thresholds(size_t /*zone*/, double /*distance_m*/, double /*hysteresis_m*/) {}
     // Frames of lag the temporal filter adds (it enters the worst-case response time).
     virtual int filter_lag_frames() const = 0;
 };

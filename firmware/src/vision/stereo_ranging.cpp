@@ -26,6 +26,7 @@ public:
             log::info("stereo: " + sc.file + " (rms " + fixed(sc.rms_px, 3) + " px), f " + fixed(sc.focal_px(), 1) +
                       " px, baseline " + fixed(1000 * std::abs(sc.baseline_m()), 1) + " mm, minimum range " +
                       fixed(ranger_->min_range_m(), 3) + " m");
+            for (const auto& line : ranger_->describe_plan()) log::info(line);
         } else {
             log::error(problem_ + " (fault no_calibration: no stereo ranging)");
         }
@@ -62,6 +63,10 @@ public:
         return std::nullopt;
     }
 
+    void zone_thresholds(size_t zone, double distance_m, double hysteresis_m) override {
+        if (ranger_) ranger_->set_zone_thresholds(zone, distance_m, hysteresis_m);
+    }
+
     RangingResult process(const Frame& frame) override {
         RangingResult out;
         out.zone_depth_m.assign(zone_count_, std::nullopt);
@@ -75,7 +80,7 @@ public:
         out.zone_depth_m = std::move(sr.zone_depth_m);
         if (sr.low_valid_disparity) out.faults |= fault_bit(Fault::LowValidDisparity);
         if (!sr.not_visible.empty()) out.raise(Fault::ClassNotVisible, std::move(sr.not_visible));
-        out.stages = {{"rectify", sr.rectify_ms}, {"match", sr.match_ms}, {"measure", sr.measure_ms}};
+        out.stages = {{"detect", sr.detect_ms}, {"rectify", sr.rectify_ms}, {"match", sr.match_ms}, {"measure", sr.measure_ms}};
         return out;
     }
 
