@@ -98,6 +98,62 @@ def test_object_depth_within_the_physical_bound(stereo_range_rec, tmp_path: Path
     assert any(alarms) and not all(alarms)
 
 
+def _wall_scene(tmp: Path, wall_m: float, box_m: float | None) -> dict:
+    """The stereo rig before a textured background plane at wall_m, with the textured red box held at box_m."""
+    from rangecfg import synth
+
+    d = synth.PRESETS["stereo-approach"]()
+    d["background_m"] = wall_m
+    if box_m is None:
+        d["objects"] = []
+    else:
+        d["objects"][0]["keyframes"] = [[0, 0.0, 0.0, box_m], [1, 0.0, 0.0, box_m]]
+    sc = synth.scene_from_dict(d, where=f"wall at {wall_m} m")
+    sc.frames = 12
+    return synth.render_scene(sc, tmp / f"wall-{wall_m}-{box_m}")
+
+
+@pytest.mark.parametrize("times", [1.5, 3.0, 10.0])
+def test_a_textured_wall_beyond_the_zone_never_reads_as_near(times: float, tmp_path: Path) -> None:
+    """The zone (1.0 m) is matched at half resolution over the whole window and refined near its thresholds
+    only: a textured surface beyond it must not alias into the near disparities (no alarm; at most a fault)."""
+    info = _wall_scene(tmp_path, times * 1.0, None)
+    cfg = stereo_config(tmp_path, info["source"], info["calibration"])
+    out = tmp_path / "o.jsonl"
+    r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(out)])
+    assert r.returncode == 0, r.stderr
+    assert "stereo: zone near (241x241 px at 200,120): half resolution" in r.stderr
+    records = read_jsonl(out)
+    assert len(records) == 12
+    for x in records:
+        z = x["zones"][0]
+        assert not z["alarm"], x
+        assert z["distance_m"] is None or z["distance_m"] > 1.05, x
+    # The wall is matched (at half resolution even where its texture is too smooth for full resolution's block:
+    # search = "full" reads the 1.5 m and 3 m walls as low_valid_disparity), so it is no blank-surface fault.
+    # Its depth is the nearest min_area_px pixels': the matcher's error tail puts it nearer than the wall, by
+    # 13 to 19 % measured (1.27 m, 2.44 m, 8.7 m), never beyond it.
+    depths = [x["zones"][0]["distance_m"] for x in records if x["zones"][0]["distance_m"]]
+    assert len(depths) == len(records) and 1.05 < statistics.median(depths) <= 1.02 * times
+    assert not any("low_valid_disparity" in x["faults"] for x in records)
+
+
+def test_a_near_box_before_a_far_textured_wall_alarms(tmp_path: Path) -> None:
+    info = _wall_scene(tmp_path, 10.0, 0.7)
+    cfg = stereo_config(tmp_path, info["source"], info["calibration"])
+    out = tmp_path / "o.jsonl"
+    r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(out)])
+    assert r.returncode == 0, r.stderr
+    records = read_jsonl(out)
+    # From the second frame (the zone's on-delay) the box trips it. Far from the zone's thresholds its depth
+    # is the half-resolution pass's: the nearest min_area_px pixels, 2.6 % nearer than the box measured.
+    assert all(x["zones"][0]["alarm"] for x in records[2:]), [x["zones"][0] for x in records]
+    depth = statistics.median(x["zones"][0]["distance_m"] for x in records)
+    assert 0.7 * 0.95 < depth <= 0.7
+    ranged = [x["objects"][0]["distance_m"] for x in records if x["objects"] and x["objects"][0]["distance_m"]]
+    assert len(ranged) >= 10 and abs(statistics.median(ranged) - 0.7) < 0.02
+
+
 def _broken(src: Path, dst: Path, edit) -> Path:
     fs = cv2.FileStorage(str(src), cv2.FILE_STORAGE_READ)
     keys = ["M1", "D1", "M2", "D2", "R", "T", "E", "F", "R1", "R2", "P1", "P2", "Q"]
