@@ -407,6 +407,9 @@ def default_stereo_config(source: str, calib: str, ndisp: int, w: int, h: int, s
 
 
 STEREO_ROUNDS = 3
+# Emulation is slow (the whole window at 1280x720 is some 500 M instructions a frame): the counts are taken on the
+# approach's first 10 frames, processed once and twice.
+STEREO_COUNT_FRAMES = 10
 STEREO_SIZES = (("640x480", 96), ("1280x720", 192))  # the same metric range: f doubles, so do disparities
 
 
@@ -476,13 +479,13 @@ def stereo_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     plugin = qemu_insn_plugin(cache)
     arm = arm64_qemu()
     insn_rows = ["| config | size | amd64 before | amd64 after | before / after | arm64 before | arm64 after | "
-                 "before / after | arm64: full-frame BM |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+                 "before / after |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     ms_rows = ["| config | size | before (full) ms | after, threads 1: median / p99 ms (stages) | after, threads 2 ms "
                "| plain rectify + full-frame BM ms | daemon's processing median ms (--summary-json) | "
                "plain / daemon |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for size, ndisp in STEREO_SIZES:
         long_rec = recording(cache, "stereo-approach", size, frames=150)
-        short = recording(cache, "stereo-approach", size, frames=20)
+        short = recording(cache, "stereo-approach", size, frames=STEREO_COUNT_FRAMES)
         cfgs = {(s, t): stereo_configs(tmp, long_rec, size, ndisp, s, t) for s, t in (("full", 1), ("needed", 1),
                                                                                        ("needed", 2))}
         short_cfgs = {s: stereo_configs(tmp, short, size, ndisp, s, 1) for s in ("full", "needed")}
@@ -509,23 +512,19 @@ def stereo_table(build: Path, cache: Path, tmp: Path) -> list[str]:
             counts: dict[str, float] = {}
             for label, search in (("before", "full"), ("after", "needed")):
                 cmd = bench_cmd(str(build / "ranged_bench"), "stereo", short, short_cfgs[search][name])
-                counts[f"amd64 {label}"] = insns_per_frame_m(["qemu-x86_64"], plugin, cmd)
+                counts[f"amd64 {label}"] = insns_per_frame_m(["qemu-x86_64"], plugin, cmd, STEREO_COUNT_FRAMES, (1, 2))
                 if arm:
                     qemu, build_arm = arm
                     cmd = bench_cmd(str(build_arm / "ranged_bench"), "stereo", short, short_cfgs[search][name])
-                    counts[f"arm64 {label}"] = insns_per_frame_m(qemu, plugin, cmd)
-            if arm:
-                qemu, build_arm = arm
-                cmd = bench_cmd(str(build_arm / "ranged_bench"), "bm", short, short_cfgs["full"][name])
-                counts["arm64 bm"] = insns_per_frame_m(qemu, plugin, cmd)
+                    counts[f"arm64 {label}"] = insns_per_frame_m(qemu, plugin, cmd, STEREO_COUNT_FRAMES, (1, 2))
 
             c = {k: f"{v:.1f} M" for k, v in counts.items()}
             no_arm = "- (no arm64 build: make test-platforms)"
             insn_rows.append(f"| {name} | {size} | {c['amd64 before']} | {c['amd64 after']} | "
                              f"{_ratio(counts, 'amd64')} | {c.get('arm64 before', no_arm)} | "
-                             f"{c.get('arm64 after', no_arm)} | {_ratio(counts, 'arm64')} | "
-                             f"{c.get('arm64 bm', no_arm)} |")
-    return ["Instructions per frame (qemu's counter, the main thread; threads = 1):", "", *insn_rows, "",
+                             f"{c.get('arm64 after', no_arm)} | {_ratio(counts, 'arm64')} |")
+    return [f"Instructions per frame (qemu's counter, the main thread, the approach's first {STEREO_COUNT_FRAMES} "
+            "frames; threads = 1):", "", *insn_rows, "",
             "Time per frame on this machine (ranged_bench, best of "
             f"{STEREO_ROUNDS} runs taken in turn; one core, two for threads 2):", "", *ms_rows]
 
@@ -801,11 +800,13 @@ def qemu_insns(qemu: list[str], plugin: Path, cmd: list[str]) -> int:
     return main_thread
 
 
-def insns_per_frame_m(qemu: list[str], plugin: Path, cmd: list[str]) -> float:
-    """(count with every frame processed 3 times - count with once) / (2 x frames), in millions."""
-    once = qemu_insns(qemu, plugin, [*cmd, "--repeat", "1"])
-    thrice = qemu_insns(qemu, plugin, [*cmd, "--repeat", "3"])
-    return (thrice - once) / (2 * BOARD_FRAMES) / 1e6
+def insns_per_frame_m(qemu: list[str], plugin: Path, cmd: list[str], frames: int = BOARD_FRAMES,
+                      repeats: tuple[int, int] = (1, 3)) -> float:
+    """(count with every frame processed `repeats[1]` times - with `repeats[0]`) / (the difference x frames), in
+    millions."""
+    a = qemu_insns(qemu, plugin, [*cmd, "--repeat", str(repeats[0])])
+    b = qemu_insns(qemu, plugin, [*cmd, "--repeat", str(repeats[1])])
+    return (b - a) / ((repeats[1] - repeats[0]) * frames) / 1e6
 
 
 def insns_per_frame(qemu: list[str], plugin: Path, cmd: list[str]) -> str:

@@ -799,6 +799,14 @@ def stereo_min_range(root: dict, focal_px: float, baseline_m: float, add: Any) -
         add("zone", "distance_m", f"{z['distance_m']:.3f} m is nearer than the matcher's minimum range {min_m:.3f} m "
                                   "(f*B / (min_disparity + num_disparities)); raise num_disparities or the distance",
             idx=i, name=z.get("name", str(i)))
+    objects = root.get("object") if isinstance(root.get("object"), list) else []
+    for i, o in enumerate(objects):
+        m = o.get("max_distance_m") if isinstance(o, dict) else None
+        if not isinstance(m, (int, float)) or isinstance(m, bool) or m > min_m:
+            continue
+        add("object", "max_distance_m", f"{m:.3f} m is not beyond the matcher's minimum range {min_m:.3f} m: the "
+                                        "class could never be ranged; raise num_disparities or it",
+            idx=i, name=o.get("name", str(i)))
 
 
 def _open_calibration(p: Path, cv2: Any) -> Any:

@@ -63,6 +63,8 @@ calibration = "calib/stereo.yaml"   # from: rangecfg calibrate stereo ...
 matcher = "bm"                      # bm (SAD block matching) | sgbm
 num_disparities = 96                # multiple of 16; the minimum range is f * B / 96
 block_size = 15
+search = "needed"                   # needed: each region over the depths its outputs need (start-up log) | full
+threads = 1                         # the matcher's threads; a Pi 4 has four cores
 
 [[zone]]
 name = "stop"

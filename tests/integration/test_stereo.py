@@ -207,6 +207,22 @@ def test_zone_nearer_than_the_minimum_range_is_refused(stereo_rec, tmp_path: Pat
     assert "zone.near.distance_m: 0.300 m is nearer than the matcher's minimum range 0.43" in r.stdout
 
 
+def test_an_object_class_wanted_only_nearer_than_the_minimum_range_is_refused(stereo_rec, tmp_path: Path) -> None:
+    """max_distance_m bounds the class's search: one not beyond the minimum range could never be ranged. The
+    daemon and rangecfg say so alike, naming the file, line and key."""
+    cfg = stereo_config(tmp_path, stereo_rec["source"], stereo_rec["calibration"])
+    text = cfg.read_text().replace('size_m = 0.2\n', 'size_m = 0.2\nmax_distance_m = 0.4\n', 1)
+    assert "max_distance_m = 0.4" in text
+    cfg.write_text(text)
+    line = next(i for i, t in enumerate(text.splitlines(), 1) if t.startswith("max_distance_m"))
+    want = (f"{cfg}:{line}: object.red.max_distance_m: 0.400 m is not beyond the matcher's minimum range 0.43")
+    r = run_ranged(["--check-config", "-c", str(cfg)])
+    assert r.returncode == 2 and want in r.stdout, r.stdout
+    r = subprocess.run([sys.executable, "-m", "rangecfg.cli", "config", "check", str(cfg)], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 2 and want in r.stdout, r.stdout + r.stderr
+
+
 def test_calibration_for_another_size_is_refused(stereo_rec, tmp_path: Path) -> None:
     bad = _broken(Path(stereo_rec["calibration"]), tmp_path / "s.yaml", lambda d: None)
     bad.write_text(bad.read_text().replace("image_width: 640", "image_width: 1280"))

@@ -104,6 +104,13 @@ std::vector<ConfigProblem> check_referenced_files(const Config& config, const Op
                             fixed(z.distance_m, 3) + " m is nearer than the matcher's minimum range " + fixed(min_m, 3) +
                                 " m (f*B / (min_disparity + num_disparities)); raise num_disparities or the distance");
                 }
+                // Nor ranged an object class that is only wanted nearer than that.
+                for (const auto& o : c.objects) {
+                    if (!o.max_distance_m || *o.max_distance_m > min_m) continue;
+                    k.error("object." + o.name + ".max_distance_m",
+                            fixed(*o.max_distance_m, 3) + " m is not beyond the matcher's minimum range " +
+                                fixed(min_m, 3) + " m: the class could never be ranged; raise num_disparities or it");
+                }
             }
         }
     }

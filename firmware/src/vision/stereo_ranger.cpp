@@ -105,6 +105,23 @@ StereoRanger::StereoRanger(const StereoConfig& config, StereoCalibration calibra
 
 namespace {
 int round_up_16(int n) { return (n + 15) / 16 * 16; }
+}  // namespace
+
+bool StereoRanger::monotone(const cv::Mat& map_xy) const {
+    const auto it = monotone_.find(map_xy.data);
+    if (it != monotone_.end()) return it->second;
+    bool ok = true;
+    for (int y = 0; y < map_xy.rows && ok; ++y)
+        for (int x = 0; x < map_xy.cols && ok; ++x) {
+            const cv::Vec2s m = map_xy.at<cv::Vec2s>(y, x);
+            if (x + 1 < map_xy.cols && map_xy.at<cv::Vec2s>(y, x + 1)[0] < m[0]) ok = false;
+            if (y + 1 < map_xy.rows && map_xy.at<cv::Vec2s>(y + 1, x)[1] < m[1]) ok = false;
+        }
+    monotone_[map_xy.data] = ok;
+    return ok;
+}
+
+namespace {
 // The coarse pass's block: half the configured one (odd), at least BM's smallest.
 int half_block(const StereoConfig& c) { return std::max((c.block_size / 2) | 1, c.matcher == "bm" ? 5 : 1); }
 }  // namespace
@@ -202,9 +219,20 @@ cv::Rect StereoRanger::to_rectified(const cv::Rect& raw) const {
 
 cv::Rect StereoRanger::sampled_rect(const cv::Mat& map_xy, const cv::Rect& crop, cv::Size raw) const {
     // A CV_16SC2 map holds each output pixel's integer source pixel; bilinear interpolation also reads the
-    // pixel right of and below it. The map is smooth and one to one, so the crop's border maps to the border
-    // of what it samples: the border's source pixels bound it.
+    // pixel right of and below it. Where the map's x grows along rows and its y down columns (checked at start:
+    // a lens model that folds near the corners fails it), a crop's extremes lie on its border, and the
+    // border's source pixels bound what it samples; otherwise every pixel is scanned.
     int x0 = INT_MAX, y0 = INT_MAX, x1 = INT_MIN, y1 = INT_MIN;
+    if (!monotone(map_xy)) {
+        for (int y = crop.y; y < crop.y + crop.height; ++y)
+            for (int x = crop.x; x < crop.x + crop.width; ++x) {
+                const cv::Vec2s m = map_xy.at<cv::Vec2s>(y, x);
+                x0 = std::min<int>(x0, m[0]), x1 = std::max<int>(x1, m[0]);
+                y0 = std::min<int>(y0, m[1]), y1 = std::max<int>(y1, m[1]);
+            }
+        if (x0 > x1) return {};
+        return cv::Rect(cv::Point(x0, y0), cv::Point(x1 + 2, y1 + 2)) & cv::Rect(cv::Point(), raw);
+    }
     auto at = [&](int x, int y) {
         const cv::Vec2s m = map_xy.at<cv::Vec2s>(y, x);
         x0 = std::min<int>(x0, m[0]);
@@ -251,7 +279,7 @@ cv::Mat StereoRanger::match_full(const cv::Mat& l, const cv::Mat& r) const {
 }
 
 cv::Ptr<cv::StereoMatcher> StereoRanger::matcher_for(int band, const SearchWindow& w) {
-    auto& m = band_matchers_[{band, w.block_size}];
+    auto& m = band_matchers_[{band, w.block_size, w.scale}];
     if (!m) {
         StereoConfig c = config_;
         c.block_size = w.block_size;
@@ -273,7 +301,8 @@ cv::Mat StereoRanger::match(const cv::Mat& left_bgr, const cv::Mat& right_bgr, c
     const int x0 = rect.x / sc, y0 = rect.y / sc;
     const int x1 = (rect.x + rect.width + sc - 1) / sc, y1 = (rect.y + rect.height + sc - 1) / sc;
     // Matching a pixel needs the num pixels left of it and half a block (or pre-filter window) around.
-    const int margin = std::max(w.block_size, config_.prefilter_size) / 2 + 1;
+    // An output pixel depends on half a block around it, each of whose pixels on half a pre-filter window.
+    const int margin = w.block_size / 2 + config_.prefilter_size / 2 + 1;
     cv::Rect left(x0 - w.num_disparities - margin, y0 - margin, x1 - x0 + w.num_disparities + 2 * margin,
                   y1 - y0 + 2 * margin);
     left &= image;
@@ -284,7 +313,8 @@ cv::Mat StereoRanger::match(const cv::Mat& left_bgr, const cv::Mat& right_bgr, c
         left.x = shift;
     }
     origin = left.tl() * sc;
-    if (left.width <= w.num_disparities || left.height < w.block_size) return {};
+    // OpenCV's matchers refuse a block as large as the image, and a view no wider than the search.
+    if (left.width <= std::max(w.num_disparities, w.block_size) || left.height <= w.block_size) return {};
     const auto t0 = Clock::now();
     const cv::Mat l = rectified(left_bgr, 0, sc, left), r = rectified(right_bgr, 1, sc, left - cv::Point(shift, 0));
     const auto t1 = Clock::now();
@@ -292,13 +322,14 @@ cv::Mat StereoRanger::match(const cv::Mat& left_bgr, const cv::Mat& right_bgr, c
     SearchWindow searched = w;
     searched.min_disparity = 0;
     cv::Mat disp(l.size(), CV_16S);
-    const int bands = std::max(1, std::min(config_.threads, l.rows / 32));
+    // SGBM's paths run across rows: bands would change its result, so it runs in one piece.
+    const int bands = config_.matcher == "sgbm" ? 1 : std::max(1, std::min(config_.threads, l.rows / 32));
     if (bands == 1) {
         matcher_for(0, searched)->compute(l, r, disp);
     } else {
         // Bands of rows, each with its own matcher (a matcher keeps its buffers), overlapping by the block and
         // the pre-filter so that every row is matched as in one piece; the frame loop waits for all of them.
-        const int overlap = std::max(w.block_size, config_.prefilter_size) / 2 + 2;
+        const int overlap = w.block_size / 2 + config_.prefilter_size / 2 + 2;
         std::vector<cv::Ptr<cv::StereoMatcher>> matchers(static_cast<size_t>(bands));
         for (int b = 0; b < bands; ++b) matchers[static_cast<size_t>(b)] = matcher_for(b, searched);  // made here, on this thread
         auto run = [&](int b) {
@@ -405,12 +436,20 @@ StereoResult StereoRanger::process(const cv::Mat& left_bgr, const cv::Mat& right
                     const float cd = value(c.disp, p.coarse, x, y);
                     for (int j = 0; j < s; ++j)
                         for (int i = 0; i < s; ++i) {
+                            // Nearer than the band: the fine window cannot see it, the coarse value stands.
                             if (cd >= top) {
                                 fine_vals.push_back(cd);
                                 continue;
                             }
+                            // Elsewhere the fine value refines a coarse match it agrees with (the coarse error
+                            // is a half-resolution pixel or two); where they disagree, or the fine pass finds
+                            // nothing, the coarse value stands: the narrow window has no view of the candidates
+                            // outside it, so it may not move a pixel on its own. Where the coarse pass found no
+                            // match, the fine pass's own (unique within its window) is taken.
                             const float f = value(fd, p.fine, c.origin.x + s * x + i - fo.x, c.origin.y + s * y + j - fo.y);
-                            if (f > bottom) fine_vals.push_back(f);
+                            const bool f_ok = f > bottom && f < top;
+                            if (cd > 0) fine_vals.push_back(f_ok && std::abs(f - cd) <= 2.0f * static_cast<float>(s) ? f : cd);
+                            else if (f_ok) fine_vals.push_back(f);
                         }
                 }
             }
@@ -463,9 +502,11 @@ StereoResult StereoRanger::process(const cv::Mat& left_bgr, const cv::Mat& right
         }
         // Coarse: a zone's map where its region holds the box, else the box's own at half resolution, from
         // the class's max_distance_m (or the configured far end) to the configured near end.
-        const int far_d = it->max_distance_m ? std::max(config_.min_disparity,
-                                                        static_cast<int>(std::floor(focal_px_ * baseline_m_ / *it->max_distance_m)) - 2)
-                                             : config_.min_disparity;
+        // The class's farthest distance as a disparity, kept inside the window (a max_distance_m nearer than the
+        // minimum range is refused at start; this only keeps a window of at least 32 disparities).
+        const double far_px = it->max_distance_m ? focal_px_ * baseline_m_ / *it->max_distance_m : 0.0;
+        const int far_d = std::clamp(static_cast<int>(std::floor(std::min(far_px, static_cast<double>(hi)))) - 2,
+                                     config_.min_disparity, std::max(config_.min_disparity, hi - 32));
         cv::Mat cd;
         cv::Point co;
         SearchWindow cw;
@@ -480,7 +521,7 @@ StereoResult StereoRanger::process(const cv::Mat& left_bgr, const cv::Mat& right
             cd = pass(box, cw, co);
         }
         const auto dc = median_in(cd, cw, co, static_cast<float>(far_d), 1e9f);
-        if (!dc || *dc <= far_d + 2) continue;  // unmatched, or at or beyond the class's farthest distance
+        if (!dc || *dc <= far_px) continue;  // unmatched, or at or beyond the class's farthest distance
         const int d0 = static_cast<int>(std::floor(*dc)) - 8;
         const SearchWindow fw{1, std::max(config_.min_disparity, std::min(d0, hi - 16)), 16, config_.block_size};
         cv::Point fo;

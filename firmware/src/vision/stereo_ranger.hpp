@@ -6,6 +6,7 @@
 #include <map>
 #include <optional>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include <opencv2/calib3d.hpp>
@@ -86,6 +87,9 @@ private:
     cv::Rect to_rectified(const cv::Rect& raw) const;
     // The raw pixels a rectification map reads to fill the crop (clipped to the image; empty if none).
     cv::Rect sampled_rect(const cv::Mat& map_xy, const cv::Rect& crop, cv::Size raw) const;
+    // True when the map's x grows along its rows and its y down its columns (computed once per map).
+    bool monotone(const cv::Mat& map_xy) const;
+    mutable std::map<const uchar*, bool> monotone_;
     // The rectified grey crop of one eye at one scale, greying (and averaging) only the raw pixels it samples.
     cv::Mat rectified(const cv::Mat& raw_bgr, int eye, int scale, const cv::Rect& crop);
     // The window of one zone's passes from its thresholds.
@@ -100,7 +104,7 @@ private:
     cv::Ptr<cv::StereoMatcher> matcher_for(int band, const SearchWindow& w);
     cv::Ptr<cv::StereoMatcher> matcher_;
     double rectify_ms_ = 0, match_ms_ = 0;  // this frame's, over its passes
-    std::map<std::pair<int, int>, cv::Ptr<cv::StereoMatcher>> band_matchers_;  // (band, block size)
+    std::map<std::tuple<int, int, int>, cv::Ptr<cv::StereoMatcher>> band_matchers_;  // (band, block, scale)
     MonoRanger detector_;
     double focal_px_, baseline_m_;
 };
