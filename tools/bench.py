@@ -407,10 +407,9 @@ def default_stereo_config(source: str, calib: str, ndisp: int, w: int, h: int, s
 
 
 STEREO_ROUNDS = 3
-# Emulation is slow (the whole window at 1280x720 is some 500 M instructions a frame): the counts are taken on the
-# approach's first 10 frames, processed once and twice.
-STEREO_COUNT_FRAMES = 10
-STEREO_SIZES = (("640x480", 96), ("1280x720", 192))  # the same metric range: f doubles, so do disparities
+# Emulation is slow (the whole window at 1280x720 is over a billion instructions a frame): the counts are taken
+# on the approach's first frames (10 at 640x480, 4 at 1280x720), processed once and twice.
+STEREO_SIZES = (("640x480", 96, 10), ("1280x720", 192, 4))  # the same metric range: f doubles, so do disparities
 
 
 def stereo_configs(tmp: Path, info: dict, size: str, ndisp: int, search: str, threads: int) -> dict[str, Path]:
@@ -483,9 +482,9 @@ def stereo_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     ms_rows = ["| config | size | before (full) ms | after, threads 1: median / p99 ms (stages) | after, threads 2 ms "
                "| plain rectify + full-frame BM ms | daemon's processing median ms (--summary-json) | "
                "plain / daemon |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
-    for size, ndisp in STEREO_SIZES:
+    for size, ndisp, count_frames in STEREO_SIZES:
         long_rec = recording(cache, "stereo-approach", size, frames=150)
-        short = recording(cache, "stereo-approach", size, frames=STEREO_COUNT_FRAMES)
+        short = recording(cache, "stereo-approach", size, frames=count_frames)
         cfgs = {(s, t): stereo_configs(tmp, long_rec, size, ndisp, s, t) for s, t in (("full", 1), ("needed", 1),
                                                                                        ("needed", 2))}
         short_cfgs = {s: stereo_configs(tmp, short, size, ndisp, s, 1) for s in ("full", "needed")}
@@ -509,22 +508,24 @@ def stereo_table(build: Path, cache: Path, tmp: Path) -> list[str]:
             ms_rows.append(f"| {name} | {size}, {ndisp} disparities | {res['before']['median_ms']:.2f} | "
                            f"{a['median_ms']:.2f} / {a['p99_ms']:.2f} ({stages}) | {res['after2']['median_ms']:.2f} | "
                            f"{res['bm']['median_ms']:.2f} | {daemon:.2f} | {res['bm']['median_ms'] / daemon:.1f}x |")
+            print(f"bench: {ms_rows[-1]}", file=sys.stderr, flush=True)
             counts: dict[str, float] = {}
             for label, search in (("before", "full"), ("after", "needed")):
                 cmd = bench_cmd(str(build / "ranged_bench"), "stereo", short, short_cfgs[search][name])
-                counts[f"amd64 {label}"] = insns_per_frame_m(["qemu-x86_64"], plugin, cmd, STEREO_COUNT_FRAMES, (1, 2))
+                counts[f"amd64 {label}"] = insns_per_frame_m(["qemu-x86_64"], plugin, cmd, count_frames, (1, 2))
                 if arm:
                     qemu, build_arm = arm
                     cmd = bench_cmd(str(build_arm / "ranged_bench"), "stereo", short, short_cfgs[search][name])
-                    counts[f"arm64 {label}"] = insns_per_frame_m(qemu, plugin, cmd, STEREO_COUNT_FRAMES, (1, 2))
+                    counts[f"arm64 {label}"] = insns_per_frame_m(qemu, plugin, cmd, count_frames, (1, 2))
 
             c = {k: f"{v:.1f} M" for k, v in counts.items()}
             no_arm = "- (no arm64 build: make test-platforms)"
             insn_rows.append(f"| {name} | {size} | {c['amd64 before']} | {c['amd64 after']} | "
                              f"{_ratio(counts, 'amd64')} | {c.get('arm64 before', no_arm)} | "
                              f"{c.get('arm64 after', no_arm)} | {_ratio(counts, 'arm64')} |")
-    return [f"Instructions per frame (qemu's counter, the main thread, the approach's first {STEREO_COUNT_FRAMES} "
-            "frames; threads = 1):", "", *insn_rows, "",
+            print(f"bench: {insn_rows[-1]}", file=sys.stderr, flush=True)
+    return ["Instructions per frame (qemu's counter, the main thread, the approach's first 10 frames at 640x480 and 4 "
+            "at 1280x720; threads = 1):", "", *insn_rows, "",
             "Time per frame on this machine (ranged_bench, best of "
             f"{STEREO_ROUNDS} runs taken in turn; one core, two for threads 2):", "", *ms_rows]
 
