@@ -124,6 +124,12 @@ bool StereoRanger::monotone(const cv::Mat& map_xy) const {
 namespace {
 // The coarse pass's block: half the configured one (odd), at least BM's smallest.
 int half_block(const StereoConfig& c) { return std::max((c.block_size / 2) | 1, c.matcher == "bm" ? 5 : 1); }
+// The half-resolution window from full-resolution disparity lo to the configured near end, rounded up to OpenCV's
+// multiple of 16 on the far side where it can be, else on the near side.
+SearchWindow half_window(const StereoConfig& c, int lo) {
+    const int lo_c = lo / 2, hi_c = (c.min_disparity + c.num_disparities + 1) / 2, num_c = round_up_16(hi_c - lo_c);
+    return {2, std::max(0, std::min(lo_c, hi_c - num_c)), num_c, half_block(c)};
+}
 }  // namespace
 
 SearchWindow StereoRanger::full_window() const {
@@ -145,9 +151,7 @@ void StereoRanger::plan_zone(ZonePlan& p) const {
     // Coarse: the whole configured range at half resolution. It is what tells a far textured surface from a
     // near one (its uniqueness test sees every candidate, so a surface beyond a narrow window cannot alias
     // into it) and a blank surface from a far one (low_valid_disparity).
-    const int lo_c = config_.min_disparity / 2, hi_c = (hi + 1) / 2;
-    const int num_c = round_up_16(hi_c - lo_c);
-    p.coarse = {2, std::max(0, std::min(lo_c, hi_c - num_c)), num_c, half_block(config_)};
+    p.coarse = half_window(config_, config_.min_disparity);
     // Fine: the disparities between the trip and the release distance, widened by four times the coarse
     // pass's error each way, at full resolution, searched only when the coarse depth falls in that band.
     const double margin_m = 4 * p.half_error_m;
@@ -223,16 +227,6 @@ cv::Rect StereoRanger::sampled_rect(const cv::Mat& map_xy, const cv::Rect& crop,
     // a lens model that folds near the corners fails it), a crop's extremes lie on its border, and the
     // border's source pixels bound what it samples; otherwise every pixel is scanned.
     int x0 = INT_MAX, y0 = INT_MAX, x1 = INT_MIN, y1 = INT_MIN;
-    if (!monotone(map_xy)) {
-        for (int y = crop.y; y < crop.y + crop.height; ++y)
-            for (int x = crop.x; x < crop.x + crop.width; ++x) {
-                const cv::Vec2s m = map_xy.at<cv::Vec2s>(y, x);
-                x0 = std::min<int>(x0, m[0]), x1 = std::max<int>(x1, m[0]);
-                y0 = std::min<int>(y0, m[1]), y1 = std::max<int>(y1, m[1]);
-            }
-        if (x0 > x1) return {};
-        return cv::Rect(cv::Point(x0, y0), cv::Point(x1 + 2, y1 + 2)) & cv::Rect(cv::Point(), raw);
-    }
     auto at = [&](int x, int y) {
         const cv::Vec2s m = map_xy.at<cv::Vec2s>(y, x);
         x0 = std::min<int>(x0, m[0]);
@@ -241,8 +235,13 @@ cv::Rect StereoRanger::sampled_rect(const cv::Mat& map_xy, const cv::Rect& crop,
         y1 = std::max<int>(y1, m[1]);
     };
     const int r = crop.x + crop.width - 1, b = crop.y + crop.height - 1;
-    for (int x = crop.x; x <= r; ++x) at(x, crop.y), at(x, b);
-    for (int y = crop.y; y <= b; ++y) at(crop.x, y), at(r, y);
+    if (monotone(map_xy)) {
+        for (int x = crop.x; x <= r; ++x) at(x, crop.y), at(x, b);
+        for (int y = crop.y; y <= b; ++y) at(crop.x, y), at(r, y);
+    } else {
+        for (int y = crop.y; y <= b; ++y)
+            for (int x = crop.x; x <= r; ++x) at(x, y);
+    }
     if (x0 > x1) return {};
     return cv::Rect(cv::Point(x0, y0), cv::Point(x1 + 2, y1 + 2)) & cv::Rect(cv::Point(), raw);
 }
@@ -516,8 +515,7 @@ StereoResult StereoRanger::process(const cv::Mat& left_bgr, const cv::Mat& right
                 break;
             }
         if (cd.empty()) {
-            const int lo_c = far_d / 2, hi_c = (hi + 1) / 2, num_c = round_up_16(hi_c - lo_c);
-            cw = {2, std::max(0, std::min(lo_c, hi_c - num_c)), num_c, half_block(config_)};
+            cw = half_window(config_, far_d);
             cd = pass(box, cw, co);
         }
         const auto dc = median_in(cd, cw, co, static_cast<float>(far_d), 1e9f);
