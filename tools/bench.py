@@ -473,8 +473,9 @@ def _ratio(counts: dict[str, float], arch: str) -> str:
 def stereo_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     """Before (search = "full": every region at full resolution over the configured window) and after (search =
     "needed"), for the default zone config and for zone + object, at two sizes: instructions per frame (qemu's
-    counter, main thread, on 20 frames), ms per frame here with 1 and 2 matcher threads (150 frames), and the
-    daemon's processing median against plain rectify + full-frame BM on the same frames."""
+    counter, main thread, on the approach's first 10 frames at 640x480 and 4 at 1280x720), ms per frame here with 1
+    and 2 matcher threads (150 frames), and the daemon's processing median against plain rectify + full-frame BM
+    on the same frames."""
     plugin = qemu_insn_plugin(cache)
     arm = arm64_qemu()
     insn_rows = ["| config | size | amd64 before | amd64 after | before / after | arm64 before | arm64 after | "

@@ -15,6 +15,7 @@
 
 #include "app/frame_processor.hpp"
 #include "app/state_store.hpp"
+#include "capture/av_video.hpp"
 #include "capture/source.hpp"
 #include "common/stats.hpp"
 #include "config/config.hpp"
@@ -117,6 +118,9 @@ int main(int argc, char** argv) {
     }
     if (pipeline.empty() || uri.empty()) return usage();
     cv::setNumThreads(1);  // one core: the number a Pi's single processing thread would see
+    // Decoding on this thread alone: the instruction counts per frame subtract two runs that differ only in
+    // --repeat, which cancels decoding only when its share on this thread is the same in both.
+    AvVideo::set_decoder_threads(1);
 
     Config cfg;
     if (!config_path.empty()) {

@@ -10,6 +10,8 @@
 //    follows it.
 #include "capture/av_video.hpp"
 
+#include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdarg>
 #include <mutex>
@@ -33,6 +35,7 @@ namespace {
 // frame-path message is) instead of straight to stderr.
 std::mutex g_errors_mutex;
 std::unordered_map<const void*, uint64_t> g_errors;
+std::atomic<int> g_decoder_threads{0};
 
 void log_hook(void* avcl, int level, const char* fmt, va_list args) {
     if (level > AV_LOG_ERROR) return;  // warnings and chatter: FFmpeg's probing says a lot
@@ -68,6 +71,8 @@ constexpr int kMaxBadReadsInRow = 32;
 }  // namespace
 
 AvVideo::~AvVideo() { close(); }
+
+void AvVideo::set_decoder_threads(int threads) { g_decoder_threads = std::max(0, threads); }
 
 void AvVideo::close() {
     if (codec_) {
@@ -131,7 +136,7 @@ bool AvVideo::open(const std::string& path, bool live, long max_px, std::string&
     }
     // Slice threads only: frame threads decode on copies of the context (their errors would name another
     // context) and delay each frame by a frame per thread.
-    codec_->thread_count = 0;
+    codec_->thread_count = g_decoder_threads.load();
     codec_->thread_type = FF_THREAD_SLICE;
     codec_->pkt_timebase = stream->time_base;
     {

@@ -43,6 +43,10 @@ public:
     double fps() const { return fps_; }
     // Why next() returned Failed.
     const std::string& failure() const { return failure_; }
+    // Slice threads for every decoder opened after the call; 0 (the default) lets FFmpeg pick one per core.
+    // The bench decodes with one: how a frame's slices are shared between the calling thread and FFmpeg's
+    // workers varies from run to run, and that would show in the calling thread's instruction count.
+    static void set_decoder_threads(int threads);
 
 private:
     bool convert(cv::Mat& bgr);
