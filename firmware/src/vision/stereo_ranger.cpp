@@ -17,6 +17,17 @@ namespace ranged {
 namespace {
 using Clock = std::chrono::steady_clock;
 double ms(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); }
+// True when a CV_16SC2 map's x grows along its rows and its y down its columns.
+bool is_monotone(const cv::Mat& map_xy) {
+    for (int y = 0; y < map_xy.rows; ++y)
+        for (int x = 0; x < map_xy.cols; ++x) {
+            const cv::Vec2s m = map_xy.at<cv::Vec2s>(y, x);
+            if (x + 1 < map_xy.cols && map_xy.at<cv::Vec2s>(y, x + 1)[0] < m[0]) return false;
+            if (y + 1 < map_xy.rows && map_xy.at<cv::Vec2s>(y + 1, x)[1] < m[1]) return false;
+        }
+    return true;
+}
+
 }  // namespace
 
 std::optional<double> nearest_disparity(std::vector<float>& valid, int min_area) {
@@ -77,6 +88,8 @@ StereoRanger::StereoRanger(const StereoConfig& config, StereoCalibration calibra
         const cv::Mat& P = eye ? cal_.P2 : cal_.P1;
         cv::initUndistortRectifyMap(M, D, R, P, cal_.image_size, CV_16SC2, maps_[eye][0].xy, maps_[eye][0].table);
         cv::initUndistortRectifyMap(halved(M), D, R, halved(P), half, CV_16SC2, maps_[eye][1].xy, maps_[eye][1].table);
+        // At start, not on the first frame: a full scan of each map is 2 to 8 M instructions.
+        for (auto& m : maps_[eye]) m.monotone = is_monotone(m.xy);
         // Whole frames, of which each frame greys only the part its passes sample (see rectified()).
         grey_[eye][0] = cv::Mat::zeros(cal_.image_size, CV_8U);
         grey_[eye][1] = cv::Mat::zeros(half, CV_8U);
@@ -106,20 +119,6 @@ StereoRanger::StereoRanger(const StereoConfig& config, StereoCalibration calibra
 namespace {
 int round_up_16(int n) { return (n + 15) / 16 * 16; }
 }  // namespace
-
-bool StereoRanger::monotone(const cv::Mat& map_xy) const {
-    const auto it = monotone_.find(map_xy.data);
-    if (it != monotone_.end()) return it->second;
-    bool ok = true;
-    for (int y = 0; y < map_xy.rows && ok; ++y)
-        for (int x = 0; x < map_xy.cols && ok; ++x) {
-            const cv::Vec2s m = map_xy.at<cv::Vec2s>(y, x);
-            if (x + 1 < map_xy.cols && map_xy.at<cv::Vec2s>(y, x + 1)[0] < m[0]) ok = false;
-            if (y + 1 < map_xy.rows && map_xy.at<cv::Vec2s>(y + 1, x)[1] < m[1]) ok = false;
-        }
-    monotone_[map_xy.data] = ok;
-    return ok;
-}
 
 namespace {
 // The coarse pass's block: half the configured one (odd), at least BM's smallest.
@@ -221,7 +220,8 @@ cv::Rect StereoRanger::to_rectified(const cv::Rect& raw) const {
            cv::Rect(0, 0, cal_.image_size.width, cal_.image_size.height);
 }
 
-cv::Rect StereoRanger::sampled_rect(const cv::Mat& map_xy, const cv::Rect& crop, cv::Size raw) const {
+cv::Rect StereoRanger::sampled_rect(const Maps& maps, const cv::Rect& crop, cv::Size raw) {
+    const cv::Mat& map_xy = maps.xy;
     // A CV_16SC2 map holds each output pixel's integer source pixel; bilinear interpolation also reads the
     // pixel right of and below it. Where the map's x grows along rows and its y down columns (checked at start:
     // a lens model that folds near the corners fails it), a crop's extremes lie on its border, and the
@@ -235,7 +235,7 @@ cv::Rect StereoRanger::sampled_rect(const cv::Mat& map_xy, const cv::Rect& crop,
         y1 = std::max<int>(y1, m[1]);
     };
     const int r = crop.x + crop.width - 1, b = crop.y + crop.height - 1;
-    if (monotone(map_xy)) {
+    if (maps.monotone) {
         for (int x = crop.x; x <= r; ++x) at(x, crop.y), at(x, b);
         for (int y = crop.y; y <= b; ++y) at(crop.x, y), at(r, y);
     } else {
@@ -249,7 +249,7 @@ cv::Rect StereoRanger::sampled_rect(const cv::Mat& map_xy, const cv::Rect& crop,
 cv::Mat StereoRanger::rectified(const cv::Mat& raw_bgr, int eye, int scale, const cv::Rect& crop) {
     const Maps& m = maps_[eye][scale - 1];
     cv::Mat& grey = grey_[eye][scale - 1];
-    const cv::Rect need = sampled_rect(m.xy, crop, grey.size());
+    const cv::Rect need = sampled_rect(m, crop, grey.size());
     auto filled = [&](int sc, const cv::Rect& r) {
         for (const auto& g : greyed_[eye][sc - 1])
             if ((g & r) == r) return true;

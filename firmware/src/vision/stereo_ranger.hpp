@@ -78,6 +78,8 @@ private:
     // full resolution, [1] half (from the raw image averaged 2x2).
     struct Maps {
         cv::Mat xy, table;
+        // The map's x grows along its rows and its y down its columns (checked at start, see sampled_rect()).
+        bool monotone = false;
     };
     Maps maps_[2][2];  // [eye: 0 left, 1 right][scale - 1]
     cv::Mat grey_[2][2];  // raw grey per eye and scale, filled where a pass samples it this frame
@@ -86,10 +88,7 @@ private:
     // A box of the raw left image carried into rectified coordinates (the box around its moved outline).
     cv::Rect to_rectified(const cv::Rect& raw) const;
     // The raw pixels a rectification map reads to fill the crop (clipped to the image; empty if none).
-    cv::Rect sampled_rect(const cv::Mat& map_xy, const cv::Rect& crop, cv::Size raw) const;
-    // True when the map's x grows along its rows and its y down its columns (computed once per map).
-    bool monotone(const cv::Mat& map_xy) const;
-    mutable std::map<const uchar*, bool> monotone_;
+    static cv::Rect sampled_rect(const Maps& maps, const cv::Rect& crop, cv::Size raw);
     // The rectified grey crop of one eye at one scale, greying (and averaging) only the raw pixels it samples.
     cv::Mat rectified(const cv::Mat& raw_bgr, int eye, int scale, const cv::Rect& crop);
     // The window of one zone's passes from its thresholds.
