@@ -7,6 +7,7 @@
 
 #include "app/options.hpp"
 #include "app/pipeline.hpp"
+#include "app/propose_class.hpp"
 #include "capture/camera_list.hpp"
 #include "common/faults.hpp"
 #include "common/log.hpp"
@@ -53,6 +54,7 @@ int main(int argc, char** argv) {
         }
         return 0;
     }
+    if (opt.propose_image) return run_propose_class(opt, argc, argv);
     if (opt.print_fault_table) {
         nlohmann::ordered_json j = nlohmann::ordered_json::array();
         for (const auto& f : kFaultTable) j.push_back({{"bit", static_cast<int>(f.fault)}, {"code", f.code}, {"meaning", f.meaning}});

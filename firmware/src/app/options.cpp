@@ -1,7 +1,10 @@
 // Command-line parsing: every mistake names the argument and what was expected.
 #include "app/options.hpp"
 
+#include <algorithm>
+#include <cctype>
 #include <cerrno>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 
@@ -15,6 +18,8 @@ const char* usage_text() {
            "       ranged --print-fault-table        the fault codes and bits as JSON\n"
            "       ranged --print-config-schema      the configuration schema as JSON\n"
            "       ranged --list-cameras [--json]    the V4L2 and libcamera cameras here, with the URI for each\n"
+           "       ranged --propose-class IMAGE --box X,Y,W,H --size-m L [--other-size-m H] [--name NAME] [--json]\n"
+           "                                         a colour class for the object in the box, as TOML, and what it detects\n"
            "       ranged --version\n"
            "\n"
            "  -c, --config FILE   configuration (default /etc/ranged/ranged.toml)\n"
@@ -27,6 +32,8 @@ const char* usage_text() {
            "  --frames N          stop after N frames\n"
            "  --console           print a human-readable line per frame on standard error\n"
            "  --summary-json PATH write at exit what the summary line says, as JSON (frames, times, counts, outputs)\n"
+           "  --box X,Y,W,H       --propose-class: the box around the object, pixels (left, top, width, height)\n"
+           "  --size-m L          --propose-class: the object's size in metres (its width); --other-size-m: its height\n"
            "\n"
            "example: ranged -c examples/demo-mono.toml --source file:/tmp/approach/video.mkv --jsonl -\n";
 }
@@ -89,6 +96,43 @@ bool parse_options(int argc, char** argv, Options& o, std::string& error) {
             o.print_config_schema = true;
         } else if (a == "--list-cameras") {
             o.list_cameras = true;
+        } else if (a == "--propose-class") {
+            if (!value(v)) return false;
+            o.propose_image = v;
+        } else if (a == "--box") {
+            if (!value(v)) return false;
+            std::array<int, 4> b{};
+            char tail = 0;
+            if (std::sscanf(v.c_str(), "%d,%d,%d,%d%c", &b[0], &b[1], &b[2], &b[3], &tail) != 4 || b[0] < 0 || b[1] < 0 ||
+                b[2] < 1 || b[3] < 1) {
+                error = "--box: expected X,Y,W,H in pixels (X and Y at least 0, W and H at least 1), found \"" + v + "\"";
+                return false;
+            }
+            o.box = b;
+        } else if (a == "--size-m" || a == "--other-size-m") {
+            // A negative number is a wrong size, not the next option.
+            if (i + 1 < argc && argv[i + 1][0] == '-' && std::isdigit(static_cast<unsigned char>(argv[i + 1][1])))
+                v = argv[++i];
+            else if (!value(v))
+                return false;
+            char* end = nullptr;
+            errno = 0;
+            const double x = std::strtod(v.c_str(), &end);
+            if (errno != 0 || end == v.c_str() || *end != '\0' || !(x > 0) || x > 100) {
+                error = a + ": expected a size in metres above 0 and at most 100, found \"" + v + "\"";
+                return false;
+            }
+            (a == "--size-m" ? o.size_m : o.other_size_m) = x;
+        } else if (a == "--name") {
+            if (!value(v)) return false;
+            const bool ok = !v.empty() && v.size() <= 32 && std::all_of(v.begin(), v.end(), [](unsigned char ch) {
+                return std::isalnum(ch) || ch == '_' || ch == '-';
+            });
+            if (!ok) {
+                error = "--name: expected 1 to 32 letters, digits, '_' or '-', found \"" + v + "\"";
+                return false;
+            }
+            o.class_name = v;
         } else if (a == "--json") {
             o.json = true;
         } else if (a == "--version") {
@@ -100,8 +144,17 @@ bool parse_options(int argc, char** argv, Options& o, std::string& error) {
             return false;
         }
     }
-    if (o.json && !o.list_cameras) {
-        error = "--json: only with --list-cameras";
+    if (o.json && !o.list_cameras && !o.propose_image) {
+        error = "--json: only with --list-cameras or --propose-class";
+        return false;
+    }
+    if (o.propose_image && (!o.box || !o.size_m)) {
+        error = std::string("--propose-class: expected ") + (!o.box ? "--box X,Y,W,H" : "--size-m L") + " with it";
+        return false;
+    }
+    if (!o.propose_image && (o.box || o.size_m || o.other_size_m || o.class_name)) {
+        error = std::string(o.box ? "--box" : o.size_m ? "--size-m" : o.other_size_m ? "--other-size-m" : "--name") +
+                ": only with --propose-class";
         return false;
     }
     if (!o.source.empty() && (!o.left.empty() || !o.right.empty())) {

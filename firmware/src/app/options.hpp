@@ -1,6 +1,7 @@
 // The command line (ranged --help; the README lists it): every option and what it expects.
 #pragma once
 
+#include <array>
 #include <optional>
 #include <string>
 
@@ -21,7 +22,12 @@ struct Options {
     bool print_fault_table = false;
     bool print_config_schema = false;
     bool list_cameras = false;
-    bool json = false;  // --list-cameras --json
+    bool json = false;  // --list-cameras --json, --propose-class --json
+    // --propose-class IMAGE --box X,Y,W,H --size-m L [--other-size-m H] [--name NAME]
+    std::optional<std::string> propose_image;
+    std::optional<std::array<int, 4>> box;
+    std::optional<double> size_m, other_size_m;
+    std::optional<std::string> class_name;
     bool version = false;
     bool help = false;
 };
