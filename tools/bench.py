@@ -442,15 +442,29 @@ def best_of(cmds: dict[str, list[str]], rounds: int) -> dict[str, dict]:
 
 
 def daemon_processing_ms(build: Path, cfg: Path, tmp: Path, rounds: int) -> float:
-    """The daemon's own processing median (its --summary-json: health, ranging, zones), one core; the best of
-    `rounds` runs."""
+    """The daemon's own processing median (its --summary-json: health, ranging, zones), the best of `rounds` runs.
+
+    The frame loop (the main thread, threads = 1, one OpenCV thread) keeps core 0; once the first record is out,
+    every other thread (capture, FFmpeg's decoder threads) moves to core 1, as a board's camera delivers frames
+    beside the frame loop. All on one core, decoding a 2560x720 frame preempted the frame loop mid-frame (its
+    median read 26 ms against ranged_bench's 15 ms on the same frames); on two cores shared, 9.3 ms against 3.2
+    at 640x480. Plain BM's own decoding is outside its timing."""
     best = float("inf")
+    split = shutil.which("taskset") is not None and (os.cpu_count() or 1) >= 2
     for _ in range(rounds):
-        summary = tmp / "stereo-summary.json"
-        r = subprocess.run(pinned([str(build / "ranged"), "-c", str(cfg), "--fast", "--summary-json", str(summary)]),
-                           capture_output=True, text=True, check=False)
-        if r.returncode != 0:
-            raise SystemExit(f"bench: ranged -c {cfg} failed:\n{r.stderr[-2000:]}")
+        summary, records = tmp / "stereo-summary.json", tmp / "stereo-records.jsonl"
+        records.unlink(missing_ok=True)
+        cmd = [str(build / "ranged"), "-c", str(cfg), "--fast", "--summary-json", str(summary), "--jsonl", str(records)]
+        proc = subprocess.Popen(pinned(cmd), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        if split:
+            while proc.poll() is None and not (records.exists() and records.stat().st_size > 0):
+                time.sleep(0.005)
+            for task in Path(f"/proc/{proc.pid}/task").glob("*"):
+                if task.name != str(proc.pid):
+                    subprocess.run(["taskset", "-p", "-c", "1", task.name], capture_output=True, check=False)
+        _, err = proc.communicate()
+        if proc.returncode != 0:
+            raise SystemExit(f"bench: ranged -c {cfg} failed:\n{err[-2000:]}")
         best = min(best, json.loads(summary.read_text())["processing_ms"]["median"])
     return best
 
@@ -528,7 +542,8 @@ def stereo_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     return ["Instructions per frame (qemu's counter, the main thread, the approach's first 10 frames at 640x480 and 4 "
             "at 1280x720; threads = 1):", "", *insn_rows, "",
             "Time per frame on this machine (ranged_bench, best of "
-            f"{STEREO_ROUNDS} runs taken in turn; one core, two for threads 2):", "", *ms_rows]
+            f"{STEREO_ROUNDS} runs taken in turn; one core, two for threads 2; the daemon's frame loop on one "
+            "core, its capture thread on the other):", "", *ms_rows]
 
 
 # Middlebury scenes (../shared/data/middlebury, SOURCES.md): left, right, ground truth, its scale, border.
