@@ -4,7 +4,7 @@
 # The sub-commands of a command path.
 _rangecfg_subs() {
     case "$1" in
-        '') echo 'synth calibrate focal pattern config monitor counts cameras registers' ;;
+        '') echo 'synth calibrate focal teach pattern config monitor counts cameras registers' ;;
         'calibrate') echo 'mono stereo' ;;
         'config') echo 'init check show overrides set' ;;
     esac
@@ -19,6 +19,7 @@ _rangecfg_opts() {
         'calibrate mono') echo '-h --help --camera --images --board --square-m --marker-m --dictionary -o --output --report --min-views --no-reject --preview --max-frames --timeout-s' ;;
         'calibrate stereo') echo '-h --help --camera --left --right --board --square-m --marker-m --dictionary -o --output --report --min-views --no-reject --preview --max-frames --timeout-s' ;;
         'focal') echo '-h --help -c --config --object --distance-m -o --output' ;;
+        'teach') echo '-h --help -c --config --object --box --size-m --other-size-m --distance-m -o --output --png' ;;
         'pattern') echo '-h --help --board --square-m --marker-m --dictionary --paper -o --output' ;;
         'config') echo '-h --help' ;;
         'config init') echo '-h --help --use --camera -o --output --force' ;;
@@ -76,6 +77,16 @@ _rangecfg_value() {
         'focal|--distance-m') echo '@none' ;;
         'focal|-o') echo '@files' ;;
         'focal|--output') echo '@files' ;;
+        'teach|-c') echo '@files' ;;
+        'teach|--config') echo '@files' ;;
+        'teach|--object') echo '@none' ;;
+        'teach|--box') echo '@files' ;;
+        'teach|--size-m') echo '@none' ;;
+        'teach|--other-size-m') echo '@none' ;;
+        'teach|--distance-m') echo '@none' ;;
+        'teach|-o') echo '@files' ;;
+        'teach|--output') echo '@files' ;;
+        'teach|--png') echo '@files' ;;
         'pattern|--board') echo '@none' ;;
         'pattern|--square-m') echo '@none' ;;
         'pattern|--marker-m') echo '@none' ;;
@@ -111,6 +122,7 @@ _rangecfg_positional() {
     case "$1" in
         'synth|0') echo '@files demo approach fast crowd flicker intruder distances multi empty crossing stereo-approach outline' ;;
         'focal|0') echo '@files' ;;
+        'teach|0') echo '@files' ;;
         'config check|0') echo '@files' ;;
         'config show|0') echo '@files' ;;
         'config overrides|0') echo '@files' ;;

@@ -121,6 +121,12 @@ def cmd_focal(args: argparse.Namespace) -> int:
     return calib_cmds.cmd_focal(args, _daemon())
 
 
+def cmd_teach(args: argparse.Namespace) -> int:
+    from rangecfg import teach
+
+    return teach.cmd_teach(args, _daemon())
+
+
 def cmd_pattern(args: argparse.Namespace) -> int:
     from rangecfg import calib_cmds
 
@@ -259,6 +265,25 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--distance-m", type=float, required=True, help="distance of the object from the camera, m")
     f.add_argument("-o", "--output", help="write a focal-only mono calibration file the daemon reads")
     f.set_defaults(handler=cmd_focal)
+
+    t = sub.add_parser("teach", help="a colour class from a box drawn around the object in an image",
+                       description="The daemon proposes the class (ranged --propose-class): the object's outline in "
+                                   "the box, its paint's colour ranges with margins for other light, its shape. "
+                                   "The class is written into the config only when it finds the object again; "
+                                   "what it finds is drawn on --png.",
+                       epilog="example: rangecfg teach box_1m.png -c ranged.toml --object red_box --box 250,180,140,"
+                              "120 --size-m 0.20 --other-size-m 0.15 --distance-m 1.0 -o calib/focal.yaml")
+    t.add_argument("image", help="an image of the object, from the sensor's camera")
+    t.add_argument("-c", "--config", default=os.environ.get("RANGECFG_CONFIG", "/etc/ranged/ranged.toml"),
+                   help="config to write the class into (default $RANGECFG_CONFIG or /etc/ranged/ranged.toml)")
+    t.add_argument("--object", required=True, help="the class's name (an [[object]] of that name is replaced)")
+    t.add_argument("--box", required=True, help="X,Y,W,H: the box around the object, pixels of the image")
+    t.add_argument("--size-m", type=float, required=True, help="the object's width, m")
+    t.add_argument("--other-size-m", type=float, help="its height, m: the class then knows its shape")
+    t.add_argument("--distance-m", type=float, help="the object's distance in the image: also the focal length")
+    t.add_argument("-o", "--output", help="with --distance-m: write the focal-only calibration file")
+    t.add_argument("--png", help="the image with what the class finds drawn on it (default teach-OBJECT.png)")
+    t.set_defaults(handler=cmd_teach)
 
     pt = sub.add_parser("pattern", help="a printable calibration target at exact scale (PDF and PNG)",
                         epilog="example: rangecfg pattern --board chess:9x6 --square-m 0.025 --paper a4 -o board.pdf")

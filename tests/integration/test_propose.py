@@ -5,8 +5,12 @@ from __future__ import annotations
 
 import json
 import statistics
+import subprocess
+import sys
+import tomllib
 from pathlib import Path
 
+import cv2
 import pytest
 
 from conftest import read_truth, shared_data
@@ -140,3 +144,103 @@ def test_bad_images_and_misplaced_options_are_refused(tmp_path: Path) -> None:
     assert r.returncode == 2 and "--box: only with --propose-class" in r.stderr, r.stderr
     r = run_ranged(["--json", "--check-config"])
     assert r.returncode == 2 and "--json: only with --list-cameras or --propose-class" in r.stderr, r.stderr
+
+
+def rangecfg(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "rangecfg.cli", *args], capture_output=True, text=True, timeout=300,
+                          check=False)
+
+
+CONFIG = """# the press line's sensor: commissioning notes stay where they are
+[camera]
+source = "file:{image}"   # the camera of the test
+focal_px = 600
+
+[[object]]
+name = "green"        # taught again below: its colour replaced, its count kept
+hsv_min = [0, 0, 0]
+hsv_max = [10, 10, 10]
+size_m = 0.5
+max_count = 2
+
+[[zone]]
+name = "stop"
+kind = "stop"
+distance_m = 1.0
+"""
+
+
+def test_teach_writes_the_class_into_the_config_keeping_its_comments(recordings, tmp_path: Path) -> None:
+    png = recordings("multi", frames=3, fmt="png")
+    objs = {o["class"]: o for o in read_truth(png)[0]["objects"]}
+    cfg = tmp_path / "ranged.toml"
+    cfg.write_text(CONFIG.format(image=_frame(png, 0)))
+    drawn = tmp_path / "green.png"
+    r = rangecfg("teach", str(_frame(png, 0)), "-c", str(cfg), "--object", "green", "--box",
+                 _box_around(objs["green"]["bbox"], 15), "--size-m", "0.20", "--png", str(drawn))
+    assert r.returncode == 0, r.stderr
+    assert "[[object]] green replaced" in r.stdout
+    text = cfg.read_text()
+    assert "# the press line's sensor: commissioning notes stay where they are" in text
+    assert "# the camera of the test" in text and "# taught again below" in text
+    doc = tomllib.loads(text)
+    green = doc["object"][0]
+    assert len(doc["object"]) == 1 and green["max_count"] == 2 and green["size_m"] == 0.2
+    assert 40 <= green["hsv_min"][0] <= 60 and green["hsv_max"][0] <= 90, green  # the green paint's hue
+    assert doc["zone"][0]["name"] == "stop"
+    assert rangecfg("config", "check", str(cfg)).returncode == 0
+    image = cv2.imread(str(drawn))
+    assert image is not None and image.shape == (480, 640, 3)
+    # A second class is added after it; the config keeps both.
+    r = rangecfg("teach", str(_frame(png, 0)), "-c", str(cfg), "--object", "blue", "--box",
+                 _box_around(objs["blue"]["bbox"], 12), "--size-m", "0.20", "--png", str(tmp_path / "b.png"))
+    assert r.returncode == 0, r.stderr
+    assert [o["name"] for o in tomllib.loads(cfg.read_text())["object"]] == ["green", "blue"]
+
+
+def test_teach_refuses_and_leaves_the_config_alone(recordings, tmp_path: Path) -> None:
+    png = recordings("multi", frames=3, fmt="png")
+    white = next(o for o in read_truth(png)[0]["objects"] if o["class"] == "white")
+    cfg = tmp_path / "ranged.toml"
+    config = CONFIG.format(image=_frame(png, 0))
+    cfg.write_text(config)
+    r = rangecfg("teach", str(_frame(png, 0)), "-c", str(cfg), "--object", "white", "--box",
+                 _box_around(white["bbox"], 10), "--size-m", "0.20", "--png", str(tmp_path / "w.png"))
+    assert r.returncode == 2 and "not coloured enough" in r.stderr, r.stderr
+    assert cfg.read_text() == config
+    for args, says in ((["--box", "600,400,100,100"], "--box: 600,400,100,100 reaches outside"),
+                       (["--box", "1,1,50,50", "--png", str(tmp_path / "x.txt")], "--png"),
+                       (["--box", "1,1,50,50", "-c", str(tmp_path / "none.toml")], "no such config")):
+        r = rangecfg("teach", str(_frame(png, 0)), "-c", str(cfg), "--object", "x", "--size-m", "0.2", *args)
+        assert r.returncode == 2 and says in r.stderr, r.stderr
+        assert "Traceback" not in r.stderr
+    assert cfg.read_text() == config
+
+
+def test_teach_with_a_distance_also_writes_the_focal_length(tmp_path: Path) -> None:
+    """The distances preset at 1.0 m without distortion (a focal-only calibration assumes none): taught with
+    --distance-m, the focal length is the camera's 600 px within 0.5 %, and the daemon then ranges with both."""
+    from rangecfg import synth
+
+    sc = synth.load_scene("distances")
+    sc.camera.distortion = (0.0, 0.0, 0.0, 0.0, 0.0)
+    sc.objects[0].keyframes = [(0.0, 0.0, 0.0, 1.0), (0.45, 0.0, 0.0, 1.0)]
+    sc.frames = 15
+    synth.render_scene(sc, tmp_path / "one", fmt="png")
+    truth = [json.loads(line) for line in (tmp_path / "one" / "truth.jsonl").read_text().splitlines()]
+    cfg = tmp_path / "ranged.toml"
+    image = tmp_path / "one" / "frames" / "frame_000007.png"
+    cfg.write_text(f'[camera]\nsource = "file:{image}"\n')
+    focal = tmp_path / "focal.yaml"
+    r = rangecfg("teach", str(image), "-c", str(cfg), "--object", "box",
+                 "--box", _box_around(truth[7]["objects"][0]["bbox"], 25), "--size-m", "0.20", "--other-size-m",
+                 "0.20", "--distance-m", "1.0", "-o", str(focal), "--png", str(tmp_path / "t.png"))
+    assert r.returncode == 0, r.stderr
+    print(r.stdout)
+    info = next(json.loads(line) for line in r.stdout.splitlines() if line.startswith("{"))
+    assert abs(info["focal_px"] - 600) / 600 < 0.005, info
+    doc = tomllib.loads(cfg.read_text())
+    assert doc["object"][0]["shape"] == "rectangle"
+    assert doc["camera"]["calibration"] == str(focal)  # the camera had none: the one just made
+    assert cv2.FileStorage(str(focal), cv2.FILE_STORAGE_READ).getNode("focal_only").real() == 1
+    assert rangecfg("config", "check", str(cfg)).returncode == 0
