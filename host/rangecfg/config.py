@@ -735,9 +735,13 @@ def check_files(text: str, file: str) -> list[Problem]:
                                       f"{asked[0]}x{asked[1]}; calibrate at that size or change the URI's width and "
                                       "height")
 
+    mono_px: tuple[tuple[int, int], str] | None = None
+    stereo_px: tuple[tuple[int, int], str] | None = None
     cam = root.get("camera", {})
     if isinstance(cam, dict) and cam:
         asked = source("camera", "source", cam)
+        if asked:
+            mono_px = (asked, "camera.source asks for it")
         if isinstance(cam.get("calibration"), str):
             p = path_of(cam["calibration"])
             if not missing("camera", p, "run `rangecfg calibrate mono` or `rangecfg focal`"):
@@ -746,11 +750,14 @@ def check_files(text: str, file: str) -> list[Problem]:
                     add("camera", "calibration", cal)
                 else:
                     size_matches("camera", p, cal, "camera.source", asked)
+                    mono_px = (cal, "the size camera.calibration is for")
     st = root.get("stereo", {})
     if isinstance(st, dict) and st:
         asked = source("stereo", "source", st)
         left, right = source("stereo", "left", st), source("stereo", "right", st)
         asked = asked or left or right
+        if asked:
+            stereo_px = (asked, "the stereo source asks for it")
         if isinstance(st.get("calibration"), str):
             p = path_of(st["calibration"])
             if not missing("stereo", p, "run `rangecfg calibrate stereo`"):
@@ -761,6 +768,8 @@ def check_files(text: str, file: str) -> list[Problem]:
                     size, focal_px, baseline_m = sc
                     size_matches("stereo", p, size, "stereo.left" if not st.get("source") else "stereo.source", asked)
                     stereo_min_range(root, focal_px, baseline_m, add)
+                    stereo_px = (size, "the size stereo.calibration is for")
+    regions_inside(root, mono_px, stereo_px, add)
     outputs = root.get("outputs", {})
     gpio = outputs.get("gpio") if isinstance(outputs, dict) else None
     if isinstance(gpio, dict):
@@ -783,6 +792,40 @@ def check_files(text: str, file: str) -> list[Problem]:
         if p.exists() and not p.is_dir():
             out.append(Problem(file, lines.key("state", -1, "path"), "state.path", f"{p}: exists and is not a folder"))
     return out
+
+
+def regions_inside(root: dict, mono_px: tuple[tuple[int, int], str] | None,
+                   stereo_px: tuple[tuple[int, int], str] | None, add: Any) -> None:
+    """Every point of a region or line inside the image (its edges included), where its size is known now: a zone
+    partly off the image never sees that part, a line off it never counts."""
+    camera_px = mono_px or stereo_px
+    T = schema()["tables"]
+
+    def inside(table: str, key: str, points: Any, px: tuple[tuple[int, int], str], i: int, name: str) -> None:
+        (w, h), whose = px
+        for q in points if isinstance(points, list) else []:
+            if not (isinstance(q, list) and len(q) == 2 and all(isinstance(v, (int, float)) for v in q)):
+                continue
+            if q[0] < 0 or q[1] < 0 or q[0] > w or q[1] > h:
+                add(table, key, f"point [{q[0]:.0f}, {q[1]:.0f}] lies outside the {w}x{h} image ({whose}); x runs 0 "
+                                f"to {w}, y 0 to {h}", idx=i, name=name)
+                return
+
+    def tables(name: str) -> list[tuple[int, dict]]:
+        items = root.get(name)
+        return [(i, t) for i, t in enumerate(items) if isinstance(t, dict)] if isinstance(items, list) else []
+
+    for i, z in tables("zone"):
+        stereo = _get(z, T["zone"], "source") == "stereo"
+        px = stereo_px if stereo else camera_px
+        if px:
+            inside("zone", "region_px", z.get("region_px"), px, i, str(z.get("name", i)))
+    if camera_px:
+        for i, o in tables("object"):
+            inside("object", "region_px", o.get("region_px"), camera_px, i, str(o.get("name", i)))
+        for i, line in tables("line"):
+            for key in ("from_px", "to_px"):
+                inside("line", key, [line.get(key)], camera_px, i, str(line.get("name", i)))
 
 
 def stereo_min_range(root: dict, focal_px: float, baseline_m: float, add: Any) -> None:

@@ -48,6 +48,18 @@ struct Checks {
         return true;
     }
 
+    // Every point of a region or line inside the image (its edges included): a zone partly off the image never
+    // sees that part, a line off it never counts, and the user finds out only from the outputs.
+    void inside(const std::string& key, const std::vector<PointPx>& points, cv::Size image, const std::string& whose) {
+        for (const auto& p : points)
+            if (p.x < 0 || p.y < 0 || p.x > image.width || p.y > image.height) {
+                error(key, "point [" + fixed(p.x, 0) + ", " + fixed(p.y, 0) + "] lies outside the " + size_text(image) +
+                               " image (" + whose + "); x runs 0 to " + std::to_string(image.width) + ", y 0 to " +
+                               std::to_string(image.height));
+                return;
+            }
+    }
+
     void size_matches(const std::string& key, const std::string& path, cv::Size calibrated, const std::string& source_key,
                       const std::optional<cv::Size>& asked) {
         if (asked && *asked != calibrated)
@@ -69,15 +81,21 @@ std::vector<ConfigProblem> check_referenced_files(const Config& config, const Op
         if (!opt.right.empty()) c.stereo->right = opt.right;
     }
     Checks k{c, {}};
+    std::optional<cv::Size> mono_px, stereo_px;
+    std::string mono_whose, stereo_whose;
     if (c.camera) {
         const auto asked = k.source("camera.source", c.camera->source);
+        if (asked) mono_px = asked, mono_whose = "camera.source asks for it";
         if (!c.camera->calibration.empty() &&
             !k.calibration_missing("camera.calibration", c.camera->calibration,
                                    "run `rangecfg calibrate mono` or `rangecfg focal`")) {
             MonoCalibration cal;
             std::string err;
             if (!load_mono_calibration(c.camera->calibration, cal, err)) k.error("camera.calibration", err, true);
-            else k.size_matches("camera.calibration", c.camera->calibration, cal.image_size, "camera.source", asked);
+            else {
+                k.size_matches("camera.calibration", c.camera->calibration, cal.image_size, "camera.source", asked);
+                mono_px = cal.image_size, mono_whose = "the size camera.calibration is for";
+            }
         }
     }
     if (c.stereo) {
@@ -85,6 +103,7 @@ std::vector<ConfigProblem> check_referenced_files(const Config& config, const Op
         const auto left = k.source("stereo.left", c.stereo->left);
         const auto right = k.source("stereo.right", c.stereo->right);
         if (!asked) asked = left ? left : right;
+        if (asked) stereo_px = asked, stereo_whose = "the stereo source asks for it";
         if (!c.stereo->calibration.empty() &&
             !k.calibration_missing("stereo.calibration", c.stereo->calibration, "run `rangecfg calibrate stereo`")) {
             StereoCalibration sc;
@@ -94,6 +113,7 @@ std::vector<ConfigProblem> check_referenced_files(const Config& config, const Op
             } else {
                 k.size_matches("stereo.calibration", c.stereo->calibration, sc.image_size,
                                c.stereo->source.empty() ? "stereo.left" : "stereo.source", asked);
+                stereo_px = sc.image_size, stereo_whose = "the size stereo.calibration is for";
                 // Nothing nearer than f * B / (min_disparity + num_disparities) can be matched: such a zone
                 // would never see what it guards.
                 const double min_m = sc.focal_px() * std::abs(sc.baseline_m()) /
@@ -111,6 +131,24 @@ std::vector<ConfigProblem> check_referenced_files(const Config& config, const Op
                             fixed(*o.max_distance_m, 3) + " m is not beyond the matcher's minimum range " +
                                 fixed(min_m, 3) + " m: the class could never be ranged; raise num_disparities or it");
                 }
+            }
+        }
+    }
+    // Regions and lines against the image size where it is known now: the calibration's (a frame of another size
+    // is refused), else the size the camera URI asks for.
+    if (mono_px || stereo_px) {
+        const auto& camera_px = mono_px ? mono_px : stereo_px;
+        const std::string camera_whose = mono_px ? mono_whose : stereo_whose;
+        for (const auto& z : c.zones) {
+            const bool stereo = z.source == ZoneSource::Stereo;
+            const auto& px = stereo ? stereo_px : camera_px;
+            if (px) k.inside("zone." + z.name + ".region_px", z.region_px, *px, stereo ? stereo_whose : camera_whose);
+        }
+        if (camera_px) {
+            for (const auto& o : c.objects) k.inside("object." + o.name + ".region_px", o.region_px, *camera_px, camera_whose);
+            for (const auto& l : c.lines) {
+                k.inside("line." + l.name + ".from_px", {l.from_px}, *camera_px, camera_whose);
+                k.inside("line." + l.name + ".to_px", {l.to_px}, *camera_px, camera_whose);
             }
         }
     }
