@@ -20,7 +20,7 @@ import tomlkit
 from rangecfg import config as cfgcheck
 from rangecfg.config_cmds import _write_atomic
 from rangecfg.errors import Failure, UsageError, one_line
-from rangecfg.files import output_image, read_text
+from rangecfg.files import output_file, output_image, read_text
 
 # Keys the proposal sets; a class taught again loses what an earlier teach or hand set for them, and keeps the
 # rest (region_px, min_area_px, max_count, ...).
@@ -88,20 +88,31 @@ def draw(image: str, proposal: dict, out: Path) -> None:
         raise Failure(f"--png {out}: cannot write the image")
 
 
-def write_class(config: Path, cls: dict, calibration: Path | None = None) -> str:
-    """The class into the config, its comments and every other table kept; 'added' or 'replaced'. A focal-only
-    calibration just made becomes [camera] calibration where the camera has neither one nor focal_px."""
+def load_config(config: Path) -> tomlkit.TOMLDocument:
+    """The config to teach into, read before any work: a folder, a missing or garbage file is refused first."""
+    if config.is_dir():
+        raise UsageError(f"-c {config}: is a folder; expected a ranged config (TOML)")
+    if not config.exists():
+        raise UsageError(f"-c {config}: no such config (make one with rangecfg config init)")
     text = read_text(config, "a ranged config (TOML)")
     try:
         doc = tomlkit.parse(text)
     except tomlkit.exceptions.ParseError as e:
         raise UsageError(f"{config}: not valid TOML: {e}") from e
+    objects = doc.get("object")
+    if objects is not None and (not isinstance(objects, list) or not all(isinstance(t, dict) for t in objects)):
+        raise UsageError(f"{config}: object: expected [[object]] tables (rangecfg config check {config} says more)")
+    return doc
+
+
+def write_class(config: Path, cls: dict, calibration: Path | None = None) -> str:
+    """The class into the config, its comments and every other table kept; 'added' or 'replaced'. A focal-only
+    calibration just made becomes [camera] calibration where the camera has neither one nor focal_px."""
+    doc = load_config(config)
     camera = doc.get("camera")
     if calibration is not None and isinstance(camera, dict) and not {"calibration", "focal_px"} & set(camera):
         camera["calibration"] = str(calibration.resolve())
     objects = doc.get("object")
-    if objects is not None and (not isinstance(objects, list) or not all(isinstance(t, dict) for t in objects)):
-        raise UsageError(f"{config}: object: expected [[object]] tables (rangecfg config check {config} says more)")
     mine = [t for t in objects or [] if t.get("name") == cls["name"]]
     if mine:
         table = mine[0]
@@ -133,11 +144,12 @@ def write_class(config: Path, cls: dict, calibration: Path | None = None) -> str
 
 def cmd_teach(args: argparse.Namespace, ranged: str) -> int:
     config = Path(args.config)
-    if not config.is_file():
-        raise UsageError(f"-c {config}: no such config (make one with rangecfg config init)")
+    load_config(config)
     png = output_image(args.png or f"teach-{args.object}.png", "--png")
     if args.distance_m is not None and args.distance_m <= 0:
         raise UsageError(f"--distance-m: expected a positive distance, found {args.distance_m}")
+    if args.output:
+        output_file(args.output, "-o")
     proposal = propose(ranged, args.image, args.object, args.box, args.size_m, args.other_size_m)
     draw(args.image, proposal, png)
     c = proposal["class"]

@@ -43,6 +43,7 @@ def C(*args: str, rc: int, why: str = "", **kw) -> Case:  # noqa: N802  (a table
 
 BOARD = ("--board", "chess:9x6", "--square-m", "0.025")
 NO_DAEMON = {"RANGED": "/nonexistent/ranged"}
+TEACH = ("--object", "red_box", "--box", "10,10,50,50", "--size-m", "0.2")
 
 # Every leaf command of the parser: the test below fails for one that is missing here.
 CASES: dict[str, list[Case]] = {
@@ -128,6 +129,29 @@ CASES: dict[str, list[Case]] = {
           why="cannot run the daemon", env=NO_DAEMON),
         C("focal", "{grey}", "-c", "{cfg}", "--object", "red_box", "--distance-m", "1", rc=1, why="no record",
           env={"RANGED": "{fake_daemon}"}),
+    ],
+    "teach": [
+        C("teach", "{tmp}/missing.png", *TEACH, "-c", "{cfg}", rc=2, why="no such file"),
+        C("teach", "{rand}.png", *TEACH, "-c", "{cfg}", rc=2, why="not an image"),
+        C("teach", "{dir}", *TEACH, "-c", "{cfg}", rc=2, why="not a regular file"),
+        C("teach", "{grey}", *TEACH, "-c", "{cfg}", rc=2, why="no object found"),  # a flat grey image
+        C("teach", "{grey}", *TEACH, "-c", "{tmp}/missing.toml", rc=2, why="no such config"),
+        C("teach", "{grey}", *TEACH, "-c", "{dir}", rc=2, why="folder"),
+        C("teach", "{grey}", *TEACH, "-c", "{rand}.toml", rc=2, why="not a text file"),
+        C("teach", "{grey}", *TEACH, "-c", "{bad_toml}.toml", rc=2, why="not valid TOML"),
+        C("teach", "{grey}", *TEACH, "-c", "{object_5}.toml", rc=2, why="[[object]]"),
+        C("teach", "{grey}", "--object", "x", "--box", "1,1,2", "--size-m", "0.2", "-c", "{cfg}", rc=2, why="--box"),
+        C("teach", "{grey}", "--object", "x", "--box", "10,10,50,50", "--size-m", "-1", "-c", "{cfg}", rc=2,
+          why="--size-m"),
+        C("teach", "{grey}", "--object", "a b", "--box", "10,10,50,50", "--size-m", "0.2", "-c", "{cfg}", rc=2,
+          why="--name"),
+        C("teach", "{grey}", *TEACH, "-c", "{cfg}", "--png", "{file}/t.png", rc=2, why="is a file"),
+        C("teach", "{grey}", *TEACH, "-c", "{cfg}", "--png", "{tmp}/t.txt", rc=2, why="--png"),
+        C("teach", "{grey}", *TEACH, "-c", "{cfg}", "--distance-m", "1", "-o", "{file}/f.yaml", rc=2,
+          why="is a file"),
+        C("teach", "{grey}", *TEACH, "-c", "{cfg}", "--distance-m", "-1", rc=2, why="--distance-m"),
+        C("teach", "{grey}", *TEACH, "-c", "{cfg}", rc=1, why="cannot run the daemon", env=NO_DAEMON),
+        C("teach", "{grey}", *TEACH, "-c", "{cfg}", rc=1, why="no proposal", env={"RANGED": "{fake_daemon}"}),
     ],
     "pattern": [
         C("pattern", *BOARD, "-o", "/proc/board.pdf", rc=2, why="cannot write"),
