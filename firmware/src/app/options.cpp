@@ -4,7 +4,6 @@
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
-#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 
@@ -101,11 +100,21 @@ bool parse_options(int argc, char** argv, Options& o, std::string& error) {
             o.propose_image = v;
         } else if (a == "--box") {
             if (!value(v)) return false;
+            // Four whole numbers, each at most 100000 (no image is larger; a box's corner stays in int's range).
             std::array<int, 4> b{};
-            char tail = 0;
-            if (std::sscanf(v.c_str(), "%d,%d,%d,%d%c", &b[0], &b[1], &b[2], &b[3], &tail) != 4 || b[0] < 0 || b[1] < 0 ||
-                b[2] < 1 || b[3] < 1) {
-                error = "--box: expected X,Y,W,H in pixels (X and Y at least 0, W and H at least 1), found \"" + v + "\"";
+            const char* p = v.c_str();
+            bool ok = true;
+            for (size_t k = 0; k < 4 && ok; ++k) {
+                char* end = nullptr;
+                errno = 0;
+                const long n = std::strtol(p, &end, 10);
+                ok = end != p && errno == 0 && n >= (k < 2 ? 0 : 1) && n <= 100000 && *end == (k < 3 ? ',' : '\0');
+                b[k] = static_cast<int>(n);
+                p = end + 1;
+            }
+            if (!ok) {
+                error = "--box: expected X,Y,W,H in whole pixels (X and Y 0 to 100000, W and H 1 to 100000), found \"" +
+                        v + "\"";
                 return false;
             }
             o.box = b;
