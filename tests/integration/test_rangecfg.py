@@ -164,8 +164,12 @@ def test_monitor_reconnects_when_the_daemon_restarts_and_names_what_it_shows(rec
     wait_for_frame(frames, 1, proc=d)
     out, err = tmp_path / "monitor.out", tmp_path / "monitor.err"
     with out.open("w") as fo, err.open("w") as fe:
+        # SIGINT at its default in the monitor, as Ctrl-C finds it in a terminal: a test run started in the
+        # background without job control (`make test &` in a script) passes SIGINT on ignored, and Python then
+        # installs no KeyboardInterrupt handler, so the monitor would never stop.
         m = subprocess.Popen([sys.executable, "-m", "rangecfg.cli", "monitor", "--modbus", f"127.0.0.1:{port}",
-                              "--json", "-c", str(cfg), "--seconds", "300"], stdout=fo, stderr=fe)
+                              "--json", "-c", str(cfg), "--seconds", "300"], stdout=fo, stderr=fe,
+                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         def records() -> list[dict]:
             return [json.loads(x) for x in out.read_text().splitlines() if x.strip()]
