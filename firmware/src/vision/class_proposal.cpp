@@ -18,20 +18,6 @@ namespace ranged {
 
 namespace {
 
-// The share of mask's pixels where the class's ranges take the image (hue may wrap through 0).
-cv::Mat in_ranges(const cv::Mat& hsv, const std::array<int, 3>& lo, const std::array<int, 3>& hi) {
-    cv::Mat m;
-    if (lo[0] <= hi[0]) {
-        cv::inRange(hsv, cv::Scalar(lo[0], lo[1], lo[2]), cv::Scalar(hi[0], hi[1], hi[2]), m);
-    } else {
-        cv::Mat a, b;
-        cv::inRange(hsv, cv::Scalar(lo[0], lo[1], lo[2]), cv::Scalar(179, hi[1], hi[2]), a);
-        cv::inRange(hsv, cv::Scalar(0, lo[1], lo[2]), cv::Scalar(hi[0], hi[1], hi[2]), b);
-        m = a | b;
-    }
-    return m;
-}
-
 double share(const cv::Mat& taken, const cv::Mat& where) {
     const int n = cv::countNonZero(where);
     return n ? static_cast<double>(cv::countNonZero(taken & where)) / n : 0.0;
@@ -177,7 +163,8 @@ bool propose_class(const cv::Mat& bgr, const ProposalRequest& rq, ClassProposal&
         const int v_min = std::clamp(static_cast<int>(percentile(val, floor_p) * v_frac), 25, 250);
         c.hsv_min = {(mode + h_lo + 180) % 180, s_min, v_min};
         c.hsv_max = {(mode + h_hi + 180) % 180, 255, 255};
-        const cv::Mat taken = in_ranges(hsv, c.hsv_min, c.hsv_max);
+        cv::Mat taken;
+        hsv_range_mask(hsv, c.hsv_min, c.hsv_max, taken);
         out.surroundings_matched = share(taken, around);
         if (out.surroundings_matched <= 0.01 || round == 6) {
             out.paint_fraction = share(taken, object);

@@ -79,6 +79,17 @@ int MonoRanger::filter_lag_frames() const {
     return lag;
 }
 
+void hsv_range_mask(const cv::Mat& hsv, const std::array<int, 3>& lo, const std::array<int, 3>& hi, cv::Mat& out) {
+    if (lo[0] <= hi[0]) {
+        cv::inRange(hsv, cv::Scalar(lo[0], lo[1], lo[2]), cv::Scalar(hi[0], hi[1], hi[2]), out);
+    } else {  // hue wraps through 0 (red)
+        cv::Mat a, b;
+        cv::inRange(hsv, cv::Scalar(lo[0], lo[1], lo[2]), cv::Scalar(179, hi[1], hi[2]), a);
+        cv::inRange(hsv, cv::Scalar(0, lo[1], lo[2]), cv::Scalar(hi[0], hi[1], hi[2]), b);
+        cv::bitwise_or(a, b, out);
+    }
+}
+
 void MonoRanger::class_mask(const ObjectClass& c, const cv::Mat& bgr, const cv::Mat& hsv, cv::Mat& mask) const {
     if (c.method == DetectMethod::Difference) {
         // The first paper: one colour channel minus grey, Otsu threshold; it adapts to exposure.
@@ -94,20 +105,10 @@ void MonoRanger::class_mask(const ObjectClass& c, const cv::Mat& bgr, const cv::
         cv::bitwise_and(mask, strong, mask);
         return;
     }
-    auto range = [&](const std::array<int, 3>& lo, const std::array<int, 3>& hi, cv::Mat& out) {
-        if (lo[0] <= hi[0]) {
-            cv::inRange(hsv, cv::Scalar(lo[0], lo[1], lo[2]), cv::Scalar(hi[0], hi[1], hi[2]), out);
-        } else {  // hue wraps through 0 (red)
-            cv::Mat a, b;
-            cv::inRange(hsv, cv::Scalar(lo[0], lo[1], lo[2]), cv::Scalar(179, hi[1], hi[2]), a);
-            cv::inRange(hsv, cv::Scalar(0, lo[1], lo[2]), cv::Scalar(hi[0], hi[1], hi[2]), b);
-            cv::bitwise_or(a, b, out);
-        }
-    };
-    range(c.hsv_min, c.hsv_max, mask);
+    hsv_range_mask(hsv, c.hsv_min, c.hsv_max, mask);
     for (const auto& r : c.extra_ranges) {
         cv::Mat more;
-        range({r[0], r[1], r[2]}, {r[3], r[4], r[5]}, more);
+        hsv_range_mask(hsv, {r[0], r[1], r[2]}, {r[3], r[4], r[5]}, more);
         cv::bitwise_or(mask, more, mask);
     }
 }

@@ -20,6 +20,9 @@ struct MonoTimings {
     double measure_ms = 0;  // full-resolution edges, undistortion, distance
 };
 
+// The pixels of an HSV image inside [lo, hi]; a hue range with lo above hi wraps through 0 (red).
+void hsv_range_mask(const cv::Mat& hsv, const std::array<int, 3>& lo, const std::array<int, 3>& hi, cv::Mat& out);
+
 class MonoRanger {
 public:
     explicit MonoRanger(std::vector<ObjectClass> classes);
