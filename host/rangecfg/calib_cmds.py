@@ -281,15 +281,21 @@ def cmd_focal(args, ranged: str) -> int:
     if args.object not in classes:
         raise UsageError(f"--object: {cfg_path} has no [[object]] named '{args.object}' "
                          f"(it has: {', '.join(map(str, classes)) or 'none'})")
-    img = cal.read_image(args.image)
+    return focal_from_class(args.image, classes[args.object], args.distance_m, args.output, ranged)
+
+
+def focal_from_class(image: str, cls: dict, distance_m: float, output: str | None, ranged: str) -> int:
+    """The focal length from an image of the class's object at distance_m (rangecfg focal, rangecfg teach)."""
+    name = cls.get("name")
+    img = cal.read_image(image)
     h, w = img.shape[:2]
-    out = _out(args.output) if args.output else None
-    obj = dict(classes[args.object])
+    out = _out(output) if output else None
+    obj = dict(cls)
     obj["filter_frames"] = 1
     f0 = 1000.0  # any focal length: with no distortion, extent_px is the width in pixels whatever f is
     with tempfile.TemporaryDirectory() as t:
         tp = Path(t) / "focal.toml"
-        lines = ["[camera]", f'source = "file:{Path(args.image).resolve()}"', f"focal_px = {f0}", "", "[[object]]"]
+        lines = ["[camera]", f'source = "file:{Path(image).resolve()}"', f"focal_px = {f0}", "", "[[object]]"]
         for k, v in obj.items():
             lines.append(f"{k} = {json.dumps(v)}")
         tp.write_text("\n".join(lines) + "\n")
@@ -305,21 +311,21 @@ def cmd_focal(args, ranged: str) -> int:
         rec["objects"]
     except (IndexError, ValueError, KeyError, TypeError) as e:
         raise Failure(f"{ranged} gave no record for the image (is it the ranged daemon?)") from e
-    found = [o for o in rec["objects"] if o["class"] == args.object and o.get("extent_px")]
+    found = [o for o in rec["objects"] if o["class"] == name and o.get("extent_px")]
     if not found:
-        raise UsageError(f"{args.image}: no '{args.object}' object found by its colour class")
+        raise UsageError(f"{image}: no '{name}' object found by its colour class")
     o = max(found, key=lambda x: x["extent_px"])
     if o.get("cut_off"):
-        raise UsageError(f"{args.image}: the object touches the image border; its full size is not visible")
+        raise UsageError(f"{image}: the object touches the image border; its full size is not visible")
     size_m = float(obj["size_m"])
     width_px, sd_px = float(o["extent_px"]), float(o.get("extent_sd_px", 0.0))
-    focal = width_px * args.distance_m / size_m
+    focal = width_px * distance_m / size_m
     # Uncertainty from the edge error: the standard error of the measured width, plus a floor of 0.05 px
     # per edge for what averaging over rows cannot remove (a slightly tilted object, blur asymmetry).
     sd_w = float(np.hypot(sd_px, 0.05 * np.sqrt(2)))
     sd_f = focal * sd_w / width_px
     result = {"focal_px": round(focal, 2), "uncertainty_px": round(sd_f, 2), "width_px": round(width_px, 3),
-              "image_size": [w, h], "distance_m": args.distance_m, "size_m": size_m}
+              "image_size": [w, h], "distance_m": distance_m, "size_m": size_m}
     if out is not None:
         fs = storage_for_writing(out, "-o")
         fs.write("calibration_time", time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
@@ -330,7 +336,7 @@ def cmd_focal(args, ranged: str) -> int:
         fs.write("avg_reprojection_error", 0.0)
         fs.write("focal_only", 1)
         fs.write("focal_uncertainty_px", sd_f)
-        fs.write("board", f"none (rangecfg focal: {args.object} of {size_m} m at {args.distance_m} m)")
+        fs.write("board", f"none (rangecfg focal: {name} of {size_m} m at {distance_m} m)")
         fs.release()
         result["file"] = str(out)
     print(json.dumps(result))

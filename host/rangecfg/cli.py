@@ -16,6 +16,8 @@ from rangecfg.errors import Failure, UsageError, one_line
 from rangecfg.files import output_folder
 
 Handler = Callable[[argparse.Namespace], int]
+# The config focal and teach read and write when -c is not given.
+INSTALLED_CONFIG = os.environ.get("RANGECFG_CONFIG", "/etc/ranged/ranged.toml")
 
 
 def _daemon() -> str:
@@ -259,7 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="example: rangecfg focal box_1m.png -c ranged.toml --object red_box --distance-m 1.0 "
                               "-o calib/focal.yaml")
     f.add_argument("image", help="image of the object at --distance-m")
-    f.add_argument("-c", "--config", default=os.environ.get("RANGECFG_CONFIG", "/etc/ranged/ranged.toml"),
+    f.add_argument("-c", "--config", default=INSTALLED_CONFIG,
                    help="config with the object class (default $RANGECFG_CONFIG or /etc/ranged/ranged.toml)")
     f.add_argument("--object", required=True, help="the [[object]] name")
     f.add_argument("--distance-m", type=float, required=True, help="distance of the object from the camera, m")
@@ -274,7 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="example: rangecfg teach box_1m.png -c ranged.toml --object red_box --box 250,180,140,"
                               "120 --size-m 0.20 --other-size-m 0.15 --distance-m 1.0 -o calib/focal.yaml")
     t.add_argument("image", help="an image of the object, from the sensor's camera")
-    t.add_argument("-c", "--config", default=os.environ.get("RANGECFG_CONFIG", "/etc/ranged/ranged.toml"),
+    t.add_argument("-c", "--config", default=INSTALLED_CONFIG,
                    help="config to write the class into (default $RANGECFG_CONFIG or /etc/ranged/ranged.toml)")
     t.add_argument("--object", required=True, help="the class's name (an [[object]] of that name is replaced)")
     t.add_argument("--box", required=True, help="X,Y,W,H: the box around the object, pixels of the image")

@@ -11,7 +11,6 @@ import argparse
 import json
 import re
 import subprocess
-import tempfile
 from pathlib import Path
 
 import cv2
@@ -165,15 +164,9 @@ def cmd_teach(args: argparse.Namespace, ranged: str) -> int:
     if args.distance_m is not None:
         from rangecfg import calib_cmds
 
-        # The focal length from the same image, with the class just proposed (not yet in the config: a config
-        # with objects and no calibration is not valid until the calibration exists).
-        with tempfile.TemporaryDirectory() as t:
-            tmp_cfg = Path(t) / "teach.toml"
-            tmp_cfg.write_text('[camera]\nsource = "file:/unused.mkv"\n\n[[object]]\n'
-                               + "".join(f"{k} = {json.dumps(v)}\n" for k, v in c.items()), encoding="utf-8")
-            focal = argparse.Namespace(image=args.image, config=str(tmp_cfg), object=args.object,
-                                       distance_m=args.distance_m, output=args.output)
-            calib_cmds.cmd_focal(focal, ranged)
+        # The class just proposed, not yet in the config (a config with objects and no calibration is not valid
+        # until the calibration exists).
+        calib_cmds.focal_from_class(args.image, c, args.distance_m, args.output, ranged)
         calibration = Path(args.output) if args.output else None
     how = write_class(config, c, calibration)
     best = proposal["detected"][0]
