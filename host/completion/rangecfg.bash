@@ -120,7 +120,7 @@ _rangecfg_value() {
 # What positional N of PATH|N completes to.
 _rangecfg_positional() {
     case "$1" in
-        'synth|0') echo '@files demo approach fast crowd flicker intruder distances multi empty crossing stereo-approach outline' ;;
+        'synth|0') echo '@files demo approach fast crowd flicker intruder distances multi empty crossing stereo-approach outline marker' ;;
         'focal|0') echo '@files' ;;
         'teach|0') echo '@files' ;;
         'config check|0') echo '@files' ;;

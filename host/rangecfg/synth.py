@@ -1,7 +1,8 @@
 """Synthesized recordings with ground truth, rendered through a real camera model.
 
-A scene is flat, fronto-parallel rectangles (the objects) in front of a textured background plane,
-seen by a pinhole camera with lens distortion. Each pixel's value is the object's coverage of that
+A scene is flat rectangles (the objects: painted boxes, or printed ArUco markers on white paper), each
+facing the camera or turned out of the image plane, in front of a textured background plane, seen by a
+pinhole camera with lens distortion. Each pixel's value is the object's coverage of that
 pixel, found by supersampling rays that are undistorted exactly (so the truth is exact), blended
 with the background, integrated over the exposure (motion blur), scaled by the exposure gain,
 given shot and read noise, clipped and quantized. Ground truth (distance along the optical axis,
@@ -20,6 +21,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from rangecfg import markers
 from rangecfg.demo_object import PAINT, RED_BOX
 
 # Linear radiance of the object colours, BGR in [0, 1] (saturated paints under normal light).
@@ -31,6 +33,13 @@ COLOURS: dict[str, tuple[float, float, float]] = {
     "white": (0.86, 0.86, 0.86),
     "black": (0.03, 0.03, 0.03),
 }
+
+# A printed marker: matte paper and black ink (reflectance), and the paper's white margin around the black
+# square (the quiet zone a detector needs), a quarter of the square's side on each side.
+MARKER_PAPER = 0.85
+MARKER_INK = 0.04
+MARKER_QUIET = 0.25
+MAX_YAW_DEG = 80.0  # beyond, a marker is a sliver no detector reads and the rays graze the plane
 
 
 @dataclass
@@ -64,6 +73,20 @@ class SceneObject:
     textured: bool = False
     angle_deg: float = 0.0  # turned about the camera's axis: the width side's angle from the image's horizontal
     printed: bool = False  # a dark label band and a white logo inside, as print on a real box
+    # A printed ArUco marker: size_m is its black square's side (OpenCV's marker length, border included); the
+    # object is that square on white paper with a quiet zone of MARKER_QUIET of the side around it.
+    marker_id: int | None = None
+    marker_dictionary: str = "4x4_50"
+    # Turned out of the image plane about the vertical axis through its centre (after angle_deg): positive
+    # brings its right side nearer the camera.
+    yaw_deg: float = 0.0
+
+    def half_extent(self, paper: bool = False) -> tuple[float, float]:
+        """Half its width and height; with paper, a marker's quiet zone included (what is drawn)."""
+        w, h = self.size_m
+        if paper and self.marker_id is not None:
+            w, h = w * (1 + 2 * MARKER_QUIET), h * (1 + 2 * MARKER_QUIET)
+        return w / 2, h / 2
 
     def to_object(self, px: np.ndarray, py: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Offsets from the centre in the camera's x, y (metres, on the object's plane) to the object's own axes."""
@@ -145,6 +168,7 @@ class Renderer:
             base = 0.18 + 0.35 * grey[..., None]
             self.bg_tex = (base * (0.85 + 0.3 * tint)).astype(np.float32)
         self.obj_tex = _texture(np.random.default_rng(scene.seed + 7), 512, 4)
+        self._marker_cells: dict[tuple[str, int], np.ndarray] = {}
         w, h = self.cam.width_px, self.cam.height_px
         # Exact rays of every sub-pixel sample, computed once (about 1.5 s at 640x480): frames then only slice.
         ss = self.SUPERSAMPLE
@@ -173,12 +197,13 @@ class Renderer:
         return cv2.remap(self.bg_tex, mx.astype(np.float32), my.astype(np.float32), cv2.INTER_LINEAR,
                          borderMode=cv2.BORDER_REFLECT)
 
-    def project_box(self, obj: SceneObject, t_s: float) -> tuple[int, int, int, int] | None:
-        """Bounding box in the (distorted) image, x, y, w, h in pixels, clipped; None when not in view."""
+    def project_box(self, obj: SceneObject, t_s: float, paper: bool = False) -> tuple[int, int, int, int] | None:
+        """Bounding box in the (distorted) image, x, y, w, h in pixels, clipped; None when not in view. A marker's
+        is its black square's; with paper, its quiet zone's (what render draws)."""
         x, y, z = obj.position(t_s)
         if z <= 0.05:
             return None
-        hw, hh = obj.size_m[0] / 2, obj.size_m[1] / 2
+        hw, hh = obj.half_extent(paper)
         s = np.linspace(-1, 1, 41)
         edge = np.concatenate([
             np.stack([hw * s, np.full_like(s, -hh)], 1), np.stack([hw * s, np.full_like(s, hh)], 1),
@@ -186,7 +211,15 @@ class Renderer:
         if obj.angle_deg:
             a = math.radians(obj.angle_deg)
             edge = edge @ np.array([[math.cos(a), math.sin(a)], [-math.sin(a), math.cos(a)]])
-        pts3 = np.concatenate([edge[:, :1] + x - self.x_offset_m, edge[:, 1:] + y, np.full((len(edge), 1), z)], 1)
+        if obj.yaw_deg:
+            b = math.radians(obj.yaw_deg)
+            pts3 = np.concatenate([math.cos(b) * edge[:, :1] + x - self.x_offset_m, edge[:, 1:] + y,
+                                   -math.sin(b) * edge[:, :1] + z], 1)
+            if pts3[:, 2].min() <= 0.05:
+                return None
+        else:
+            pts3 = np.concatenate([edge[:, :1] + x - self.x_offset_m, edge[:, 1:] + y,
+                                   np.full((len(edge), 1), z)], 1)
         img, _ = cv2.projectPoints(pts3, np.zeros(3), np.zeros(3), self.k, self.d)
         img = img.reshape(-1, 2)
         x0, y0 = img.min(0)
@@ -198,6 +231,47 @@ class Renderer:
         if xb < xa or yb < ya:
             return None
         return int(xa), int(ya), int(xb - xa + 1), int(yb - ya + 1)
+
+    def _on_plane(self, obj: SceneObject, xn: np.ndarray, yn: np.ndarray, x: float, y: float, z: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+        """Where the rays (xn, yn, 1) meet the object's plane, in the object's own axes from its centre (metres).
+        A ray that misses the plane (parallel, or meeting it behind the camera) gets infinity."""
+        if not obj.yaw_deg:
+            # Facing the camera: the plane z = const (kept exactly so, for the truths already recorded).
+            return obj.to_object(xn * z + self.x_offset_m - x, yn * z - y)
+        b = math.radians(obj.yaw_deg)
+        cb, sb = math.cos(b), math.sin(b)
+        ox, oy, oz = x - self.x_offset_m, y, z  # the centre from this camera
+        # The plane's normal is the camera's z axis turned by yaw about its y axis: (sin b, 0, cos b).
+        denom = sb * xn + cb
+        s = (sb * ox + cb * oz) / np.where(denom > 1e-9, denom, 1.0)
+        hit = (denom > 1e-9) & (s > 0)
+        # The hit point from the centre, turned back by -yaw into the plane's axes (before angle_deg).
+        qx = cb * (s * xn - ox) - sb * (s - oz)
+        qy = s * yn - oy
+        qx = np.where(hit, qx, np.inf)
+        qy = np.where(hit, qy, np.inf)
+        return obj.to_object(qx, qy)
+
+    def _marker(self, obj: SceneObject, px: np.ndarray, py: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Coverage (the paper) and reflectance of a printed marker at the object coordinates: the bit pattern
+        sampled by nearest neighbour, one sample a sub-pixel (the supersampling anti-aliases the edges)."""
+        key = (obj.marker_dictionary, int(obj.marker_id or 0))
+        cells = self._marker_cells.get(key)
+        if cells is None:
+            cells = self._marker_cells[key] = markers.marker_cells(*key)
+        n = cells.shape[0]
+        side = obj.size_m[0]
+        hw, hh = obj.half_extent(paper=True)
+        paper = (np.abs(px) <= hw) & (np.abs(py) <= hh)
+        # Clipped first so that a ray off the plane (infinity) indexes nothing.
+        ci = np.floor(np.clip((px / side + 0.5) * n, -1, n)).astype(np.int64)
+        ri = np.floor(np.clip((py / side + 0.5) * n, -1, n)).astype(np.int64)
+        in_square = (ci >= 0) & (ci < n) & (ri >= 0) & (ri < n)
+        ink = np.zeros(px.shape, bool)
+        ink[in_square] = cells[ri[in_square], ci[in_square]] < 128
+        refl = np.where(ink, MARKER_INK, MARKER_PAPER).astype(np.float32)
+        return paper.astype(np.float32), refl * paper
 
     @staticmethod
     def _print(obj: SceneObject, px: np.ndarray, py: np.ndarray, cov: np.ndarray, col: np.ndarray) -> np.ndarray:
@@ -221,7 +295,8 @@ class Renderer:
         order = sorted(self.scene.objects, key=lambda o: -o.position(t_s)[2])
         ss = self.SUPERSAMPLE
         for obj in order:
-            ends = [self.project_box(obj, t_s - exposure_s / 2), self.project_box(obj, t_s + exposure_s / 2)]
+            ends = [self.project_box(obj, t_s - exposure_s / 2, paper=True),
+                    self.project_box(obj, t_s + exposure_s / 2, paper=True)]
             # Enough time samples that the object moves at most about half a pixel between them.
             if ends[0] and ends[1]:
                 move_px = max(abs(a - b) for a, b in zip(ends[0], ends[1], strict=False))
@@ -229,7 +304,7 @@ class Renderer:
             else:
                 n_t = 8 if exposure_s > 0 else 1
             times = [t_s + exposure_s * ((i + 0.5) / n_t - 0.5) for i in range(n_t)] if exposure_s > 0 else [t_s]
-            boxes = [b for b in (self.project_box(obj, t) for t in times) if b]
+            boxes = [b for b in (self.project_box(obj, t, paper=True) for t in times) if b]
             if not boxes:
                 continue
             xa = max(0, min(b[0] for b in boxes) - 2)
@@ -243,7 +318,12 @@ class Renderer:
             acc_col = np.zeros((yb - ya, xb - xa, 3), np.float32)
             for t in times:
                 x, y, z = obj.position(t)
-                px, py = obj.to_object(xn * z + self.x_offset_m - x, yn * z - y)
+                px, py = self._on_plane(obj, xn, yn, x, y, z)
+                if obj.marker_id is not None:
+                    cov, refl = self._marker(obj, px, py)
+                    acc_cov += cov.reshape(yb - ya, ss, xb - xa, ss).mean(axis=(1, 3))
+                    acc_col += refl.reshape(yb - ya, ss, xb - xa, ss).mean(axis=(1, 3))[..., None]
+                    continue
                 inside = (np.abs(px) <= obj.size_m[0] / 2) & (np.abs(py) <= obj.size_m[1] / 2)
                 cov = inside.astype(np.float32)
                 if obj.textured:
@@ -363,8 +443,11 @@ def render_scene(scene: Scene, out_dir: Path, fmt: str = "video",
                     continue
                 bx, by, bw, bh = box
                 full = (bx > 0 and by > 0 and bx + bw < cam.width_px and by + bh < cam.height_px)
-                objs.append({"id": o.id, "class": o.cls, "distance_m": round(z, 6), "bbox": list(box),
-                             "in_full_view": full})
+                entry = {"id": o.id, "class": o.cls, "distance_m": round(z, 6), "bbox": list(box),
+                         "in_full_view": full}
+                if o.marker_id is not None:
+                    entry["marker_id"] = o.marker_id
+                objs.append(entry)
                 anchor = (bx + bw / 2, by + bh / 2)
                 for ln in scene.lines:
                     a, b = ln["from_px"], ln["to_px"]
@@ -403,11 +486,55 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
                    "exposure_gain": cam.exposure_gain, "shutter_fraction": cam.shutter_fraction},
         "baseline_m": scene.baseline_m, "background": scene.background, "background_m": scene.background_m,
         "flicker": scene.flicker,
-        "objects": [{"id": o.id, "class": o.cls, "size_m": list(o.size_m), "keyframes": [list(k) for k in o.keyframes],
-                     "textured": o.textured, **({"colour": list(o.colour)} if o.colour else {})}
-                    for o in scene.objects],
+        "objects": [_object_to_dict(o) for o in scene.objects],
         "lines": scene.lines,
     }
+
+
+def _object_to_dict(o: SceneObject) -> dict[str, Any]:
+    d: dict[str, Any] = {"id": o.id, "class": o.cls, "size_m": list(o.size_m),
+                         "keyframes": [list(k) for k in o.keyframes], "textured": o.textured}
+    if o.colour:
+        d["colour"] = list(o.colour)
+    # The rest only when set: a scene written before them reads back the same, byte for byte.
+    if o.angle_deg:
+        d["angle_deg"] = o.angle_deg
+    if o.printed:
+        d["printed"] = True
+    if o.marker_id is not None:
+        d["marker_id"] = o.marker_id
+        d["marker_dictionary"] = o.marker_dictionary
+    if o.yaw_deg:
+        d["yaw_deg"] = o.yaw_deg
+    return d
+
+
+OBJECT_KEYS = {"id", "class", "size_m", "keyframes", "colour", "textured", "angle_deg", "printed", "marker_id",
+               "marker_dictionary", "yaw_deg"}
+
+
+def _marker_fields(o: dict[str, Any], w: str, size: tuple[float, float]) -> tuple[int | None, str]:
+    """A marker object's id and dictionary, checked; (None, default) for any other object."""
+    if "marker_id" not in o:
+        if "marker_dictionary" in o:
+            raise SceneError(f"{w}.marker_dictionary: only with marker_id")
+        return None, "4x4_50"
+    name = o.get("marker_dictionary", "4x4_50")
+    short = markers.dictionary_name(name) if isinstance(name, str) else None
+    if short is None:
+        raise SceneError(f"{w}.marker_dictionary: unknown ArUco dictionary {name!r}; expected one of "
+                         f"{', '.join(markers.DICTIONARIES)}")
+    mid = o["marker_id"]
+    count = markers.marker_count(short)
+    if isinstance(mid, bool) or not isinstance(mid, int) or not 0 <= mid < count:
+        raise SceneError(f"{w}.marker_id: expected a whole number 0 to {count - 1} (the markers of {short}), "
+                         f"found {mid!r}")
+    if size[0] != size[1]:
+        raise SceneError(f"{w}.size_m: a marker is square (its black square's side), found {list(size)}")
+    for key in ("textured", "printed", "colour"):
+        if o.get(key):
+            raise SceneError(f"{w}.{key}: not with marker_id (a marker is black ink on white paper)")
+    return mid, short
 
 
 def resize_scene(scene: Scene, width_px: int, height_px: int) -> None:
@@ -471,13 +598,17 @@ def scene_from_dict(d: dict[str, Any], where: str = "scene") -> Scene:
     for i, o in enumerate(_list(d.get("objects", []), f"{where}: objects")):
         w = f"{where}: objects[{i}]"
         o = _table(o, w)
+        for k in o:
+            if k not in OBJECT_KEYS:
+                raise SceneError(f"{w}: unknown key '{k}'")
         kfs = [tuple(float(v) for v in k) for k in _require(o, "keyframes", w)]
         if not kfs or any(len(k) != 4 for k in kfs):
             raise SceneError(f"{w}.keyframes: expected [[t_s, x_m, y_m, z_m], ...]")
         size = _require(o, "size_m", w)
         size_t = (float(size), float(size)) if isinstance(size, (int, float)) else (float(size[0]), float(size[1]))
         cls = str(_require(o, "class", w))
-        if cls not in COLOURS and "colour" not in o:
+        marker_id, marker_dict = _marker_fields(o, w, size_t)
+        if cls not in COLOURS and "colour" not in o and marker_id is None:
             raise SceneError(f"{w}.class: '{cls}' has no built-in colour ({', '.join(COLOURS)}); give 'colour'")
         colour = o.get("colour")
         if colour is not None and not (isinstance(colour, list) and len(colour) == 3
@@ -486,10 +617,14 @@ def scene_from_dict(d: dict[str, Any], where: str = "scene") -> Scene:
         angle = o.get("angle_deg", 0.0)
         if not isinstance(angle, (int, float)) or not -180 <= angle <= 180:
             raise SceneError(f"{w}.angle_deg: expected -180 to 180 degrees, found {angle!r}")
+        yaw = o.get("yaw_deg", 0.0)
+        if isinstance(yaw, bool) or not isinstance(yaw, (int, float)) or not -MAX_YAW_DEG <= yaw <= MAX_YAW_DEG:
+            raise SceneError(f"{w}.yaw_deg: expected -{MAX_YAW_DEG:g} to {MAX_YAW_DEG:g} degrees, found {yaw!r}")
         objs.append(SceneObject(id=int(o.get("id", i + 1)), cls=cls, size_m=size_t, keyframes=kfs,  # type: ignore[arg-type]
                                 colour=tuple(o["colour"]) if "colour" in o else None,  # type: ignore[arg-type]
                                 textured=bool(o.get("textured", False)), angle_deg=float(angle),
-                                printed=bool(o.get("printed", False))))
+                                printed=bool(o.get("printed", False)), marker_id=marker_id,
+                                marker_dictionary=marker_dict, yaw_deg=float(yaw)))
     frames = int(_require(d, "frames", where))
     if frames < 1:
         raise SceneError(f"{where}: frames: expected at least 1")
@@ -594,6 +729,38 @@ def _outline() -> dict[str, Any]:
     return {"name": "outline", "frames": hold * len(angles), "fps": 30.0, "objects": objs}
 
 
+# The marker preset's marker: ArUco 4x4_50 id 7, a 0.15 m black square.
+MARKER_PRESET = {"marker_id": 7, "marker_dictionary": "4x4_50", "size_m": 0.15}
+MARKER_FACING_M = (0.5, 0.75, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0)
+MARKER_TURNED_M = (0.5, 0.75, 1.0, 1.5, 2.0, 2.5, 3.0)
+MARKER_YAW_DEG = 45.0
+
+
+def _marker(hold: int = 10) -> dict[str, Any]:
+    # Holds of a printed marker off the image's centre: facing the camera at 0.5 to 5 m, then turned 45 degrees
+    # away at 0.5 to 3 m. It moves between two exposures (0.3 of a frame after one, 0.3 before the next; the
+    # shutter is open for the middle half), so every frame of a hold is still.
+    fps = 30.0
+    holds = [(z, 0.0) for z in MARKER_FACING_M] + [(z, MARKER_YAW_DEG) for z in MARKER_TURNED_M]
+    kfs: list[list[float]] = []
+    for j, (z, _) in enumerate(holds):
+        t0 = j * hold / fps
+        x = 0.15 * z * math.sin(j * 1.7) * 0.6
+        y = 0.12 * z * math.cos(j * 2.3) * 0.5
+        kfs += [[t0 - 0.3 / fps, x, y, z], [t0 + (hold - 0.7) / fps, x, y, z]]
+    # One object per turn, each present only during its own holds (elsewhere behind the camera).
+    objs = []
+    for k, yaw in enumerate((0.0, MARKER_YAW_DEG)):
+        mine: list[list[float]] = []
+        for h, (_, hold_yaw) in enumerate(holds):
+            if hold_yaw == yaw:
+                mine += kfs[2 * h:2 * h + 2]
+            else:
+                mine += [[kfs[2 * h][0], 0.0, 0.0, -1.0], [kfs[2 * h + 1][0], 0.0, 0.0, -1.0]]
+        objs.append({"id": k + 1, "class": "marker", **MARKER_PRESET, "yaw_deg": yaw, "keyframes": mine})
+    return {"name": "marker", "frames": hold * len(holds), "fps": fps, "objects": objs}
+
+
 def _multi() -> dict[str, Any]:
     spec = [("red", -0.6, 2.0), ("green", -0.2, 1.2), ("blue", 0.25, 2.8), ("yellow", 0.7, 1.6), ("white", 0.0, 3.5),
             ("black", 0.45, 2.2)]
@@ -694,7 +861,7 @@ def _stereo_approach() -> dict[str, Any]:
 PRESETS = {"demo": _demo, "approach": _approach, "fast": _fast, "crowd": _crowd, "flicker": _flicker,
            "intruder": _intruder,
            "distances": _distances, "multi": _multi, "empty": _empty,
-           "crossing": _crossing, "stereo-approach": _stereo_approach, "outline": _outline}
+           "crossing": _crossing, "stereo-approach": _stereo_approach, "outline": _outline, "marker": _marker}
 
 
 def load_scene(spec: str) -> Scene:
