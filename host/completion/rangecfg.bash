@@ -20,7 +20,7 @@ _rangecfg_opts() {
         'calibrate stereo') echo '-h --help --camera --left --right --board --square-m --marker-m --dictionary -o --output --report --min-views --no-reject --preview --max-frames --timeout-s' ;;
         'focal') echo '-h --help -c --config --object --distance-m -o --output' ;;
         'teach') echo '-h --help -c --config --object --box --size-m --other-size-m --distance-m -o --output --png' ;;
-        'pattern') echo '-h --help --board --square-m --marker-m --dictionary --paper -o --output' ;;
+        'pattern') echo '-h --help --board --square-m --marker-m --dictionary --marker --size-m --paper -o --output' ;;
         'config') echo '-h --help' ;;
         'config init') echo '-h --help --use --camera -o --output --force' ;;
         'config check') echo '-h --help' ;;
@@ -91,6 +91,8 @@ _rangecfg_value() {
         'pattern|--square-m') echo '@none' ;;
         'pattern|--marker-m') echo '@none' ;;
         'pattern|--dictionary') echo '@none' ;;
+        'pattern|--marker') echo '@none' ;;
+        'pattern|--size-m') echo '@none' ;;
         'pattern|--paper') echo '@none' ;;
         'pattern|-o') echo '@files' ;;
         'pattern|--output') echo '@files' ;;

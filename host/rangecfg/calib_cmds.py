@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from rangecfg import calibrate as cal
-from rangecfg import preview, progress
+from rangecfg import markers, preview, progress
 from rangecfg.errors import Failure, UsageError, file_error, one_line
 from rangecfg.files import opencv_quiet, output_file, output_image, read_text, storage_for_writing
 
@@ -24,8 +24,11 @@ PREVIEW_TITLE = "rangecfg calibrate"
 
 
 def _board(args) -> cal.Board:
+    name = getattr(args, "dictionary", None) or "DICT_5X5_100"
+    # The short names (5x5_100) of --marker and the config's marker_dictionary work here too.
+    short = markers.dictionary_name(name)
     return cal.parse_board(args.board, args.square_m, getattr(args, "marker_m", None),
-                           getattr(args, "dictionary", "DICT_5X5_100"))
+                           "DICT_" + short.upper() if short else name)
 
 
 def _out(path: str, option: str = "-o") -> Path:
@@ -343,14 +346,52 @@ def focal_from_class(image: str, cls: dict, distance_m: float, output: str | Non
     return 0
 
 
+def _marker_spec(args) -> cal.MarkerSpec:
+    """--marker ID --size-m S [--dictionary D], checked: one marker, not with the board's options."""
+    for given, option in ((args.board, "--board"), (args.square_m, "--square-m"), (args.marker_m, "--marker-m")):
+        if given is not None:
+            raise UsageError(f"{option}: not with --marker (one marker is printed, its side given by --size-m)")
+    name = args.dictionary or "4x4_50"
+    short = markers.dictionary_name(name)
+    if short is None:
+        raise UsageError(f"--dictionary: unknown ArUco dictionary '{name}'; expected one of "
+                         f"{', '.join(markers.DICTIONARIES)}")
+    count = markers.marker_count(short)
+    if not 0 <= args.marker < count:
+        raise UsageError(f"--marker: {args.marker} is not a marker of {short} (ids 0 to {count - 1})")
+    if args.size_m is None:
+        raise UsageError("--size-m: needed with --marker (the side of the marker's black square, metres)")
+    if not args.size_m > 0:  # NaN too
+        raise UsageError(f"--size-m: expected the black square's side in metres, above 0, found {args.size_m}")
+    if args.size_m < cal.MARKER_MIN_M:
+        raise UsageError(f"--size-m: at least {cal.MARKER_MIN_M} m ({cal.MARKER_MIN_M * 1000:g} mm) to print, "
+                         f"found {args.size_m}")
+    return cal.MarkerSpec(short, args.marker, args.size_m)
+
+
 def cmd_pattern(args) -> int:
-    board = _board(args)
+    if args.marker is not None:
+        target: cal.Board | cal.MarkerSpec = _marker_spec(args)
+    else:
+        if args.size_m is not None:
+            raise UsageError("--size-m: only with --marker (a board's squares are --square-m)")
+        if args.board is None:
+            raise UsageError("--board or --marker: one of them is needed (a calibration board, or one ArUco marker)")
+        if args.square_m is None:
+            raise UsageError("--square-m: needed with --board (the side of a square, metres)")
+        target = _board(args)
     out = Path(args.output)
     for written in (out.with_suffix(".pdf"), out.with_suffix(".png")):  # what -o names is these two
         _out(str(written))
     try:
-        files = cal.pattern(board, args.paper, out)
+        if isinstance(target, cal.MarkerSpec):
+            files = cal.marker_pattern(target, args.paper, out)
+        else:
+            files = cal.pattern(target, args.paper, out)
     except OSError as e:  # reportlab writing the PDF
         raise file_error(f"-o {out.with_suffix('.pdf')}", e, "write") from e
-    print(json.dumps({"files": [str(f) for f in files]}))
+    info: dict[str, object] = {"files": [str(f) for f in files]}
+    if isinstance(target, cal.MarkerSpec):
+        info["png_dpi"] = cal.PATTERN_DPI
+    print(json.dumps(info))
     return 0

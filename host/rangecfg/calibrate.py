@@ -12,13 +12,16 @@ import datetime as _dt
 import glob
 import math
 import re
+import struct
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from rangecfg.errors import UsageError
+from rangecfg import markers
+from rangecfg.errors import UsageError, file_error
 from rangecfg.files import storage_for_writing, write_image
 
 SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-4)
@@ -434,15 +437,40 @@ def stereo_report(path: Path, r: StereoResult, left_img: np.ndarray, right_img: 
 
 # ---- Printable target ----
 
-def pattern(board: Board, paper: str, out: Path) -> list[Path]:
-    """A printable target at exact scale (PDF, vector) and a 300 dpi PNG, with a 100 mm scale bar."""
+PATTERN_DPI = 300  # the PNG beside the PDF
+
+
+def _page(paper: str) -> tuple[float, float]:
+    """The paper's portrait size in points."""
     from reportlab.lib.pagesizes import A4, letter
-    from reportlab.lib.units import mm
-    from reportlab.pdfgen import canvas
 
     page = {"a4": A4, "letter": letter}.get(paper.lower())
     if page is None:
         raise UsageError(f"--paper: expected a4 or letter, found '{paper}'")
+    return page
+
+
+def _write_png(path: Path, img: np.ndarray, dpi: int = PATTERN_DPI) -> None:
+    """A PNG that says its resolution (a pHYs chunk): a viewer or print dialogue then prints it at its size."""
+    ok, data = cv2.imencode(".png", img, [cv2.IMWRITE_PNG_COMPRESSION, 9])
+    if not ok:
+        raise UsageError(f"-o {path}: cannot encode the PNG")
+    raw = data.tobytes()
+    body = b"pHYs" + struct.pack(">IIB", round(dpi / 0.0254), round(dpi / 0.0254), 1)  # pixels a metre
+    chunk = struct.pack(">I", 9) + body + struct.pack(">I", zlib.crc32(body))
+    end_of_ihdr = 8 + 8 + 13 + 4  # signature, then IHDR: length, type, 13 bytes, CRC
+    try:
+        path.write_bytes(raw[:end_of_ihdr] + chunk + raw[end_of_ihdr:])
+    except OSError as e:
+        raise file_error(f"-o {path}", e, "write") from e
+
+
+def pattern(board: Board, paper: str, out: Path) -> list[Path]:
+    """A printable target at exact scale (PDF, vector) and a 300 dpi PNG, with a 100 mm scale bar."""
+    from reportlab.lib.units import mm
+    from reportlab.pdfgen import canvas
+
+    page = _page(paper)
     squares_x = board.cols + 1 if board.kind == "chess" else board.cols
     squares_y = board.rows + 1 if board.kind == "chess" else board.rows
     sq = board.square_m * 1000 * mm
@@ -504,7 +532,114 @@ def pattern(board: Board, paper: str, out: Path) -> list[Path]:
     c.showPage()
     c.save()
     png = out.with_suffix(".png")
-    write_image(png, png_img, "-o", [cv2.IMWRITE_PNG_COMPRESSION, 9])
+    _write_png(png, png_img)
+    return [pdf, png]
+
+
+MARKER_MIN_M = 0.005  # a smaller marker's cells are a few printer dots
+MARKER_MARGIN_MM = 8.0  # the ink stays this far from the sheet's edge (printers leave about 5 mm)
+MARKER_CAPTION_MM = 24.0  # the scale bar, its numbers and the two caption lines, below the quiet zone
+
+
+@dataclass(frozen=True)
+class MarkerSpec:
+    dictionary: str  # short name, markers.DICTIONARIES
+    marker_id: int
+    size_m: float  # the black square's side, its border included
+
+    @property
+    def cells(self) -> int:
+        """Cells across the black square: the bits and the one-cell border on each side."""
+        return int(markers.dictionary(self.dictionary).markerSize) + 2
+
+
+def _marker_layout(spec: MarkerSpec, page: tuple[float, float]) -> tuple[tuple[float, float], float, float] | None:
+    """Page (portrait, else landscape) and the marker's lower left corner, in points; None when it does not fit.
+    The quiet zone (one cell of white around the black square) may reach into the printer's margin, since it is
+    paper, but the ink may not; the scale bar and caption go below the quiet zone."""
+    from reportlab.lib.units import mm
+
+    side = spec.size_m * 1000 * mm
+    quiet, margin, caption = side / spec.cells, MARKER_MARGIN_MM * mm, MARKER_CAPTION_MM * mm
+    for w, h in (page, (page[1], page[0])):
+        if side + 2 * max(quiet, margin) > w:
+            continue
+        lo = margin + caption + quiet
+        hi = h - side - max(quiet, margin)
+        if lo <= hi:
+            return (w, h), (w - side) / 2, min(max((h - side) / 2, lo), hi)
+    return None
+
+
+def _marker_max_m(spec: MarkerSpec, page: tuple[float, float]) -> float:
+    """The largest side that _marker_layout places on this paper, metres (rounded down to the millimetre)."""
+    n = spec.cells
+    best = 0.0
+    for w, h in (page, (page[1], page[0])):
+        w_mm, h_mm = w / 72 * 25.4, h / 72 * 25.4
+        across = min(w_mm - 2 * MARKER_MARGIN_MM, w_mm * n / (n + 2))
+        room = h_mm - MARKER_CAPTION_MM - MARKER_MARGIN_MM
+        down = min((room - MARKER_MARGIN_MM) / (1 + 1 / n), room / (1 + 2 / n))
+        best = max(best, min(across, down))
+    return math.floor(best) / 1000
+
+
+def marker_pattern(spec: MarkerSpec, paper: str, out: Path) -> list[Path]:
+    """One ArUco marker at exact scale, centred on the page (PDF, vector), its quiet zone, a caption and a 100 mm
+    scale bar with millimetre ticks; the marker and its quiet zone as a PNG at PATTERN_DPI beside it."""
+    from reportlab.lib.units import mm
+    from reportlab.pdfgen import canvas
+
+    layout = _marker_layout(spec, _page(paper))
+    if layout is None:
+        quiet_mm = spec.size_m * 1000 / spec.cells
+        raise UsageError(f"--size-m: a {spec.size_m * 1000:.1f} mm marker with its quiet zone ({quiet_mm:.1f} mm of "
+                         f"white on each side) and scale bar does not fit on {paper}; at most "
+                         f"{_marker_max_m(spec, _page(paper)):.3f} m")
+    page, ox, oy = layout
+    side = spec.size_m * 1000 * mm
+    n = spec.cells
+    cell = side / n
+    bits = markers.marker_cells(spec.dictionary, spec.marker_id)
+    pdf = out.with_suffix(".pdf")
+    c = canvas.Canvas(str(pdf), pagesize=page)
+    c.setTitle(f"ranged marker {spec.dictionary} id {spec.marker_id}, {spec.size_m * 1000:.1f} mm")
+    # The black cells as one path, so that a viewer's anti-aliasing shows no seams between neighbours.
+    path = c.beginPath()
+    for r in range(n):
+        for col in range(n):
+            if bits[r, col] < 128:
+                path.rect(ox + col * cell, oy + side - (r + 1) * cell, cell, cell)
+    c.drawPath(path, stroke=0, fill=1)
+    # Scale bar below the quiet zone: 100 mm, ticks every millimetre, longer at 5 and 10, numbered at 10.
+    top = oy - cell - 3 * mm
+    x0, y0 = (page[0] - 100 * mm) / 2, top - 5 * mm
+    c.setLineWidth(0.5)
+    c.line(x0, y0, x0 + 100 * mm, y0)
+    c.setLineWidth(0.25)
+    c.setFont("Helvetica", 6)
+    for t in range(101):
+        height = 4 * mm if t % 10 == 0 else 2.5 * mm if t % 5 == 0 else 1.5 * mm
+        c.line(x0 + t * mm, y0, x0 + t * mm, y0 + height)
+        if t % 10 == 0:
+            c.drawCentredString(x0 + t * mm, y0 - 3 * mm, f"{t}" + (" mm" if t == 100 else ""))
+    lines = [f"ArUco marker {spec.marker_id} of {spec.dictionary}: black square {spec.size_m * 1000:.1f} mm a side "
+             f"(its border included). Keep {cell / mm:.0f} mm of white around it.",
+             "Print at 100 % / actual size, no fit to page; check the scale bar measures 100 mm with a ruler."]
+    size = min(8.0, 8.0 * (page[0] - 2 * MARKER_MARGIN_MM * mm) / max(c.stringWidth(t, "Helvetica", 8) for t in lines))
+    c.setFont("Helvetica", size)
+    for i, text in enumerate(lines):
+        c.drawCentredString(page[0] / 2, y0 - (8 + 4 * i) * mm, text)
+    c.showPage()
+    c.save()
+    # The PNG: the marker at PATTERN_DPI with a quiet zone of one cell; OpenCV draws the cells by nearest neighbour
+    # onto the rounded side, so the square's side is exact to a pixel.
+    side_px = round(spec.size_m / 0.0254 * PATTERN_DPI)
+    img = cv2.aruco.generateImageMarker(markers.dictionary(spec.dictionary), spec.marker_id, side_px, borderBits=1)
+    q = round(side_px / n)
+    img = cv2.copyMakeBorder(img, q, q, q, q, cv2.BORDER_CONSTANT, value=255)
+    png = out.with_suffix(".png")
+    _write_png(png, img)
     return [pdf, png]
 
 

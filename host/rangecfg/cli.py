@@ -196,11 +196,18 @@ def cmd_config(args: argparse.Namespace) -> int:
             "set": config_cmds.cmd_set, "overrides": config_cmds.cmd_overrides}[args.action](args)
 
 
-def _board_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--board", required=True, help="chess:COLSxROWS (inner corners) or charuco:COLSxROWS (squares)")
-    p.add_argument("--square-m", type=float, required=True, help="square size, metres")
+def _board_options(p: argparse.ArgumentParser, pattern: bool = False) -> None:
+    # pattern prints a board or one marker: there --board and --square-m are checked by the command.
+    p.add_argument("--board", required=not pattern,
+                   help="chess:COLSxROWS (inner corners) or charuco:COLSxROWS (squares)")
+    p.add_argument("--square-m", type=float, required=not pattern, help="square size, metres")
     p.add_argument("--marker-m", type=float, help="ChArUco marker size, metres (default 0.75 x square)")
-    p.add_argument("--dictionary", default="DICT_5X5_100", help="ChArUco ArUco dictionary (default DICT_5X5_100)")
+    if pattern:
+        p.add_argument("--dictionary", help="ArUco dictionary, as 4x4_50 or DICT_4X4_50 (default DICT_5X5_100 for "
+                                            "a ChArUco board, 4x4_50 for --marker)")
+    else:
+        p.add_argument("--dictionary", default="DICT_5X5_100",
+                       help="ChArUco ArUco dictionary, as 5x5_100 or DICT_5X5_100 (default DICT_5X5_100)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -287,9 +294,14 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--png", help="the image with what the class finds drawn on it (default teach-OBJECT.png)")
     t.set_defaults(handler=cmd_teach)
 
-    pt = sub.add_parser("pattern", help="a printable calibration target at exact scale (PDF and PNG)",
-                        epilog="example: rangecfg pattern --board chess:9x6 --square-m 0.025 --paper a4 -o board.pdf")
-    _board_options(pt)
+    pt = sub.add_parser("pattern", help="a printable calibration target or ArUco marker at exact scale (PDF and PNG)",
+                        description="A chessboard or ChArUco board (--board), or one ArUco marker (--marker) on white "
+                                    "paper with its quiet zone, with a 100 mm scale bar to check the print.",
+                        epilog="example: rangecfg pattern --board chess:9x6 --square-m 0.025 --paper a4 -o "
+                               "board.pdf   or   rangecfg pattern --marker 7 --size-m 0.15 -o marker7.pdf")
+    _board_options(pt, pattern=True)
+    pt.add_argument("--marker", type=int, metavar="ID", help="one ArUco marker of this id instead of a board")
+    pt.add_argument("--size-m", type=float, help="with --marker: the side of its black square, metres")
     pt.add_argument("--paper", default="a4", help="a4 or letter")
     pt.add_argument("-o", "--output", required=True, help="output file (.pdf; a .png is written beside it)")
     pt.set_defaults(handler=cmd_pattern)

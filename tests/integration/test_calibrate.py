@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import base64
 import json
+import re
 import subprocess
 import sys
+import zlib
 from pathlib import Path
 
 import cv2
@@ -149,6 +152,62 @@ def test_pattern_is_at_exact_scale(tmp_path: Path) -> None:
     r = rangecfg("pattern", "--board", "chess:9x6", "--square-m", "0.05", "--paper", "a4", "-o",
                  str(tmp_path / "big.pdf"))
     assert r.returncode == 2 and "does not fit" in r.stderr
+
+
+def _pdf_page_ops(pdf: bytes) -> str:
+    """The page's content stream, as reportlab writes it (ASCII85 over Flate)."""
+    m = re.search(rb"stream\r?\n(.*?)endstream", pdf, re.S)
+    assert m
+    data = m.group(1).strip().removesuffix(b"~>")
+    return zlib.decompress(base64.a85decode(data)).decode("latin-1")
+
+
+@pytest.mark.parametrize("paper, media_box", [("a4", "0 0 595.2756 841.8898"), ("letter", "0 0 612 792")])
+def test_marker_pattern_is_at_exact_scale(tmp_path: Path, paper: str, media_box: str) -> None:
+    r = rangecfg("pattern", "--marker", "7", "--size-m", "0.05", "--paper", paper, "-o", str(tmp_path / "m7.pdf"))
+    assert r.returncode == 0, r.stderr
+    info = json.loads(r.stdout)
+    assert info["files"] == [str(tmp_path / "m7.pdf"), str(tmp_path / "m7.png")] and info["png_dpi"] == 300
+    pdf = (tmp_path / "m7.pdf").read_bytes()
+    assert pdf.startswith(b"%PDF") and f"/MediaBox [ {media_box} ]".encode() in pdf  # portrait
+    ops = _pdf_page_ops(pdf)
+    # The black cells (the page's only rectangles) span the 50 mm square, centred across the page.
+    rects = [[float(v) for v in m] for m in re.findall(r"([-\d.]+) ([-\d.]+) ([-\d.]+) ([-\d.]+) re", ops)]
+    x0, x1 = min(r[0] for r in rects), max(r[0] + r[2] for r in rects)
+    y0, y1 = min(r[1] for r in rects), max(r[1] + r[3] for r in rects)
+    side_pt = 50 / 25.4 * 72
+    assert abs(x1 - x0 - side_pt) < 1e-3 and abs(y1 - y0 - side_pt) < 1e-3
+    assert abs((x0 + x1) / 2 - float(media_box.split()[2]) / 2) < 1e-3
+    assert "4x4_50" in ops and "50.0 mm" in ops and "no fit to page" in ops and "(100 mm)" in ops
+    assert len(re.findall(r" m [-\d.]+ [-\d.]+ l S", ops)) >= 101  # the bar's line and its 101 mm ticks
+    png = cv2.imread(str(tmp_path / "m7.png"), cv2.IMREAD_GRAYSCALE)
+    assert png is not None and b"pHYs" in (tmp_path / "m7.png").read_bytes()[:64]
+    detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50),
+                                       cv2.aruco.DetectorParameters())
+    params = detector.getDetectorParameters()
+    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+    detector.setDetectorParameters(params)
+    corners, ids, _ = detector.detectMarkers(png)
+    assert ids is not None and ids.ravel().tolist() == [7]
+    c = corners[0].reshape(4, 2)
+    sides = np.linalg.norm(c - np.roll(c, 1, axis=0), axis=1)
+    assert np.all(np.abs(sides - 0.05 * 300 / 0.0254) < 1.0), sides
+
+
+def test_marker_pattern_other_dictionary_and_largest_size(tmp_path: Path) -> None:
+    r = rangecfg("pattern", "--marker", "586", "--dictionary", "apriltag_36h11", "--size-m", "0.03", "-o",
+                 str(tmp_path / "tag.pdf"))
+    assert r.returncode == 0, r.stderr
+    png = cv2.imread(str(tmp_path / "tag.png"), cv2.IMREAD_GRAYSCALE)
+    detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11),
+                                       cv2.aruco.DetectorParameters())
+    _, ids, _ = detector.detectMarkers(png)
+    assert ids is not None and ids.ravel().tolist() == [586]
+    # A4 takes a 4x4 marker of 157 mm (a 26 mm quiet zone each side of 210 mm); 158 mm is refused, naming the limit.
+    r = rangecfg("pattern", "--marker", "7", "--size-m", "0.157", "-o", str(tmp_path / "big.pdf"))
+    assert r.returncode == 0, r.stderr
+    r = rangecfg("pattern", "--marker", "7", "--size-m", "0.158", "-o", str(tmp_path / "big.pdf"))
+    assert r.returncode == 2 and "--size-m" in r.stderr and "at most 0.157 m" in r.stderr
 
 
 @pytest.mark.parametrize("args, message", [

@@ -42,6 +42,7 @@ def C(*args: str, rc: int, why: str = "", **kw) -> Case:  # noqa: N802  (a table
 
 
 BOARD = ("--board", "chess:9x6", "--square-m", "0.025")
+MARKER = ("--marker", "7", "--size-m", "0.1")
 NO_DAEMON = {"RANGED": "/nonexistent/ranged"}
 TEACH = ("--object", "red_box", "--box", "10,10,50,50", "--size-m", "0.2")
 
@@ -161,6 +162,22 @@ CASES: dict[str, list[Case]] = {
         C("pattern", *BOARD, "--paper", "a0", "-o", "{tmp}/b.pdf", rc=2, why="--paper"),
         C("pattern", "--board", "charuco:5x7", "--square-m", "0.025", "--dictionary", "nope", "-o", "{tmp}/b.pdf",
           rc=2, why="--dictionary"),
+        C("pattern", "--square-m", "0.025", "-o", "{tmp}/b.pdf", rc=2, why="--board or --marker"),
+        C("pattern", *MARKER, "--board", "chess:9x6", "-o", "{tmp}/m.pdf", rc=2, why="--board"),
+        C("pattern", *MARKER, "--square-m", "0.02", "-o", "{tmp}/m.pdf", rc=2, why="--square-m"),
+        C("pattern", "--marker", "50", "--size-m", "0.1", "-o", "{tmp}/m.pdf", rc=2, why="--marker"),
+        C("pattern", "--marker", "-1", "--size-m", "0.1", "-o", "{tmp}/m.pdf", rc=2, why="--marker"),
+        C("pattern", "--marker", "7", "-o", "{tmp}/m.pdf", rc=2, why="--size-m"),
+        C("pattern", "--marker", "7", "--size-m", "0", "-o", "{tmp}/m.pdf", rc=2, why="--size-m"),
+        C("pattern", "--marker", "7", "--size-m", "-0.1", "-o", "{tmp}/m.pdf", rc=2, why="--size-m"),
+        C("pattern", "--marker", "7", "--size-m", "nan", "-o", "{tmp}/m.pdf", rc=2, why="--size-m"),
+        C("pattern", "--marker", "7", "--size-m", "0.3", "-o", "{tmp}/m.pdf", rc=2, why="does not fit"),
+        C("pattern", "--marker", "7", "--size-m", "inf", "-o", "{tmp}/m.pdf", rc=2, why="does not fit"),
+        C("pattern", *MARKER, "--dictionary", "nope", "-o", "{tmp}/m.pdf", rc=2, why="--dictionary"),
+        C("pattern", *MARKER, "--paper", "a0", "-o", "{tmp}/m.pdf", rc=2, why="--paper"),
+        C("pattern", *MARKER, "-o", "/proc/m.pdf", rc=2, why="cannot write"),
+        C("pattern", "--marker", "seven", "--size-m", "0.1", "-o", "{tmp}/m.pdf", rc=2, argparse=True),
+        C("pattern", "--board", "chess:9x6", "--size-m", "0.1", "-o", "{tmp}/b.pdf", rc=2, why="--size-m"),
     ],
     "config init": [
         C("config", "init", "--use", "mono", "-o", "/proc/ranged.toml", rc=2, why="cannot write"),
