@@ -56,6 +56,29 @@ else()
   message(STATUS "GPIO: libgpiod ${GPIOD_VERSION}, v1 backend")
 endif()
 
+# Fiducial markers (method = "marker") need OpenCV's aruco: the contrib module on bookworm (libopencv-contrib-dev,
+# OpenCV 4.6), objdetect from OpenCV 4.7 on. AUTO builds them when found; OFF builds without (the config then
+# refuses the method); ON fails the configure step without them.
+set(RANGED_MARKERS AUTO CACHE STRING "ArUco/AprilTag markers: AUTO, ON or OFF")
+set_property(CACHE RANGED_MARKERS PROPERTY STRINGS AUTO ON OFF)
+set(RANGED_ARUCO_LIBS "")
+if(NOT RANGED_MARKERS STREQUAL "OFF")
+  if(OpenCV_VERSION VERSION_GREATER_EQUAL 4.7 AND TARGET opencv_objdetect)
+    set(RANGED_ARUCO_LIBS opencv_objdetect)
+  elseif(TARGET opencv_aruco)
+    set(RANGED_ARUCO_LIBS opencv_aruco)
+  elseif(RANGED_MARKERS STREQUAL "ON")
+    message(FATAL_ERROR "RANGED_MARKERS=ON but OpenCV ${OpenCV_VERSION} has no aruco (install libopencv-contrib-dev)")
+  endif()
+endif()
+if(RANGED_ARUCO_LIBS)
+  list(REMOVE_ITEM RANGED_LIB_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/vision/marker_finder_none.cpp)
+  message(STATUS "Markers: OpenCV ${OpenCV_VERSION} ${RANGED_ARUCO_LIBS}")
+else()
+  list(REMOVE_ITEM RANGED_LIB_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/vision/marker_finder_aruco.cpp)
+  message(STATUS "Markers: none (OpenCV ${OpenCV_VERSION} without aruco)")
+endif()
+
 # libcamera (CSI cameras): compiled when found.
 pkg_check_modules(LIBCAMERA IMPORTED_TARGET libcamera)
 if(NOT LIBCAMERA_FOUND)
@@ -94,7 +117,7 @@ pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
 # Video files are read with FFmpeg's libraries directly: OpenCV's VideoCapture hides damaged frames
 # (capture/av_video.hpp).
 pkg_check_modules(FFMPEG REQUIRED IMPORTED_TARGET libavformat libavcodec libavutil libswscale)
-target_link_libraries(ranged_core PUBLIC ${OpenCV_LIBS} PkgConfig::TOMLPP PkgConfig::MODBUS PkgConfig::GPIOD PkgConfig::SYSTEMD PkgConfig::FFMPEG nlohmann_json::nlohmann_json Threads::Threads)
+target_link_libraries(ranged_core PUBLIC ${OpenCV_LIBS} ${RANGED_ARUCO_LIBS} PkgConfig::TOMLPP PkgConfig::MODBUS PkgConfig::GPIOD PkgConfig::SYSTEMD PkgConfig::FFMPEG nlohmann_json::nlohmann_json Threads::Threads)
 # Library headers are not ours to fix: include them as system headers so our warning level applies to our code.
 target_include_directories(ranged_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 if(HTTPLIB_FOUND)

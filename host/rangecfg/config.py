@@ -470,6 +470,12 @@ def _rules(root: dict, chk: Checker, sch: dict) -> None:
     onames = names(objs)
     for i, o in enumerate(objs):
         k = f"object.{onames[i] or i}"
+        if _get(o, T["object"], "method") == "marker" and _is_int(o.get("marker_id")):
+            d = _get(o, T["object"], "marker_dictionary")
+            size = sch.get("marker_dictionaries", {}).get(d)
+            if isinstance(size, int) and o["marker_id"] >= size:
+                chk.add(L.key("object", i, "marker_id"), k + ".marker_id",
+                        f"expected 0 to {size - 1} (dictionary {d} has {size} markers), found {o['marker_id']}")
         if _get(o, T["object"], "method") != "hsv" or "hsv_min" not in o or "hsv_max" not in o:
             continue
         for r, x in enumerate(o.get("hsv_ranges", []) if isinstance(o.get("hsv_ranges"), list) else []):

@@ -7,6 +7,7 @@
 
 #include "config/config.hpp"
 #include "demo_config.hpp"
+#include "vision/marker_finder.hpp"
 
 using namespace ranged;
 
@@ -233,4 +234,40 @@ TEST(Config, MissingFileIsAProblemNotACrash) {
     const auto r = load_config("/nonexistent/ranged.toml");
     ASSERT_EQ(r.problems.size(), 1u);
     EXPECT_EQ(r.problems[0].key, "(file)");
+}
+
+// The marker dictionaries the daemon knows are the schema's (rangecfg reads their sizes from there).
+TEST(Config, MarkerDictionariesAreTheSchemas) {
+    const auto schema = nlohmann::json::parse(config_schema_json());
+    const auto& listed = schema.at("marker_dictionaries");
+    const auto& values = schema.at("tables").at("object").at("keys").at("marker_dictionary").at("values");
+    ASSERT_EQ(listed.size(), marker_dictionaries().size());
+    ASSERT_EQ(values.size(), marker_dictionaries().size());
+    for (size_t i = 0; i < marker_dictionaries().size(); ++i) {
+        const auto& d = marker_dictionaries()[i];
+        EXPECT_EQ(values[i].get<std::string>(), d.name);
+        EXPECT_EQ(listed.at(d.name).get<int>(), d.size) << d.name;
+    }
+}
+
+TEST(Config, MarkerIdBeyondItsDictionaryIsRefused) {
+    const std::string text = R"([camera]
+source = "file:/tmp/x.mkv"
+focal_px = 600
+
+[[object]]
+name = "tag"
+method = "marker"
+marker_dictionary = "apriltag_36h11"
+size_m = 0.15
+marker_id = 587
+)";
+    const auto r = load_config_text(text, "m.toml");
+    EXPECT_TRUE(has_problem(r, "object.tag.marker_id", 10,
+                            "expected 0 to 586 (dictionary apriltag_36h11 has 587 markers), found 587"));
+    const auto ok = load_config_text(text.substr(0, text.rfind("587")) + "586\n", "m.toml");
+    EXPECT_FALSE(has_problem(ok, "object.tag.marker_id"));
+    ASSERT_EQ(ok.config.objects.size(), 1u);
+    EXPECT_EQ(ok.config.objects[0].method, DetectMethod::Marker);
+    EXPECT_EQ(ok.config.objects[0].marker_id, 586);
 }

@@ -14,7 +14,7 @@ Report sample() {
     r.time_s = 1.4;
     r.latency_ms = 0.8;
     r.nearest_m = 1.2344;
-    r.objects.push_back({7, "red", 1.2344, cv::Rect(312, 140, 52, 48), false, std::nullopt, std::nullopt});
+    r.objects.push_back({7, "red", 1.2344, cv::Rect(312, 140, 52, 48), false, std::nullopt, std::nullopt, std::nullopt});
     r.lines.push_back({"door", 3, 1});
     r.lines.push_back({"gate", 2, 5});
     r.zones.push_back({"warn", false, true, 1.2344, false});

@@ -89,9 +89,9 @@ TEST(ZoneInput, ClassFilterAndRegion) {
     c.objects = {"red"};
     c.region_px = {{0, 0}, {100, 0}, {100, 100}, {0, 100}};
     std::vector<ObjectReport> objs = {
-        {1, "red", 0.5, cv::Rect(200, 200, 10, 10), false, std::nullopt, std::nullopt},   // outside the region
-        {2, "blue", 0.4, cv::Rect(10, 10, 10, 10), false, std::nullopt, std::nullopt},    // other class
-        {3, "red", 1.5, cv::Rect(50, 50, 10, 10), false, std::nullopt, std::nullopt},     // counts
+        {1, "red", 0.5, cv::Rect(200, 200, 10, 10), false, std::nullopt, std::nullopt, std::nullopt},   // outside the region
+        {2, "blue", 0.4, cv::Rect(10, 10, 10, 10), false, std::nullopt, std::nullopt, std::nullopt},    // other class
+        {3, "red", 1.5, cv::Rect(50, 50, 10, 10), false, std::nullopt, std::nullopt, std::nullopt},     // counts
     };
     const auto in = zone_input(c, objs);
     ASSERT_TRUE(in.distance_m);

@@ -21,6 +21,7 @@ struct ObjectReport {
     bool cut_off = false;              // touches the image border: its true distance may be nearer
     std::optional<double> extent_px;     // measured size along the class's dimension, undistorted pixels
     std::optional<double> extent_sd_px;  // its standard error from the spread of the edge rows
+    std::optional<int> marker_id;        // method marker: the fiducial's id in its dictionary
 };
 
 struct LineReport {

@@ -46,7 +46,7 @@ struct StereoConfig {
 };
 
 enum class Dimension { Width, Height, Max };
-enum class DetectMethod { Hsv, Difference };
+enum class DetectMethod { Hsv, Difference, Marker };
 enum class ObjectShape { Any, Rectangle, Ellipse };
 
 struct ObjectClass {
@@ -56,6 +56,8 @@ struct ObjectClass {
     std::array<int, 3> hsv_max{179, 255, 255};
     std::vector<std::array<int, 6>> extra_ranges;  // hsv_ranges: more [h, s, v min, h, s, v max], OR-ed
     int channel = 2;  // BGR index for method difference: 0 blue, 1 green, 2 red
+    std::string marker_dictionary = "4x4_50";  // method marker: OpenCV's predefined dictionary, DICT_ lower-cased
+    std::optional<int> marker_id;              // method marker: unset, every marker of the dictionary
     double size_m = 0;
     Dimension dimension = Dimension::Width;
     // The object's other side (its aspect is then known): tells which side of a turned outline size_m is.

@@ -19,6 +19,7 @@
 
 #include "common/text.hpp"
 #include "config/config.hpp"
+#include "vision/marker_finder.hpp"
 #include "net/endpoint.hpp"
 
 namespace ranged {
@@ -575,6 +576,17 @@ void check_rules(const toml::table& root, Config& c, Checker& chk) {
         if (!t) continue;
         const View v(t, schema()["tables"]["object"]);
         const std::string k = "object." + (o.name.empty() ? std::to_string(i) : o.name);
+        if (o.method == DetectMethod::Marker) {
+            if (!markers_available())
+                chk.problem(v.line("method"), k + ".method",
+                            "this build of ranged has no marker support (its OpenCV has no aruco module; on bookworm "
+                            "install libopencv-contrib-dev and rebuild)");
+            const MarkerDictionary* d = find_marker_dictionary(o.marker_dictionary);
+            if (d && o.marker_id && *o.marker_id >= d->size)
+                chk.problem(v.line("marker_id"), k + ".marker_id",
+                            "expected 0 to " + std::to_string(d->size - 1) + " (dictionary " + d->name + " has " +
+                                std::to_string(d->size) + " markers), found " + std::to_string(*o.marker_id));
+        }
         if (o.method != DetectMethod::Hsv || !v.has("hsv_min") || !v.has("hsv_max")) continue;
         for (size_t r = 0; r < o.extra_ranges.size(); ++r) {
             const auto& x = o.extra_ranges[r];
@@ -784,7 +796,12 @@ LoadResult load_from(const std::string& text, const std::string& file) {
     each("object", [&](const View& v) {
         ObjectClass o;
         o.name = v.str("name");
-        o.method = v.str("method") == "difference" ? DetectMethod::Difference : DetectMethod::Hsv;
+        const std::string method = v.str("method");
+        o.method = method == "difference" ? DetectMethod::Difference
+                   : method == "marker"   ? DetectMethod::Marker
+                                          : DetectMethod::Hsv;
+        o.marker_dictionary = v.str("marker_dictionary");
+        o.marker_id = v.opt_int("marker_id");
         o.hsv_min = to3(v.nums("hsv_min"), o.hsv_min);
         o.hsv_max = to3(v.nums("hsv_max"), o.hsv_max);
         if (auto* n = v.node("hsv_ranges"); n && n->is_array()) {

@@ -33,6 +33,7 @@ std::string format_json_record(const Report& r) {
         if (o.cut_off) jo["cut_off"] = true;
         if (o.extent_px) jo["extent_px"] = round_to(*o.extent_px, 0.01);
         if (o.extent_sd_px) jo["extent_sd_px"] = round_to(*o.extent_sd_px, 0.001);
+        if (o.marker_id) jo["marker_id"] = *o.marker_id;
         objs.push_back(jo);
     }
     auto& lines = j["lines"] = nlohmann::ordered_json::array();

@@ -69,7 +69,20 @@ std::optional<double> area_edge(const cv::Vec3f* p, int n, int edge, bool rising
 
 }  // namespace
 
-MonoRanger::MonoRanger(std::vector<ObjectClass> classes) : classes_(std::move(classes)) {}
+MonoRanger::MonoRanger(std::vector<ObjectClass> classes) : classes_(std::move(classes)) {
+    for (const auto& c : classes_) {
+        if (c.method != DetectMethod::Marker) {
+            finders_.emplace_back();
+            continue;
+        }
+        const MarkerDictionary* d = find_marker_dictionary(c.marker_dictionary);
+        if (!d) throw std::invalid_argument("object." + c.name + ".marker_dictionary: unknown dictionary " + c.marker_dictionary);
+        finders_.push_back(std::make_unique<MarkerFinder>(*d));
+    }
+}
+
+MonoRanger::~MonoRanger() = default;
+MonoRanger::MonoRanger(MonoRanger&&) noexcept = default;
 
 void MonoRanger::set_calibration(std::optional<MonoCalibration> calibration) { calibration_ = std::move(calibration); }
 
@@ -91,6 +104,10 @@ void hsv_range_mask(const cv::Mat& hsv, const std::array<int, 3>& lo, const std:
 }
 
 void MonoRanger::class_mask(const ObjectClass& c, const cv::Mat& bgr, const cv::Mat& hsv, cv::Mat& mask) const {
+    if (c.method == DetectMethod::Marker) {  // found by its pattern (find_markers), not by a colour
+        mask = cv::Mat::zeros(bgr.size(), CV_8U);
+        return;
+    }
     if (c.method == DetectMethod::Difference) {
         // The first paper: one colour channel minus grey, Otsu threshold; it adapts to exposure.
         cv::Mat grey, chan, diff;
@@ -117,6 +134,7 @@ void MonoRanger::build_masks(const cv::Mat& small_bgr, const cv::Mat& small_hsv,
     masks.resize(classes_.size());
     static const cv::Mat kernel = cv::getStructuringElement(cv::MORPH_RECT, {3, 3});
     for (size_t i = 0; i < classes_.size(); ++i) {
+        if (classes_[i].method == DetectMethod::Marker) continue;  // no colour mask: found by find_markers
         class_mask(classes_[i], small_bgr, small_hsv, masks[i]);
         // Opening removes isolated noise pixels (the papers' median + morphology, at 1/16 of the cost).
         cv::morphologyEx(masks[i], masks[i], cv::MORPH_OPEN, kernel);
@@ -400,6 +418,211 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure(size_t ci, const cv::Ma
     return cand;
 }
 
+namespace {
+
+// A marker's four corners refined from its sides: along each side, between a sixth and five sixths of it, the
+// edge is found on short profiles across it (where the grey crosses halfway between the black border's level and
+// the white margin's, interpolated); the points are undistorted and a line fitted to each side; neighbouring
+// sides meet at the corners, returned undistorted (normalized coordinates). Uses the whole length of every
+// side rather than the few pixels round a corner that cornerSubPix sees, which biases an L-shaped corner
+// inward. `cell_px`: the marker's cell, which bounds the profile (inside the black border, outside in the
+// white margin, at least one cell wide on a printed marker). Empty when a side has too few edge points.
+//
+// Where the white is clipped (an overexposed frame: the white reads 255 whatever its true level), a pixel half
+// covered by black reads white, so every black-white edge moves toward the black by the same amount and the
+// marker looks smaller. The black border's outer edge moves in and its inner edge (seen where a white code cell
+// lies inside it) moves out by as much, so the line halfway between them stays put: then the sides are fitted to
+// those midpoints, the middle of the border, a square of (cells - 1) / cells of the marker's side (`scale`).
+struct RefinedCorners {
+    std::array<cv::Point2d, 4> corners;  // undistorted, normalized coordinates
+    double scale = 1;                    // the corners' square over the marker's side
+};
+std::optional<RefinedCorners> refine_marker_corners(const cv::Mat& grey, const std::array<cv::Point2f, 4>& c,
+                                                    int side_cells, const MonoCalibration& cal) {
+    double side_px = 0;
+    for (size_t k = 0; k < 4; ++k) side_px += cv::norm(c[(k + 1) % 4] - c[k]) / 4;
+    const double cell_px = side_px / side_cells;
+    const double reach = std::clamp(0.5 * cell_px, 1.5, 6.0);
+    constexpr double kStepPx = 0.25;
+    const double inward = reach + 1.6 * cell_px;  // to beyond the border's inner edge
+    const int j_edge = static_cast<int>(std::round(inward / kStepPx));
+    const int n_t = j_edge + static_cast<int>(std::round(reach / kStepPx)) + 1;
+    std::vector<float> whites;
+    std::array<std::vector<cv::Point2f>, 4> outer, middle;
+    cv::Point2f centre(0, 0);
+    for (const auto& p : c) centre += p * 0.25f;
+    std::array<cv::Vec4d, 4> lines{};
+    for (size_t k = 0; k < 4; ++k) {
+        const cv::Point2d a = c[k], b = c[(k + 1) % 4];
+        const double len = cv::norm(b - a);
+        if (len < 8) return std::nullopt;
+        const cv::Point2d t = (b - a) / len;
+        cv::Point2d n(-t.y, t.x);
+        if (n.dot(cv::Point2d(centre) - a) > 0) n = -n;  // pointing out of the marker
+        const int n_s = std::clamp(static_cast<int>(len * 2 / 3), 6, 200);
+        cv::Mat map(n_s, n_t, CV_32FC2);
+        for (int i = 0; i < n_s; ++i) {
+            const cv::Point2d p = a + (len * (1.0 / 6 + (4.0 / 6) * (i + 0.5) / n_s)) * t;
+            auto* m = map.ptr<cv::Vec2f>(i);
+            for (int j = 0; j < n_t; ++j) {
+                const cv::Point2d q = p + (-inward + j * kStepPx) * n;
+                m[j] = cv::Vec2f(static_cast<float>(q.x), static_cast<float>(q.y));
+            }
+        }
+        cv::Mat prof;
+        cv::remap(grey, prof, map, cv::noArray(), cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+        prof.convertTo(prof, CV_32F);
+        std::vector<cv::Point2f>& pts = outer[k];
+        const int ends = std::max(1, static_cast<int>(0.5 / kStepPx));
+        for (int i = 0; i < n_s; ++i) {
+            const float* v = prof.ptr<float>(i);
+            // The black border's level just inside the edge (reach in), the white margin's at the profile's end.
+            const int j_dark = j_edge - static_cast<int>(std::round(reach / kStepPx));
+            float dark = 0, bright = 0;
+            for (int j = 0; j < ends; ++j) dark += v[j_dark + j], bright += v[n_t - 1 - j];
+            dark /= static_cast<float>(ends), bright /= static_cast<float>(ends);
+            if (bright - dark < 8) continue;
+            const float mid = (dark + bright) / 2;
+            // The crossing nearest the detector's edge, within reach of it.
+            double best = 1e9;
+            for (int j = j_dark; j + 1 < n_t; ++j) {
+                if ((v[j] < mid) == (v[j + 1] < mid)) continue;
+                const double x = j + static_cast<double>((mid - v[j]) / (v[j + 1] - v[j]));
+                if (std::abs(x - j_edge) < std::abs(best - j_edge)) best = x;
+            }
+            if (best > 1e8) continue;
+            const cv::Point2d q(map.at<cv::Vec2f>(i, 0)[0], map.at<cv::Vec2f>(i, 0)[1]);
+            pts.emplace_back(q + best * kStepPx * n);
+            whites.push_back(bright);
+            // The border's inner edge: going inward from the outer edge, the first rise back above halfway, half a
+            // cell to one and a half cells in (only where a white code cell lies inside the border).
+            const int j_lo = static_cast<int>(std::floor(best - 1.5 * cell_px / kStepPx));
+            const int j_hi = static_cast<int>(std::ceil(best - 0.5 * cell_px / kStepPx));
+            for (int j = std::min(j_hi, j_dark); j - 1 >= std::max(0, j_lo); --j) {
+                if ((v[j] < mid) == (v[j - 1] < mid)) continue;
+                const double x = j - static_cast<double>((mid - v[j]) / (v[j - 1] - v[j]));
+                middle[k].emplace_back(q + (best + x) / 2 * kStepPx * n);
+                break;
+            }
+        }
+        if (pts.size() < 4) return std::nullopt;
+    }
+    std::nth_element(whites.begin(), whites.begin() + static_cast<long>(whites.size() / 2), whites.end());
+    const bool clipped = whites[whites.size() / 2] >= 250 &&
+                         std::all_of(middle.begin(), middle.end(), [](const auto& m) { return m.size() >= 3; });
+    RefinedCorners out;
+    out.scale = clipped ? (side_cells - 1.0) / side_cells : 1.0;
+    for (size_t k = 0; k < 4; ++k) {
+        std::vector<cv::Point2f> und;
+        cv::undistortPoints(outer[k], und, cal.camera_matrix, cal.distortion_coefficients);
+        cv::Vec4f line;
+        cv::fitLine(und, line, cv::DIST_HUBER, 0, 1e-7, 1e-7);
+        lines[k] = cv::Vec4d(line[0], line[1], line[2], line[3]);
+        if (!clipped) continue;
+        // The middle of the border runs along its outer edge (the two edges of a strip one cell wide are parallel
+        // to well under a pixel), so the outer line is moved onto it by the midpoints' median offset: a side may
+        // have one white code cell inside it, too short to fit a direction to.
+        std::vector<cv::Point2f> mid_und;
+        cv::undistortPoints(middle[k], mid_und, cal.camera_matrix, cal.distortion_coefficients);
+        std::vector<double> offsets;
+        const cv::Point2d dir(lines[k][0], lines[k][1]), at(lines[k][2], lines[k][3]);
+        const cv::Point2d nrm(-dir.y, dir.x);
+        for (const auto& m : mid_und) offsets.push_back((cv::Point2d(m) - at).dot(nrm));
+        const double off = median_of(offsets);
+        lines[k][2] += off * nrm.x, lines[k][3] += off * nrm.y;
+    }
+    // Corner k is where side k - 1 (from corner k - 1) meets side k.
+    for (size_t k = 0; k < 4; ++k) {
+        const cv::Vec4d& l1 = lines[(k + 3) % 4];
+        const cv::Vec4d& l2 = lines[k];
+        const double det = l1[0] * (-l2[1]) - l1[1] * (-l2[0]);
+        if (std::abs(det) < 1e-6) return std::nullopt;
+        const double dx = l2[2] - l1[2], dy = l2[3] - l1[3];
+        const double s = (dx * (-l2[1]) - dy * (-l2[0])) / det;
+        out.corners[k] = {l1[2] + s * l1[0], l1[3] + s * l1[1]};
+    }
+    return out;
+}
+
+}  // namespace
+
+// Markers are found on the full-resolution grey image: far away a cell is two or three pixels wide, which the
+// 1/4-scale image would lose. Each dictionary is searched once per frame, whichever classes use it.
+void MonoRanger::find_markers(const cv::Mat& bgr, std::vector<Candidate>& cands) {
+    cv::Mat grey;
+    std::vector<std::pair<std::string, std::vector<MarkerSighting>>> seen;
+    for (size_t ci = 0; ci < classes_.size(); ++ci) {
+        const ObjectClass& c = classes_[ci];
+        if (!finders_[ci]) continue;
+        if (grey.empty()) cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
+        auto it = std::find_if(seen.begin(), seen.end(), [&](const auto& s) { return s.first == c.marker_dictionary; });
+        if (it == seen.end()) {
+            seen.emplace_back(c.marker_dictionary, finders_[ci]->find(grey));
+            it = seen.end() - 1;
+        }
+        std::vector<Candidate> mine;
+        for (const auto& sighting : it->second) {
+            if (c.marker_id && sighting.id != *c.marker_id) continue;
+            auto cand = measure_marker(ci, sighting, grey);
+            if (cand && box_in_region(c.region_px, cand->bbox)) mine.push_back(*cand);
+        }
+        // The largest first, as for blobs: max_count keeps the nearest-looking.
+        std::sort(mine.begin(), mine.end(), [](const Candidate& a, const Candidate& b) { return a.bbox.area() > b.bbox.area(); });
+        if (static_cast<int>(mine.size()) > c.max_count) mine.resize(static_cast<size_t>(c.max_count));
+        cands.insert(cands.end(), mine.begin(), mine.end());
+    }
+}
+
+// A marker's distance from its pose: solvePnP's IPPE_SQUARE solves the square's pose in closed form from its four
+// corners (undistorted with the calibration); of its two solutions the one that reprojects better is taken. The
+// distance is the depth (Z) of the marker's centre, as for every other object.
+std::optional<MonoRanger::Candidate> MonoRanger::measure_marker(size_t ci, const MarkerSighting& m, const cv::Mat& grey) const {
+    const cv::Size image = grey.size();
+    const ObjectClass& c = classes_[ci];
+    std::vector<cv::Point2f> corners(m.corners.begin(), m.corners.end());
+    Candidate cand;
+    cand.class_index = ci;
+    cand.marker_id = m.id;
+    const cv::Rect box = cv::boundingRect(corners);
+    cand.bbox = box & cv::Rect(0, 0, image.width, image.height);
+    const double area = cv::contourArea(corners);
+    if (area < c.min_area_px || area > c.max_area_px) return std::nullopt;
+    cand.cut_off = box.x <= 0 || box.y <= 0 || box.br().x >= image.width || box.br().y >= image.height;
+    if (!calibration_) return cand;
+    const MarkerDictionary* dict = find_marker_dictionary(c.marker_dictionary);
+    const auto refined = refine_marker_corners(grey, m.corners, dict ? dict->bits + 2 : 6, *calibration_);
+    const float h = static_cast<float>(c.size_m / 2 * (refined ? refined->scale : 1.0));
+    const std::vector<cv::Point3f> square = {{-h, h, 0}, {h, h, 0}, {h, -h, 0}, {-h, -h, 0}};
+    std::vector<cv::Mat> rvecs, tvecs;
+    cv::Mat errors;
+    try {
+        if (refined) {  // already undistorted: the identity camera
+            std::vector<cv::Point2d> und(refined->corners.begin(), refined->corners.end());
+            cv::solvePnPGeneric(square, und, cv::Mat::eye(3, 3, CV_64F), cv::noArray(), rvecs, tvecs, false,
+                                cv::SOLVEPNP_IPPE_SQUARE, cv::noArray(), cv::noArray(), errors);
+        } else {
+            cv::solvePnPGeneric(square, corners, calibration_->camera_matrix, calibration_->distortion_coefficients,
+                                rvecs, tvecs, false, cv::SOLVEPNP_IPPE_SQUARE, cv::noArray(), cv::noArray(), errors);
+        }
+    } catch (const cv::Exception&) {
+        return cand;  // a degenerate quad (corners in a line): seen, not ranged
+    }
+    if (tvecs.empty()) return cand;
+    size_t best = 0;
+    for (size_t i = 1; i < tvecs.size(); ++i)
+        if (errors.at<double>(static_cast<int>(i)) < errors.at<double>(static_cast<int>(best))) best = i;
+    const double z = tvecs[best].at<double>(2);
+    if (!(z > 0)) return cand;
+    cand.raw_m = z;
+    // The side in undistorted pixels, the mean of the four: what the record's extent_px says for other classes.
+    std::vector<cv::Point2f> und;
+    cv::undistortPoints(corners, und, calibration_->camera_matrix, calibration_->distortion_coefficients);
+    double side = 0;
+    for (size_t k = 0; k < 4; ++k) side += cv::norm(und[(k + 1) % 4] - und[k]);
+    cand.extent_px = side / 4 * calibration_->fx();
+    return cand;
+}
+
 std::vector<ObjectReport> MonoRanger::track(std::vector<Candidate>& cands) {
     for (auto& t : tracks_) ++t.missed;
     std::vector<ObjectReport> out;
@@ -410,12 +633,12 @@ std::vector<ObjectReport> MonoRanger::track(std::vector<Candidate>& cands) {
         int best = -1;
         double best_d = gate;
         for (size_t i = 0; i < tracks_.size(); ++i) {
-            if (used[i] || tracks_[i].class_index != cand.class_index) continue;
+            if (used[i] || tracks_[i].class_index != cand.class_index || tracks_[i].marker_id != cand.marker_id) continue;
             const double d = cv::norm(tracks_[i].centre - centre);
             if (d < best_d) best_d = d, best = static_cast<int>(i);
         }
         if (best < 0) {
-            tracks_.push_back({next_id_++, cand.class_index, centre, {}, 0});
+            tracks_.push_back({next_id_++, cand.class_index, cand.marker_id, centre, {}, 0});
             used.push_back(true);
             best = static_cast<int>(tracks_.size() - 1);
         }
@@ -430,6 +653,7 @@ std::vector<ObjectReport> MonoRanger::track(std::vector<Candidate>& cands) {
         r.cut_off = cand.cut_off;
         r.extent_px = cand.extent_px;
         r.extent_sd_px = cand.extent_sd_px;
+        r.marker_id = cand.marker_id;
         if (cand.raw_m) {
             t.history_m.push_back(*cand.raw_m);
             while (static_cast<int>(t.history_m.size()) > classes_[cand.class_index].filter_frames) t.history_m.pop_front();
@@ -524,6 +748,19 @@ void MonoRanger::measure_levels(const cv::Mat& bgr, const cv::Mat& small) {
 std::string MonoRanger::visibility(const ObjectClass& c) const {
     const Levels& l = levels_;
     const std::string name = "class '" + c.name + "': ";
+    if (c.method == DetectMethod::Marker) {
+        // A marker is black on white: it needs the two told apart, not a colour.
+        if (l.white_fraction > 0.9)
+            return name + "too bright: " + std::to_string(static_cast<int>(std::lround(100 * l.white_fraction))) +
+                   " % of the frame is blown out to white, where a marker's black cells are lost";
+        if (l.grey_span < 3)
+            return name + "too flat: the frame's grey levels span " + std::to_string(l.grey_span) +
+                   " (1st to 99th percentile): no picture; fogged, covered or a constant frame";
+        if (l.value_top < 4 * l.contrast_min)
+            return name + "too dark: the brightest 0.1 % of the frame is at " + std::to_string(l.value_top) +
+                   ", too near the noise to tell a marker's white from its black";
+        return {};
+    }
     const bool needs_colour = c.method == DetectMethod::Difference || c.hsv_min[1] > 0;
     if (needs_colour && l.white_fraction > 0.5)
         return name + "too bright: " + std::to_string(static_cast<int>(std::lround(100 * l.white_fraction))) +
@@ -575,6 +812,7 @@ std::vector<ObjectReport> MonoRanger::process(const cv::Mat& bgr, MonoTimings* t
     std::vector<Blob> blobs;
     const int s2 = scale_ * scale_;
     for (size_t ci = 0; ci < classes_.size(); ++ci) {
+        if (masks[ci].empty()) continue;  // a marker class
         std::vector<std::vector<cv::Point>> contours;
         cv::findContours(masks[ci], contours, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_SIMPLE);
         std::vector<Blob> found;
@@ -598,14 +836,16 @@ std::vector<ObjectReport> MonoRanger::process(const cv::Mat& bgr, MonoTimings* t
     }
     // A class with a blob in this frame is seen, whatever the statistics say (a small bright object in a dark
     // scene lifts no percentile).
+    const auto t1 = Clock::now();
+    std::vector<Candidate> cands;
+    find_markers(bgr, cands);
     not_visible_.clear();
     for (size_t ci = 0; ci < classes_.size(); ++ci) {
         if (std::any_of(blobs.begin(), blobs.end(), [&](const Blob& b) { return b.ci == ci; })) continue;
+        if (std::any_of(cands.begin(), cands.end(), [&](const Candidate& c) { return c.class_index == ci; })) continue;
         const std::string why = visibility(classes_[ci]);
         if (!why.empty()) not_visible_ += (not_visible_.empty() ? "" : "; ") + why;
     }
-    const auto t1 = Clock::now();
-    std::vector<Candidate> cands;
     for (const auto& b : blobs) {
         auto c = measure(b.ci, bgr, b.roi);
         if (!c) continue;

@@ -3,6 +3,7 @@
 
 #include <array>
 #include <deque>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -12,6 +13,7 @@
 #include "common/report.hpp"
 #include "config/config.hpp"
 #include "vision/calibration.hpp"
+#include "vision/marker_finder.hpp"
 
 namespace ranged {
 
@@ -26,6 +28,8 @@ void hsv_range_mask(const cv::Mat& hsv, const std::array<int, 3>& lo, const std:
 class MonoRanger {
 public:
     explicit MonoRanger(std::vector<ObjectClass> classes);
+    ~MonoRanger();
+    MonoRanger(MonoRanger&&) noexcept;
 
     // Without a calibration the ranger still detects, but reports no distances.
     void set_calibration(std::optional<MonoCalibration> calibration);
@@ -49,6 +53,7 @@ private:
     struct Track {
         int id;
         size_t class_index;
+        std::optional<int> marker_id;
         cv::Point2d centre;
         std::deque<double> history_m;
         int missed = 0;
@@ -59,6 +64,7 @@ private:
         std::optional<double> raw_m;
         bool cut_off = false;
         std::optional<double> extent_px, extent_sd_px;
+        std::optional<int> marker_id;
     };
 
     // What the last frame's own light allows, measured once per frame on cheap samples.
@@ -79,9 +85,12 @@ private:
     std::optional<std::vector<cv::Point>> part_with_shape(const ObjectClass& c, const cv::Mat& patch,
                                                           const cv::Mat& mask) const;
     std::optional<Candidate> measure(size_t class_index, const cv::Mat& bgr, cv::Rect roi) const;
+    std::optional<Candidate> measure_marker(size_t class_index, const MarkerSighting& sighting, const cv::Mat& grey) const;
+    void find_markers(const cv::Mat& bgr, std::vector<Candidate>& candidates);
     std::vector<ObjectReport> track(std::vector<Candidate>& candidates);
 
     std::vector<ObjectClass> classes_;
+    std::vector<std::unique_ptr<MarkerFinder>> finders_;  // per class; empty for classes found by colour
     std::optional<MonoCalibration> calibration_;
     std::vector<Track> tracks_;
     int next_id_ = 1;
