@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import statistics
 from pathlib import Path
 
@@ -188,3 +189,75 @@ def test_bad_outline_keys_are_refused_with_the_key_and_what_was_expected(tmp_pat
         out = r.stdout + r.stderr
         assert r.returncode == 2 and f"{cfg}:" in out and key in out, (keys, out)
         print(out.strip())
+
+
+def _marker_errors(recordings, tmp_path: Path, exposure: float | None) -> dict[tuple[float, float], float]:
+    """synth's marker preset (a 0.15 m ArUco marker, id 7 of 4x4_50, facing the camera at 0.5 to 5 m, then turned
+    45 degrees at 0.5 to 3 m) through method marker: the median signed error of each hold, by (yaw, distance)."""
+    rec = recordings("marker", exposure=exposure)
+    scene = json.loads((Path(rec["dir"]) / "scene.json").read_text(encoding="utf-8"))
+    yaw = {o["id"]: o.get("yaw_deg", 0.0) for o in scene["objects"]}
+    cfg = write_config(tmp_path / "marker.toml",
+                       f'[camera]\nsource = "{rec["source"]}"\ncalibration = "{rec["calibration"]}"\n\n'
+                       '[[object]]\nname = "tag"\nmethod = "marker"\nmarker_id = 7\nsize_m = 0.15\n\n'
+                       '[[zone]]\nname = "stop"\nkind = "stop"\ndistance_m = 0.8\n')
+    out = tmp_path / "m.jsonl"
+    r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(out)])
+    assert r.returncode == 0, r.stderr
+    records, truth = read_jsonl(out), read_truth(rec)
+    holds: dict[tuple[float, float], list[float]] = {}
+    for i, (x, t) in enumerate(zip(records, truth, strict=True)):
+        if not t["objects"]:
+            continue
+        o = t["objects"][0]
+        # A jump between holds keeps the track (same id): the filter's median mixes the two places for a frame.
+        if not _settled(truth, i) or not all(truth[j]["objects"][0]["distance_m"] == o["distance_m"]
+                                             for j in (i - 1, i - 2)):
+            continue
+        found = [m for m in x["objects"] if m.get("marker_id") == 7]
+        assert len(found) == 1 and found[0]["class"] == "tag", (x["frame"], x["objects"])
+        assert found[0]["distance_m"] is not None, x["frame"]
+        holds.setdefault((yaw[o["id"]], o["distance_m"]), []).append(
+            (found[0]["distance_m"] - o["distance_m"]) / o["distance_m"])
+    for (y, z), e in sorted(holds.items()):
+        print(f"exposure {exposure or 1}x yaw {y:.0f} z {z:.2f} m: {len(e)} frames, "
+              f"median {100 * statistics.median(e):+.3f} %")
+    return {k: statistics.median(e) for k, e in holds.items()}
+
+
+def test_a_marker_is_ranged_from_its_pose_within_its_bars(recordings, tmp_path: Path) -> None:
+    """The marker bars at 640x480, f 600 px: median error at most 0.3 % facing the camera from 0.5 to 3 m and 1 %
+    to 5 m, and at most 1 % to 3 m turned 45 degrees."""
+    med = _marker_errors(recordings, tmp_path, None)
+    assert len(med) == 9 + 7, sorted(med)  # 0.5 to 5 m facing, 0.5 to 3 m turned
+    for (yaw, z), e in med.items():
+        bar = 0.003 if yaw == 0 and z <= 3 else 0.01
+        assert abs(e) <= bar, (yaw, z, e)
+
+
+def test_a_marker_is_ranged_in_dim_and_overexposed_frames(recordings, tmp_path: Path) -> None:
+    """At 0.25x and 4x exposure (at 4x the white paper is clipped, so every edge moves toward the black and the
+    ranger fits the middle of the border): median error at most 1 % to 3 m, facing or turned 45 degrees."""
+    for exposure in (0.25, 4.0):
+        med = _marker_errors(recordings, tmp_path, exposure)
+        for (yaw, z), e in med.items():
+            if z <= 3:
+                assert abs(e) <= 0.01, (exposure, yaw, z, e)
+
+
+def test_a_marker_of_another_id_or_dictionary_is_not_the_class(recordings, tmp_path: Path) -> None:
+    """Only the configured id counts: a class for id 8, or for another dictionary, sees nothing in the recording of
+    id 7, and a class without an id reports id 7."""
+    rec = recordings("marker", frames=20)
+    results = {}
+    for name, extra in (("other_id", "marker_id = 8\n"), ("other_dict", 'marker_dictionary = "apriltag_36h11"\n'),
+                        ("any_id", "")):
+        cfg = write_config(tmp_path / f"{name}.toml",
+                           f'[camera]\nsource = "{rec["source"]}"\ncalibration = "{rec["calibration"]}"\n\n'
+                           f'[[object]]\nname = "tag"\nmethod = "marker"\nsize_m = 0.15\n{extra}\n'
+                           '[[zone]]\nname = "stop"\nkind = "stop"\ndistance_m = 0.8\n')
+        out = tmp_path / f"{name}.jsonl"
+        r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(out)])
+        assert r.returncode == 0, r.stderr
+        results[name] = {o.get("marker_id") for x in read_jsonl(out) for o in x["objects"]}
+    assert results == {"other_id": set(), "other_dict": set(), "any_id": {7}}

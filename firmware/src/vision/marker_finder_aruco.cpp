@@ -22,6 +22,14 @@ static_assert(cv::aruco::DICT_4X4_50 == 0 && cv::aruco::DICT_7X7_1000 == 15 && c
 
 bool markers_available() { return true; }
 
+namespace {
+// The detector thresholds the image once per window size (3 to 23 px, step 10, by default). Two windows, 7 and
+// 17, find the same markers from 18 px to 200 px across in the recordings here at two thirds of the cost; the
+// 3 px window mostly thresholds noise. Corners are not refined by the detector: cornerSubPix pulls an L-shaped
+// corner inward (0.1 to 0.4 px, 2 % of distance at 3 m); the ranger fits the sides instead.
+constexpr int kThresholdWindowMinPx = 7, kThresholdWindowMaxPx = 17;
+}  // namespace
+
 struct MarkerFinder::Impl {
 #ifdef RANGED_ARUCO_DETECTOR
     cv::aruco::ArucoDetector detector;
@@ -29,6 +37,8 @@ struct MarkerFinder::Impl {
     static cv::aruco::DetectorParameters parameters() {
         cv::aruco::DetectorParameters p;
         p.cornerRefinementMethod = cv::aruco::CORNER_REFINE_NONE;
+        p.adaptiveThreshWinSizeMin = kThresholdWindowMinPx;
+        p.adaptiveThreshWinSizeMax = kThresholdWindowMaxPx;
         return p;
     }
     void detect(const cv::Mat& grey, std::vector<std::vector<cv::Point2f>>& corners, std::vector<int>& ids) const {
@@ -40,6 +50,8 @@ struct MarkerFinder::Impl {
     explicit Impl(int dict)
         : dictionary(cv::aruco::getPredefinedDictionary(dict)), params(cv::aruco::DetectorParameters::create()) {
         params->cornerRefinementMethod = cv::aruco::CORNER_REFINE_NONE;
+        params->adaptiveThreshWinSizeMin = kThresholdWindowMinPx;
+        params->adaptiveThreshWinSizeMax = kThresholdWindowMaxPx;
     }
     void detect(const cv::Mat& grey, std::vector<std::vector<cv::Point2f>>& corners, std::vector<int>& ids) const {
         cv::aruco::detectMarkers(grey, dictionary, corners, ids, params);
