@@ -183,6 +183,88 @@ def accuracy_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     return rows
 
 
+def _daemon_timed(build: Path, cfg: Path, tmp: Path) -> tuple[list[dict], dict]:
+    """The daemon's records and its summary (processing median and p99), on core 0."""
+    out, summary = tmp / "records.jsonl", tmp / "summary.json"
+    cmd = pinned([str(build / "ranged"), "-c", str(cfg), "--fast", "--jsonl", str(out), "--summary-json", str(summary)])
+    r = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if r.returncode != 0:
+        raise SystemExit(f"bench: ranged failed on {cfg}:\n{r.stderr}")
+    return [json.loads(x) for x in out.read_text().splitlines()], json.loads(summary.read_text())
+
+
+def _opencv_marker_peer(info: dict, refine: str, size_m: float) -> tuple[list[float | None], list[float]]:
+    """What a user would write with OpenCV alone: ArucoDetector with its own corner refinement, solvePnP
+    IPPE_SQUARE with the calibration, z of the marker's centre; one thread. Distances and ms per frame."""
+    import cv2
+    import numpy as np
+
+    cv2.setNumThreads(1)
+    fs = cv2.FileStorage(str(info["calibration"]), cv2.FILE_STORAGE_READ)
+    k, d = fs.getNode("camera_matrix").mat(), fs.getNode("distortion_coefficients").mat()
+    params = cv2.aruco.DetectorParameters()
+    params.cornerRefinementMethod = getattr(cv2.aruco, f"CORNER_REFINE_{refine}")
+    det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50), params)
+    h = size_m / 2
+    square = np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]], np.float64)
+    cap = cv2.VideoCapture(info["source"][5:])
+    out: list[float | None] = []
+    ms: list[float] = []
+    while True:
+        ok, img = cap.read()
+        if not ok:
+            break
+        t0 = time.perf_counter()
+        corners, ids, _ = det.detectMarkers(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY))
+        z = None
+        for c, i in zip(corners, ids.ravel() if ids is not None else [], strict=False):
+            if i == 7:
+                ok2, _, tvec = cv2.solvePnP(square, c.reshape(4, 2).astype(np.float64), k, d,
+                                            flags=cv2.SOLVEPNP_IPPE_SQUARE)
+                z = float(tvec[2, 0]) if ok2 else None
+        ms.append((time.perf_counter() - t0) * 1000)
+        out.append(z)
+    return out, ms
+
+
+def methods_table(build: Path, cache: Path, tmp: Path) -> list[str]:
+    """Mono per method on synthesized holds: hsv and difference on the 0.20 m red box (distances preset), marker on
+    a 0.15 m ArUco marker facing the camera and turned 45 degrees (marker preset), beside OpenCV's own marker
+    pipeline with its corner refinements; measured %, median and p90 absolute error, ms per frame on one core."""
+    rows = ["| method | scene | exposure | frames | measured % | median abs error % | p90 % | ms per frame median "
+            "| p99 |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    box = red_box(v_min=40)
+    colour = {"hsv": box, "difference": {"name": "red_box", "method": "difference", "channel": "red",
+                                         "size_m": box["size_m"]}}
+    tag = {"name": "tag", "method": "marker", "marker_id": 7, "size_m": 0.15}
+    for exposure in (1.0, 0.25, 4.0):
+        for scene, classes in (("distances", colour), ("marker", {"marker": tag})):
+            info = recording(cache, scene, exposure=exposure)
+            truth = [json.loads(x) for x in Path(info["truth"]).read_text().splitlines()]
+            idx = [i for i, t in enumerate(truth) if t["objects"] and t["objects"][0]["in_full_view"]
+                   and t["objects"][0]["distance_m"] <= 5.0 + 1e-9 and _settled(truth, i)]
+            results: dict[str, tuple[list[float | None], float, float]] = {}
+            for name, obj in classes.items():
+                cfg = tmp / "method.toml"
+                cfg.write_text(f'[camera]\nsource = "{info["source"]}"\ncalibration = "{info["calibration"]}"\n\n'
+                               + object_toml(obj))
+                recs, summ = _daemon_timed(build, cfg, tmp)
+                results[f"ours, {name}"] = ([r["objects"][0]["distance_m"] if r["objects"] else None for r in recs],
+                                            summ["processing_ms"]["median"], summ["processing_ms"]["p99"])
+            if scene == "marker":
+                for refine in ("SUBPIX", "APRILTAG"):
+                    z, ms = _opencv_marker_peer(info, refine, tag["size_m"])
+                    ms.sort()
+                    results[f"OpenCV ArucoDetector ({refine.lower()}) + solvePnP IPPE_SQUARE"] = (
+                        z, statistics.median(ms), ms[min(len(ms) - 1, int(0.99 * len(ms)))])
+            for name, (measured, med_ms, p99_ms) in results.items():
+                m, e = _errors(truth, idx, measured)
+                med = f"{statistics.median(e):.2f}" if e else "-"
+                rows.append(f"| {name} | {scene} | {exposure}x | {len(idx)} | {m:.0f} | {med} | {_q(e, 0.9)} | "
+                            f"{med_ms:.2f} | {p99_ms:.2f} |")
+    return rows
+
+
 OUTLINE_ANGLES = {1: 0.0, 2: 25.0, 3: -40.0}  # synth's outline preset: object id -> its turn, degrees
 
 
@@ -882,7 +964,7 @@ def main() -> int:
     ap.add_argument("--baseline", type=Path, help="another ranged binary to run beside this build's (attacks table)")
     ap.add_argument("--cache", default=os.environ.get("RANGED_BENCH_CACHE", "/tmp/ranged-bench"))
     ap.add_argument("--only", choices=["speed", "stereo", "middlebury", "accuracy", "outline", "counting", "response",
-                                       "modbus", "attacks", "board", "mqtt"],
+                                       "modbus", "attacks", "board", "mqtt", "methods"],
                     help="print one table only")
     args = ap.parse_args()
     build = ROOT / args.build
@@ -945,6 +1027,13 @@ def main() -> int:
                   "noise), settled frames of each hold; ours = the daemon, paper = the first paper's pipeline with the "
                   "same focal length\n")
             print("\n".join(accuracy_table(build, cache, tmp)))
+            print()
+        if args.only in (None, "methods"):
+            print("## Mono per method (f = 600 px, 640x480, lens distortion, noise; settled frames of each hold to 5 m;"
+                  " the daemon on core 0, its processing time per frame, with Debian's OpenCV; OpenCV's marker "
+                  "pipeline in Python, one thread, detection and pose, with PyPI's OpenCV "
+                  f"{__import__('cv2').__version__}: its times are of another OpenCV version)\n")
+            print("\n".join(methods_table(build, cache, tmp)))
             print()
         if args.only in (None, "outline"):
             print("## Mono on printed, turned boxes (0.30 x 0.18 m, a dark label band and a white logo inside; 0.6 to "
