@@ -332,6 +332,43 @@ def accuracy(data: Path, ref: Camera, right_ref: Camera) -> None:
         f"{p.name} {100 * (a / b - 1):+.2f} %" for p, a, b in zip(right_files, zr, zc, strict=True)))
 
 
+def visible_extent(image: Path, cam: Camera) -> dict[str, float | None]:
+    """Where the photographed pattern's outer edge lies, per side, in squares beyond the outer inner-corner line
+    (1.0 for a whole border square): on profiles along the board's own axes through the middle of each border
+    square that is black (the grey at the inner-corner line is dark), the edge is where the grey, going outward,
+    first rises above halfway to the level beyond. The median over a side's black border squares."""
+    img = cv2.imread(str(image), cv2.IMREAD_GRAYSCALE).astype(np.float32)
+    rvec, tvec = solve_pose(find_corners(image), cam)
+    u = np.linspace(-1.3, -0.1, 481)  # squares outward (-) of the inner-corner line
+    nx, ny = PATTERN[0] - 1, PATTERN[1] - 1
+    sides = {"left": lambda m: np.stack([u, np.full_like(u, m)], 1),
+             "right": lambda m: np.stack([nx - u, np.full_like(u, m)], 1),
+             "top": lambda m: np.stack([np.full_like(u, m), u], 1),
+             "bottom": lambda m: np.stack([np.full_like(u, m), ny - u], 1)}
+    out: dict[str, float | None] = {}
+    for side, path in sides.items():
+        found = []
+        across = range(-1, ny + 1) if side in ("left", "right") else range(-1, nx + 1)
+        for r in across:
+            board = path(r + 0.5) * SQUARE_M
+            pts = project(np.hstack([board, np.zeros((len(u), 1))]), rvec, tvec, cam).reshape(-1, 2).astype(np.float32)
+            if not ((pts[:, 0] >= 0) & (pts[:, 0] < img.shape[1] - 1) & (pts[:, 1] >= 0) &
+                    (pts[:, 1] < img.shape[0] - 1)).all():
+                continue
+            v = cv2.remap(img, pts[:, :1].copy(), pts[:, 1:].copy(), cv2.INTER_LINEAR).ravel()
+            inner, outer = float(v[-40:].mean()), float(v[:20].mean())
+            if inner > 100 or outer - inner < 40:  # a white border square, or nothing bright beyond
+                continue
+            mid = (inner + outer) / 2
+            above = np.where(v[::-1] > mid)[0]
+            if not len(above):
+                continue
+            k = len(v) - 1 - int(above[0])
+            found.append(-(u[k] + (mid - v[k]) / (v[k + 1] - v[k]) * (u[k + 1] - u[k])))
+        out[side] = float(np.median(found)) if found else None
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", type=Path, default=DATA, help=f"the photos and intrinsics (default {DATA})")
@@ -339,6 +376,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--right", action="store_true",
                     help="also the right views with intrinsics.yml's M2/D2 (not in the committed truth: see README)")
     ap.add_argument("--accuracy", action="store_true", help="print the truth's own accuracy estimate")
+    ap.add_argument("--visible", action="store_true",
+                    help="print where the photographed pattern's outer edges lie (the mount hides part of the border)")
     args = ap.parse_args(argv)
     ref = left_camera(args.data)
     rows = [measure(p, ref) for p in views(args.data, "left")]
@@ -352,6 +391,22 @@ def main(argv: list[str] | None = None) -> int:
     if args.accuracy:
         print()
         accuracy(args.data, ref, right_camera(args.data))
+    if args.visible:
+        print("\nvisible pattern edge, squares beyond the outer inner-corner line (1.0: a whole border square)")
+        per_side: dict[str, list[float]] = {}
+        for p in views(args.data, "left"):
+            e = visible_extent(p, ref)
+            print(p.name, " ".join(f"{k} {v:.3f}" if v is not None else f"{k} -" for k, v in e.items()))
+            for k, v in e.items():
+                if v is not None:
+                    per_side.setdefault(k, []).append(v)
+        med = {k: float(np.median(v)) for k, v in per_side.items()}
+        sd = {k: float(np.std(v)) for k, v in per_side.items()}
+        print("median", " ".join(f"{k} {med[k]:.3f} (sd {sd[k]:.3f})" for k in med))
+        w = (PATTERN[0] - 1 + med["left"] + med["right"]) * SQUARE_M
+        h = (PATTERN[1] - 1 + med["top"] + med["bottom"]) * SQUARE_M
+        print(f"the visible pattern: {1000 * w:.1f} x {1000 * h:.1f} mm (a whole board: "
+              f"{1000 * BOARD_W_M:.0f} x {1000 * BOARD_H_M:.0f} mm)")
     return 0
 
 
