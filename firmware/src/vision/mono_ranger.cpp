@@ -69,6 +69,24 @@ std::optional<double> area_edge(const cv::Vec3f* p, int n, int edge, bool rising
 
 }  // namespace
 
+namespace {
+
+// Markers at least this wide (full-resolution pixels) are found on the half-resolution image: its cells are then
+// 4 px or more, which the detector reads as well as at full resolution (the corners are refined at full
+// resolution either way).
+constexpr double kHalfScaleMinSidePx = 48;
+// Smaller (farther) markers are looked for at full resolution around where they were in the last frame, and in
+// the whole frame every this many frames: a new far marker is found within that many frames, a near one at once.
+constexpr uint64_t kFullSearchEveryFrames = 4;
+
+double side_px(const MarkerSighting& m) {
+    double s = 0;
+    for (size_t k = 0; k < 4; ++k) s += cv::norm(m.corners[(k + 1) % 4] - m.corners[k]) / 4;
+    return s;
+}
+
+}  // namespace
+
 MonoRanger::MonoRanger(std::vector<ObjectClass> classes) : classes_(std::move(classes)) {
     for (const auto& c : classes_) {
         if (c.method != DetectMethod::Marker) {
@@ -88,7 +106,11 @@ void MonoRanger::set_calibration(std::optional<MonoCalibration> calibration) { c
 
 int MonoRanger::filter_lag_frames() const {
     int lag = 0;
-    for (const auto& c : classes_) lag = std::max(lag, (c.filter_frames - 1) / 2);
+    for (const auto& c : classes_) {
+        // A marker too small for the half-resolution search is found by the full search, every few frames.
+        const int search = c.method == DetectMethod::Marker ? static_cast<int>(kFullSearchEveryFrames) - 1 : 0;
+        lag = std::max(lag, (c.filter_frames - 1) / 2 + search);
+    }
     return lag;
 }
 
@@ -557,7 +579,7 @@ void MonoRanger::find_markers(const cv::Mat& bgr, std::vector<Candidate>& cands)
         if (grey.empty()) cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
         auto it = std::find_if(seen.begin(), seen.end(), [&](const auto& s) { return s.first == c.marker_dictionary; });
         if (it == seen.end()) {
-            seen.emplace_back(c.marker_dictionary, finders_[ci]->find(grey));
+            seen.emplace_back(c.marker_dictionary, search_markers(*finders_[ci], c.marker_dictionary, grey));
             it = seen.end() - 1;
         }
         std::vector<Candidate> mine;
@@ -571,6 +593,53 @@ void MonoRanger::find_markers(const cv::Mat& bgr, std::vector<Candidate>& cands)
         if (static_cast<int>(mine.size()) > c.max_count) mine.resize(static_cast<size_t>(c.max_count));
         cands.insert(cands.end(), mine.begin(), mine.end());
     }
+}
+
+
+// The full-resolution detector costs about 14 ms a frame at 640x480 with Debian's OpenCV 4.6 on a cluttered
+// scene (far over a Pi's budget); the half-resolution image costs a quarter of that and finds every marker wide
+// enough to matter nearby. Far markers are kept from the last frame's places and a full search every few frames.
+std::vector<MarkerSighting> MonoRanger::search_markers(const MarkerFinder& finder, const std::string& dictionary,
+                                                       const cv::Mat& grey) {
+    auto last = std::find_if(last_markers_.begin(), last_markers_.end(), [&](const auto& l) { return l.first == dictionary; });
+    if (last == last_markers_.end()) {
+        last_markers_.emplace_back(dictionary, std::vector<MarkerSighting>{});
+        last = last_markers_.end() - 1;
+    }
+    std::vector<MarkerSighting> found;
+    auto add = [&](const MarkerSighting& m) {
+        const cv::Point2f c = (m.corners[0] + m.corners[2]) * 0.5f;
+        for (const auto& f : found)
+            if (f.id == m.id && cv::norm((f.corners[0] + f.corners[2]) * 0.5f - c) < side_px(f) / 2) return;
+        found.push_back(m);
+    };
+    const bool full = marker_frames_ % kFullSearchEveryFrames == 0 || grey.cols < 320;
+    if (full) {
+        for (const auto& m : finder.find(grey)) add(m);
+    } else {
+        cv::Mat half;
+        cv::resize(grey, half, cv::Size(grey.cols / 2, grey.rows / 2), 0, 0, cv::INTER_AREA);
+        for (auto m : finder.find(half)) {
+            // Pixel centres: full-resolution x = 2 x_half + 0.5.
+            for (auto& p : m.corners) p = p * 2.0f + cv::Point2f(0.5f, 0.5f);
+            if (side_px(m) >= kHalfScaleMinSidePx) add(m);
+        }
+        const cv::Rect image(0, 0, grey.cols, grey.rows);
+        for (const auto& was : last->second) {
+            if (side_px(was) >= kHalfScaleMinSidePx) continue;
+            std::vector<cv::Point2f> pts(was.corners.begin(), was.corners.end());
+            const cv::Rect b = cv::boundingRect(pts);
+            const int margin = std::max(16, std::max(b.width, b.height));
+            const cv::Rect roi = cv::Rect(b.x - margin, b.y - margin, b.width + 2 * margin, b.height + 2 * margin) & image;
+            if (roi.width < 16 || roi.height < 16) continue;
+            for (auto m : finder.find(grey(roi))) {
+                for (auto& p : m.corners) p += cv::Point2f(static_cast<float>(roi.x), static_cast<float>(roi.y));
+                add(m);
+            }
+        }
+    }
+    last->second = found;
+    return found;
 }
 
 // A marker's distance from its pose: solvePnP's IPPE_SQUARE solves the square's pose in closed form from its four
@@ -839,6 +908,7 @@ std::vector<ObjectReport> MonoRanger::process(const cv::Mat& bgr, MonoTimings* t
     const auto t1 = Clock::now();
     std::vector<Candidate> cands;
     find_markers(bgr, cands);
+    ++marker_frames_;
     not_visible_.clear();
     for (size_t ci = 0; ci < classes_.size(); ++ci) {
         if (std::any_of(blobs.begin(), blobs.end(), [&](const Blob& b) { return b.ci == ci; })) continue;

@@ -87,10 +87,15 @@ private:
     std::optional<Candidate> measure(size_t class_index, const cv::Mat& bgr, cv::Rect roi) const;
     std::optional<Candidate> measure_marker(size_t class_index, const MarkerSighting& sighting, const cv::Mat& grey) const;
     void find_markers(const cv::Mat& bgr, std::vector<Candidate>& candidates);
+    std::vector<MarkerSighting> search_markers(const MarkerFinder& finder, const std::string& dictionary,
+                                               const cv::Mat& grey);
     std::vector<ObjectReport> track(std::vector<Candidate>& candidates);
 
     std::vector<ObjectClass> classes_;
     std::vector<std::unique_ptr<MarkerFinder>> finders_;  // per class; empty for classes found by colour
+    // Per dictionary, the markers of the last frame (where to look again at full resolution), and frames seen.
+    std::vector<std::pair<std::string, std::vector<MarkerSighting>>> last_markers_;
+    uint64_t marker_frames_ = 0;
     std::optional<MonoCalibration> calibration_;
     std::vector<Track> tracks_;
     int next_id_ = 1;
