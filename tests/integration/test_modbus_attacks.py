@@ -18,7 +18,7 @@ from pymodbus.client import ModbusTcpClient
 
 from rangecfg.demo_object import object_toml
 
-from ranged_test import RANGED, ROOT, free_port, read_jsonl, wait_for_frame, write_config
+from ranged_test import DEADLINE_S, RANGED, ROOT, free_port, read_jsonl, wait_for, wait_for_frame, write_config
 
 sys.path.insert(0, str(ROOT / "tools"))
 import modbus_attacks  # noqa: E402
@@ -96,12 +96,19 @@ def test_the_daemon_binds_what_was_asked(tcp: str, reachable: list[str] | None, 
     p, jsonl = start(tmp_path, rec, tcp.format(port=port))
     try:
         wait_listening(p, reachable[0], port)
-        wait_for_frame(jsonl, 0, proc=p)  # the registers hold a frame's values
+        wait_for_frame(jsonl, 0, proc=p)
         for host in reachable:
             c = ModbusTcpClient(host, port=port, timeout=2)
             assert c.connect(), host
-            rr = c.read_input_registers(0, count=8, device_id=1)
-            assert not rr.isError() and rr.registers[0] == 1, (host, rr)
+
+            def a_frame_in_the_registers(client: ModbusTcpClient = c, at: str = host) -> bool:
+                # The Modbus sink takes the frame beside the record's sink, not after it: the record of frame 0
+                # can be out a moment before the registers hold it (seen once on a loaded machine).
+                rr = client.read_input_registers(0, count=8, device_id=1)
+                assert not rr.isError(), (at, rr)
+                return rr.registers[0] == 1
+
+            wait_for(a_frame_in_the_registers, DEADLINE_S, f"register 0 at 1 over {host}", p)
             c.close()
         for host in unreachable:
             with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
