@@ -660,8 +660,9 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure_marker(size_t ci, const
     if (!calibration_) return cand;
     const MarkerDictionary* dict = find_marker_dictionary(c.marker_dictionary);
     const auto refined = refine_marker_corners(grey, m.corners, dict ? dict->bits + 2 : 6, *calibration_);
-    const float h = static_cast<float>(c.size_m / 2 * (refined ? refined->scale : 1.0));
-    const std::vector<cv::Point3f> square = {{-h, h, 0}, {h, h, 0}, {h, -h, 0}, {-h, -h, 0}};
+    // Doubles throughout: solvePnPGeneric gives its reprojection errors in the points' depth.
+    const double h = c.size_m / 2 * (refined ? refined->scale : 1.0);
+    const std::vector<cv::Point3d> square = {{-h, h, 0}, {h, h, 0}, {h, -h, 0}, {-h, -h, 0}};
     std::vector<cv::Mat> rvecs, tvecs;
     cv::Mat errors;
     try {
@@ -670,7 +671,8 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure_marker(size_t ci, const
             cv::solvePnPGeneric(square, und, cv::Mat::eye(3, 3, CV_64F), cv::noArray(), rvecs, tvecs, false,
                                 cv::SOLVEPNP_IPPE_SQUARE, cv::noArray(), cv::noArray(), errors);
         } else {
-            cv::solvePnPGeneric(square, corners, calibration_->camera_matrix, calibration_->distortion_coefficients,
+            const std::vector<cv::Point2d> raw(corners.begin(), corners.end());
+            cv::solvePnPGeneric(square, raw, calibration_->camera_matrix, calibration_->distortion_coefficients,
                                 rvecs, tvecs, false, cv::SOLVEPNP_IPPE_SQUARE, cv::noArray(), cv::noArray(), errors);
         }
     } catch (const cv::Exception&) {
@@ -678,8 +680,9 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure_marker(size_t ci, const
     }
     if (tvecs.empty()) return cand;
     size_t best = 0;
-    for (size_t i = 1; i < tvecs.size(); ++i)
-        if (errors.at<double>(static_cast<int>(i)) < errors.at<double>(static_cast<int>(best))) best = i;
+    if (errors.depth() == CV_64F && errors.total() >= tvecs.size())
+        for (size_t i = 1; i < tvecs.size(); ++i)
+            if (errors.at<double>(static_cast<int>(i)) < errors.at<double>(static_cast<int>(best))) best = i;
     const double z = tvecs[best].at<double>(2);
     if (!(z > 0)) return cand;
     cand.raw_m = z;
