@@ -818,8 +818,16 @@ def board_inputs(cache: Path, tmp: Path) -> dict[str, tuple[dict, Path]]:
     scfg = tmp / "board-stereo.toml"
     scfg.write_text(STEREO_CONFIG.format(source=stereo["source"], calib=stereo["calibration"], ndisp=96,
                                          search="needed", threads=1, x0=200, y0=120, x1=440, y1=360))
+    marker = recording(cache, "marker", frames=BOARD_FRAMES)
+    mcfg = tmp / "board-marker.toml"
+    mcfg.write_text(f'[camera]\nsource = "{marker["source"]}"\ncalibration = "{marker["calibration"]}"\n\n'
+                    + object_toml({"name": "tag", "method": "marker", "marker_id": 7, "size_m": 0.15}))
     return {"mono": (mono, config_for(tmp, mono, False)), "motion": (motion, config_for(tmp, motion, True)),
-            "stereo": (stereo, scfg)}
+            "stereo": (stereo, scfg), "marker": (marker, mcfg)}
+
+
+# The board table's rows run these ranged_bench pipelines (a marker class runs in the mono pipeline).
+BOARD_PIPELINE_OF = {"mono": "mono", "motion": "motion", "stereo": "stereo", "marker": "mono"}
 
 
 def bench_cmd(bench: str, pipeline: str, info: dict, cfg: Path) -> list[str]:
@@ -920,13 +928,13 @@ def board_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     code, total = load_sizes(build / "ranged")
     amd = {"size": f"{code / 1e6:.2f} / {total / 1e6:.2f} MB"}
     for p, (info, cfg) in inputs.items():
-        cmd = bench_cmd(str(build / "ranged_bench"), p, info, cfg)
+        cmd = bench_cmd(str(build / "ranged_bench"), BOARD_PIPELINE_OF[p], info, cfg)
         res = board_run(pinned(cmd))
         amd[f"rss {p}"] = f"{res['peak_rss_mb']:.0f} MB"
         amd[f"ms {p}"] = f"{res['median_ms']:.2f} ms"
         amd[f"qi {p}"] = insns_per_frame(["qemu-x86_64"], plugin, cmd)
         if shutil.which("valgrind"):
-            ir = callgrind_per_frame(cmd, BOARD_PIPELINES[p], tmp)
+            ir = callgrind_per_frame(cmd, BOARD_PIPELINES[BOARD_PIPELINE_OF[p]], tmp)
             amd[f"ir {p}"] = f"{ir / 1e6:.1f} M" if isinstance(ir, float) else ir
     cols["amd64 (this machine)"] = amd
     # arm64: the cross build of make test-platforms, run under qemu-user with its root as the sysroot.
@@ -941,7 +949,7 @@ def board_table(build: Path, cache: Path, tmp: Path) -> list[str]:
         libs = ":".join(f"/usr/lib/aarch64-linux-gnu/{d}" for d in ("lapack", "blas"))
         qemu = ["qemu-aarch64", "-L", str(root), "-E", f"LD_LIBRARY_PATH={libs}"]
         for p, (info, cfg) in inputs.items():
-            cmd = bench_cmd(str(build_arm / "ranged_bench"), p, info, cfg)
+            cmd = bench_cmd(str(build_arm / "ranged_bench"), BOARD_PIPELINE_OF[p], info, cfg)
             res = board_run([*qemu, *cmd])
             arm[f"ms {p}"] = f"{res['median_ms']:.2f} ms (emulated, not a board's)"
             arm[f"qi {p}"] = insns_per_frame(qemu, plugin, cmd)
