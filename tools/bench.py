@@ -119,13 +119,18 @@ def speed_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     return rows
 
 
-def daemon_records(build: Path, cfg: Path, tmp: Path) -> list[dict]:
-    out = tmp / "records.jsonl"
-    r = subprocess.run([str(build / "ranged"), "-c", str(cfg), "--fast", "--jsonl", str(out)], capture_output=True,
-                       text=True, check=False)
+def daemon_run(build: Path, cfg: Path, tmp: Path, pin: bool = False) -> tuple[list[dict], dict]:
+    """The daemon's records of a recording and its summary (processing median and p99); pin: on core 0."""
+    out, summary = tmp / "records.jsonl", tmp / "summary.json"
+    cmd = [str(build / "ranged"), "-c", str(cfg), "--fast", "--jsonl", str(out), "--summary-json", str(summary)]
+    r = subprocess.run(pinned(cmd) if pin else cmd, capture_output=True, text=True, check=False)
     if r.returncode != 0:
         raise SystemExit(f"bench: ranged failed on {cfg}:\n{r.stderr}")
-    return [json.loads(x) for x in out.read_text().splitlines()]
+    return [json.loads(x) for x in out.read_text().splitlines()], json.loads(summary.read_text())
+
+
+def daemon_records(build: Path, cfg: Path, tmp: Path) -> list[dict]:
+    return daemon_run(build, cfg, tmp)[0]
 
 
 def _settled(truth: list[dict], i: int) -> bool:
@@ -183,16 +188,6 @@ def accuracy_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     return rows
 
 
-def _daemon_timed(build: Path, cfg: Path, tmp: Path) -> tuple[list[dict], dict]:
-    """The daemon's records and its summary (processing median and p99), on core 0."""
-    out, summary = tmp / "records.jsonl", tmp / "summary.json"
-    cmd = pinned([str(build / "ranged"), "-c", str(cfg), "--fast", "--jsonl", str(out), "--summary-json", str(summary)])
-    r = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    if r.returncode != 0:
-        raise SystemExit(f"bench: ranged failed on {cfg}:\n{r.stderr}")
-    return [json.loads(x) for x in out.read_text().splitlines()], json.loads(summary.read_text())
-
-
 def _opencv_marker_peer(info: dict, refine: str, size_m: float) -> tuple[list[float | None], list[float]]:
     """What a user would write with OpenCV alone: ArucoDetector with its own corner refinement, solvePnP
     IPPE_SQUARE with the calibration, z of the marker's centre; one thread. Distances and ms per frame."""
@@ -248,7 +243,7 @@ def methods_table(build: Path, cache: Path, tmp: Path) -> list[str]:
                 cfg = tmp / "method.toml"
                 cfg.write_text(f'[camera]\nsource = "{info["source"]}"\ncalibration = "{info["calibration"]}"\n\n'
                                + object_toml(obj))
-                recs, summ = _daemon_timed(build, cfg, tmp)
+                recs, summ = daemon_run(build, cfg, tmp, pin=True)
                 results[f"ours, {name}"] = ([r["objects"][0]["distance_m"] if r["objects"] else None for r in recs],
                                             summ["processing_ms"]["median"], summ["processing_ms"]["p99"])
             if scene == "marker":

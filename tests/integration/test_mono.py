@@ -75,6 +75,17 @@ def test_a_second_hsv_range_finds_a_second_shade(recordings, tmp_path: Path) -> 
     assert all(len(x["objects"]) == 2 for x in read_jsonl(b))
 
 
+def _run_with(tmp: Path, rec: dict, name: str, objects: str, stop_m: float) -> list[dict]:
+    """The daemon's records of a recording with its calibration, the given [[object]] tables and a stop zone."""
+    cfg = write_config(tmp / f"{name}.toml",
+                       f'[camera]\nsource = "{rec["source"]}"\ncalibration = "{rec["calibration"]}"\n\n{objects}\n'
+                       f'[[zone]]\nname = "stop"\nkind = "stop"\ndistance_m = {stop_m}\n')
+    out = tmp / f"{name}.jsonl"
+    r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(out)])
+    assert r.returncode == 0, r.stderr
+    return read_jsonl(out)
+
+
 def _settled(truth: list[dict], i: int) -> bool:
     """The object has not moved for 3 frames: the frames of a jump between holds mix two positions."""
     o = truth[i]["objects"]
@@ -113,14 +124,9 @@ def test_a_dim_scene_is_seen_and_its_zone_alarms(recordings, tmp_path: Path) -> 
     """The approach at a quarter of the exposure, method difference (the first paper's), a 1.0 m stop zone:
     the box is found and measured, and the zone alarms while it is inside; never blind and "clear"."""
     rec = recordings("approach", exposure=0.25)
-    cfg = write_config(tmp_path / "dim.toml",
-                       f'[camera]\nsource = "{rec["source"]}"\ncalibration = "{rec["calibration"]}"\n\n'
-                       '[[object]]\nname = "box"\nmethod = "difference"\nchannel = "red"\nsize_m = 0.20\n\n'
-                       '[[zone]]\nname = "stop"\nkind = "stop"\ndistance_m = 1.0\n')
-    out = tmp_path / "o.jsonl"
-    r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(out)])
-    assert r.returncode == 0, r.stderr
-    records, truth = read_jsonl(out), read_truth(rec)
+    records = _run_with(tmp_path, rec, "dim",
+                        '[[object]]\nname = "box"\nmethod = "difference"\nchannel = "red"\nsize_m = 0.20\n', 1.0)
+    truth = read_truth(rec)
     errors = []
     inside = 0
     for i, (x, t) in enumerate(zip(records, truth, strict=True)):
@@ -197,14 +203,9 @@ def _marker_errors(recordings, tmp_path: Path, exposure: float | None) -> dict[t
     rec = recordings("marker", exposure=exposure)
     scene = json.loads((Path(rec["dir"]) / "scene.json").read_text(encoding="utf-8"))
     yaw = {o["id"]: o.get("yaw_deg", 0.0) for o in scene["objects"]}
-    cfg = write_config(tmp_path / "marker.toml",
-                       f'[camera]\nsource = "{rec["source"]}"\ncalibration = "{rec["calibration"]}"\n\n'
-                       '[[object]]\nname = "tag"\nmethod = "marker"\nmarker_id = 7\nsize_m = 0.15\n\n'
-                       '[[zone]]\nname = "stop"\nkind = "stop"\ndistance_m = 0.8\n')
-    out = tmp_path / "m.jsonl"
-    r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(out)])
-    assert r.returncode == 0, r.stderr
-    records, truth = read_jsonl(out), read_truth(rec)
+    records = _run_with(tmp_path, rec, "marker",
+                        '[[object]]\nname = "tag"\nmethod = "marker"\nmarker_id = 7\nsize_m = 0.15\n', 0.8)
+    truth = read_truth(rec)
     holds: dict[tuple[float, float], list[float]] = {}
     for i, (x, t) in enumerate(zip(records, truth, strict=True)):
         if not t["objects"]:
@@ -252,12 +253,7 @@ def test_a_marker_of_another_id_or_dictionary_is_not_the_class(recordings, tmp_p
     results = {}
     for name, extra in (("other_id", "marker_id = 8\n"), ("other_dict", 'marker_dictionary = "apriltag_36h11"\n'),
                         ("any_id", "")):
-        cfg = write_config(tmp_path / f"{name}.toml",
-                           f'[camera]\nsource = "{rec["source"]}"\ncalibration = "{rec["calibration"]}"\n\n'
-                           f'[[object]]\nname = "tag"\nmethod = "marker"\nsize_m = 0.15\n{extra}\n'
-                           '[[zone]]\nname = "stop"\nkind = "stop"\ndistance_m = 0.8\n')
-        out = tmp_path / f"{name}.jsonl"
-        r = run_ranged(["-c", str(cfg), "--fast", "--jsonl", str(out)])
-        assert r.returncode == 0, r.stderr
-        results[name] = {o.get("marker_id") for x in read_jsonl(out) for o in x["objects"]}
+        records = _run_with(tmp_path, rec, name, f'[[object]]\nname = "tag"\nmethod = "marker"\nsize_m = 0.15\n{extra}',
+                            0.8)
+        results[name] = {o.get("marker_id") for x in records for o in x["objects"]}
     assert results == {"other_id": set(), "other_dict": set(), "any_id": {7}}

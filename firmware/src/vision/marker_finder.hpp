@@ -43,8 +43,10 @@ public:
 
     // Every marker of the dictionary in an 8-bit grey image.
     std::vector<MarkerSighting> find(const cv::Mat& grey) const;
+    const MarkerDictionary& dictionary() const { return dictionary_; }
 
 private:
+    MarkerDictionary dictionary_;
     struct Impl;
     std::unique_ptr<Impl> impl_;
 };

@@ -59,7 +59,7 @@ struct MarkerFinder::Impl {
 #endif
 };
 
-MarkerFinder::MarkerFinder(const MarkerDictionary& dictionary) {
+MarkerFinder::MarkerFinder(const MarkerDictionary& dictionary) : dictionary_(dictionary) {
     const auto& all = marker_dictionaries();
     for (size_t i = 0; i < all.size(); ++i)
         if (&all[i] == &dictionary || std::string(all[i].name) == dictionary.name)

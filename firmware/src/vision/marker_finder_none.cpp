@@ -10,7 +10,7 @@ struct MarkerFinder::Impl {};
 
 bool markers_available() { return false; }
 
-MarkerFinder::MarkerFinder(const MarkerDictionary&) {
+MarkerFinder::MarkerFinder(const MarkerDictionary& dictionary) : dictionary_(dictionary) {
     throw std::runtime_error("this build of ranged has no marker support (its OpenCV has no aruco module)");
 }
 

@@ -79,9 +79,10 @@ constexpr double kHalfScaleMinSidePx = 48;
 // the whole frame every this many frames: a new far marker is found within that many frames, a near one at once.
 constexpr uint64_t kFullSearchEveryFrames = 4;
 
-double side_px(const MarkerSighting& m) {
+// The mean of a quad's four sides, pixels.
+double mean_side_px(const std::array<cv::Point2f, 4>& c) {
     double s = 0;
-    for (size_t k = 0; k < 4; ++k) s += cv::norm(m.corners[(k + 1) % 4] - m.corners[k]) / 4;
+    for (size_t k = 0; k < 4; ++k) s += cv::norm(c[(k + 1) % 4] - c[k]) / 4;
     return s;
 }
 
@@ -461,9 +462,7 @@ struct RefinedCorners {
 };
 std::optional<RefinedCorners> refine_marker_corners(const cv::Mat& grey, const std::array<cv::Point2f, 4>& c,
                                                     int side_cells, const MonoCalibration& cal) {
-    double side_px = 0;
-    for (size_t k = 0; k < 4; ++k) side_px += cv::norm(c[(k + 1) % 4] - c[k]) / 4;
-    const double cell_px = side_px / side_cells;
+    const double cell_px = mean_side_px(c) / side_cells;
     const double reach = std::clamp(0.5 * cell_px, 1.5, 6.0);
     constexpr double kStepPx = 0.25;
     const double inward = reach + 1.6 * cell_px;  // to beyond the border's inner edge
@@ -568,8 +567,9 @@ std::optional<RefinedCorners> refine_marker_corners(const cv::Mat& grey, const s
 
 }  // namespace
 
-// Markers are found on the full-resolution grey image: far away a cell is two or three pixels wide, which the
-// 1/4-scale image would lose. Each dictionary is searched once per frame, whichever classes use it.
+// Markers are found on the grey image (search_markers: at half resolution, and at full resolution where they are
+// small; the 1/4-scale image of the colour classes would lose their cells). Each dictionary is searched once per
+// frame, whichever classes use it.
 void MonoRanger::find_markers(const cv::Mat& bgr, std::vector<Candidate>& cands) {
     cv::Mat grey;
     std::vector<std::pair<std::string, std::vector<MarkerSighting>>> seen;
@@ -610,7 +610,7 @@ std::vector<MarkerSighting> MonoRanger::search_markers(const MarkerFinder& finde
     auto add = [&](const MarkerSighting& m) {
         const cv::Point2f c = (m.corners[0] + m.corners[2]) * 0.5f;
         for (const auto& f : found)
-            if (f.id == m.id && cv::norm((f.corners[0] + f.corners[2]) * 0.5f - c) < side_px(f) / 2) return;
+            if (f.id == m.id && cv::norm((f.corners[0] + f.corners[2]) * 0.5f - c) < mean_side_px(f.corners) / 2) return;
         found.push_back(m);
     };
     const bool full = marker_frames_ % kFullSearchEveryFrames == 0 || grey.cols < 320;
@@ -622,11 +622,11 @@ std::vector<MarkerSighting> MonoRanger::search_markers(const MarkerFinder& finde
         for (auto m : finder.find(half)) {
             // Pixel centres: full-resolution x = 2 x_half + 0.5.
             for (auto& p : m.corners) p = p * 2.0f + cv::Point2f(0.5f, 0.5f);
-            if (side_px(m) >= kHalfScaleMinSidePx) add(m);
+            if (mean_side_px(m.corners) >= kHalfScaleMinSidePx) add(m);
         }
         const cv::Rect image(0, 0, grey.cols, grey.rows);
         for (const auto& was : last->second) {
-            if (side_px(was) >= kHalfScaleMinSidePx) continue;
+            if (mean_side_px(was.corners) >= kHalfScaleMinSidePx) continue;
             std::vector<cv::Point2f> pts(was.corners.begin(), was.corners.end());
             const cv::Rect b = cv::boundingRect(pts);
             const int margin = std::max(16, std::max(b.width, b.height));
@@ -658,8 +658,9 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure_marker(size_t ci, const
     if (area < c.min_area_px || area > c.max_area_px) return std::nullopt;
     cand.cut_off = box.x <= 0 || box.y <= 0 || box.br().x >= image.width || box.br().y >= image.height;
     if (!calibration_) return cand;
-    const MarkerDictionary* dict = find_marker_dictionary(c.marker_dictionary);
-    const auto refined = refine_marker_corners(grey, m.corners, dict ? dict->bits + 2 : 6, *calibration_);
+    // The code's cells and the black border's, across the marker.
+    const int cells = finders_[ci]->dictionary().bits + 2;
+    const auto refined = refine_marker_corners(grey, m.corners, cells, *calibration_);
     // Doubles throughout: solvePnPGeneric gives its reprojection errors in the points' depth.
     const double h = c.size_m / 2 * (refined ? refined->scale : 1.0);
     const std::vector<cv::Point3d> square = {{-h, h, 0}, {h, h, 0}, {h, -h, 0}, {-h, -h, 0}};
