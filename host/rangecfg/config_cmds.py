@@ -178,63 +178,156 @@ def _overrides_file(path: str, doc: tomlkit.TOMLDocument) -> Path | None:
     return folder / "settings.json"
 
 
-def _read_overrides(settings: Path) -> list[dict]:
+def _read_overrides(settings: Path) -> dict[str, list[dict]]:
+    """settings.json's zones, lines and objects (lines and objects are absent in files from before they were kept)."""
     try:
         data = json.loads(settings.read_text(encoding="utf-8"))
-        zones = data["zones"]
-        if not isinstance(zones, list) or not all(isinstance(z, dict) and isinstance(z.get("name"), str)
-                                                  for z in zones):
-            raise ValueError("zones: expected a list of {name, distance_m, hysteresis_m}")
-        return zones
+        out = {}
+        for part, required in (("zones", True), ("lines", False), ("objects", False)):
+            items = data[part] if required else data.get(part, [])
+            if not isinstance(items, list) or not all(isinstance(z, dict) and isinstance(z.get("name"), str)
+                                                      for z in items):
+                raise ValueError(f"{part}: expected a list of objects with a name")
+            out[part] = items
+        return out
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
         raise UsageError(f"{settings}: damaged ({e}); the daemon refuses it (fault state_invalid)") from e
 
 
+# The keys a class taught on the web page sets (vision: apply_class_setting), in the order they are written.
+TAUGHT_KEYS = ("method", "hsv_min", "hsv_max", "hsv_ranges", "size_m", "other_size_m", "shape")
+
+
+def _taught(table: dict) -> dict:
+    """A config class's taught keys as the daemon reads them (the schema's defaults where left out)."""
+    spec = cfgcheck.schema()["tables"]["object"]
+    out = {}
+    for k in TAUGHT_KEYS:
+        v = cfgcheck._get(table, spec, k)
+        if v is not None and not (k == "hsv_ranges" and v == []):
+            out[k] = v
+    return out
+
+
 def overrides(path: str, doc: tomlkit.TOMLDocument) -> tuple[Path | None, list[dict], list[str]]:
     """The overrides the daemon applies at its next start, as (file, [{key, value, config, origin, time}], notes),
-    with the daemon's rules (Session::restore_settings): an override of a zone no longer in the config is
-    ignored; one the config was edited under since (its values are no longer those it replaced) is dropped."""
+    with the daemon's rules (Session::restore_settings): an override of a zone or line no longer in the config is
+    ignored; one the config was edited under since (its values are no longer those it replaced) is dropped. A
+    class taught on the web page is dropped when the config's class of that name changed since, or appeared."""
     settings = _overrides_file(path, doc)
     if settings is None:
         return None, [], ["no [state] path: nothing changed at run time is kept"]
     if not settings.is_file():
         return settings, [], [f"{settings}: no overrides"]
-    zones = {str(z.get("name")): z for z in _tables(doc, "zone", path)}
+    saved = _read_overrides(settings)
     found: list[dict] = []
     notes: list[str] = []
-    for o in _read_overrides(settings):
+
+    def dropped(what: str, o: dict) -> None:
+        notes.append(f"{what}: the override from {o.get('origin', 'modbus')} at {o.get('time', '?')} is "
+                     "dropped at the next start: the config was changed since")
+
+    def add(key: str, value, config, o: dict, **extra) -> None:
+        found.append({"key": key, "value": value, "config": config, "origin": o.get("origin", "modbus"),
+                      "time": o.get("time", "unknown"), **extra})
+
+    zones = {str(z.get("name")): z for z in _tables(doc, "zone", path)}
+    spec = cfgcheck.schema()["tables"]["zone"]
+    for o in saved["zones"]:
         name = o["name"]
         target = zones.get(name)
         if target is None:
             notes.append(f"zone {name}: in {settings} but not in the config (ignored)")
             continue
         # The config's values, its schema's defaults where a key is left out (as the daemon reads them).
-        spec = cfgcheck.schema()["tables"]["zone"]
         cfg = {k: cfgcheck._get(target, spec, k) for k in ("distance_m", "hysteresis_m")}
+        cfg["region_px"] = cfgcheck._get(target, spec, "region_px") or []
         was = o.get("config", {}) if isinstance(o.get("config"), dict) else {}
         if any(k in was and was[k] != cfg[k] for k in cfg):
-            notes.append(f"zone {name}: the override from {o.get('origin', 'modbus')} at {o.get('time', '?')} is "
-                         "dropped at the next start: the config was changed since")
+            dropped(f"zone {name}", o)
             continue
-        for key in ("distance_m", "hysteresis_m"):
+        for key in ("distance_m", "hysteresis_m", "region_px"):
             if key in o and o[key] != cfg[key]:
-                found.append({"key": f"zone.{name}.{key}", "value": o[key], "config": cfg[key],
-                              "origin": o.get("origin", "modbus"), "time": o.get("time", "unknown")})
+                add(f"zone.{name}.{key}", o[key], cfg[key], o)
+    lines = {str(t.get("name")): t for t in _tables(doc, "line", path)}
+    for o in saved["lines"]:
+        name = o["name"]
+        target = lines.get(name)
+        if target is None:
+            notes.append(f"line {name}: in {settings} but not in the config (ignored)")
+            continue
+        cfg = {k: target.get(k) for k in ("from_px", "to_px")}
+        was = o.get("config", {}) if isinstance(o.get("config"), dict) else {}
+        if any(k in was and was[k] != cfg[k] for k in cfg):
+            dropped(f"line {name}", o)
+            continue
+        for key in ("from_px", "to_px"):
+            if key in o and o[key] != cfg[key]:
+                add(f"line.{name}.{key}", o[key], cfg[key], o)
+    objects = {str(t.get("name")): t for t in _tables(doc, "object", path)}
+    for o in saved["objects"]:
+        name = o["name"]
+        target = objects.get(name)
+        was = o.get("config")
+        if (target is None) != (was is None) or (target is not None and _taught(target) != was):
+            dropped(f"object {name}", o)
+            continue
+        cfg = _taught(target) if target is not None else {}
+        for key in TAUGHT_KEYS:
+            value = o.get(key) if key != "method" else "hsv"
+            if key == "hsv_ranges":
+                if key in cfg:  # the taught range replaces the class's extra ranges
+                    add(f"object.{name}.{key}", None, cfg[key], o, new_class=target is None)
+                continue
+            if value is None or value == cfg.get(key):
+                continue
+            add(f"object.{name}.{key}", value, cfg.get(key), o, new_class=target is None)
     return settings, found, notes
+
+
+def _pixels(value):
+    """Points as a person writes them: whole pixels as integers (the daemon keeps them as doubles)."""
+    if isinstance(value, list):
+        return [_pixels(v) for v in value]
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
+
+
+def _apply(doc: tomlkit.TOMLDocument, found: list[dict], target: str, settings: Path | None,
+           annotate: bool) -> None:
+    """Writes the overrides into `doc`: each key into its [[zone]], [[line]] or [[object]] table; a class taught
+    on the page that the config lacks becomes a new [[object]] table."""
+    for o in found:
+        kind, name, key = o["key"].split(".")
+        tables = {str(t.get("name")): t for t in _tables(doc, kind, target)}
+        table = tables.get(name)
+        if table is None:
+            if kind != "object":
+                raise UsageError(f"{target}: no [[{kind}]] named '{name}' to apply {o['key']} to")
+            if "object" not in doc:
+                doc.append("object", tomlkit.aot())
+            table = tomlkit.table()
+            table["name"] = name
+            doc["object"].append(table)
+        if o["value"] is None:
+            table.pop(key, None)
+            continue
+        table[key] = _pixels(o["value"]) if key.endswith("_px") else o["value"]
+        if annotate:
+            had = "a class the config does not have" if o.get("new_class") else f"the config has {o['config']}"
+            table[key].comment(f"override from {o['origin']} at {o['time']} ({had}); in {settings}")
 
 
 def effective(path: str) -> tuple[str, list[str]]:
     """The config with the overrides (values changed at run time, kept in the state folder) applied."""
     doc = _load(path)
     settings, found, notes = overrides(path, doc)
-    zones = {str(z.get("name")): z for z in _tables(doc, "zone", path)} if found else {}
+    _apply(doc, found, path, settings, annotate=True)
     for o in found:
-        _, name, key = o["key"].split(".")
-        zones[name][key] = o["value"]
-        zones[name][key].comment(f"override from {o['origin']} at {o['time']} (the config has {o['config']}); "
-                                 f"in {settings}")
-        notes.append(f"{o['key']} = {o['value']} (override from {o['origin']} at {o['time']}; the config has "
-                     f"{o['config']})")
+        value = json.dumps(_pixels(o["value"]))
+        notes.append(f"{o['key']} = {value} (override from {o['origin']} at {o['time']}; the config has "
+                     f"{json.dumps(o['config'])})")
     return tomlkit.dumps(doc), notes
 
 
@@ -246,17 +339,14 @@ def cmd_overrides(args) -> int:
         print(f"# {n}")
     if not args.clear and args.apply is None:
         for o in found:
-            print(f"{o['key']} = {o['value']}  # from {o['origin']} at {o['time']}; the config has {o['config']}")
+            value = "(removed)" if o["value"] is None else json.dumps(_pixels(o["value"]))
+            print(f"{o['key']} = {value}  # from {o['origin']} at {o['time']}; the config has "
+                  f"{json.dumps(o['config']) if o['config'] is not None else '(no such class)'}")
         return 0
     if args.apply is not None:
         target = args.apply or args.file
         out = _load(target)
-        zones = {str(z.get("name")): z for z in _tables(out, "zone", target)}
-        for o in found:
-            _, name, key = o["key"].split(".")
-            if name not in zones:
-                raise UsageError(f"{target}: no [[zone]] named '{name}' to apply {o['key']} to")
-            zones[name][key] = o["value"]
+        _apply(out, found, target, settings, annotate=False)
         text = tomlkit.dumps(out)
         problems = [p for p in cfgcheck.check_text(text, target) if not p.warning]
         if problems:

@@ -7,6 +7,8 @@ from __future__ import annotations
 import json
 import shutil
 import socket
+import subprocess
+import sys
 import time
 import urllib.error
 import urllib.request
@@ -26,6 +28,11 @@ ARTIFACTS = Path(__file__).resolve().parents[2] / "build" / "test-artifacts"
 @pytest.fixture(scope="module")
 def approach(recordings) -> dict:
     return recordings("approach", frames=120)
+
+
+def rangecfg(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "rangecfg.cli", *args], capture_output=True, text=True, timeout=120,
+                          check=False)
 
 
 class Daemon:
@@ -155,6 +162,126 @@ def test_writes_need_write_enable_the_token_and_this_pages_origin(approach, tmp_
     assert "written by http (127.0.0.1" in log or "http (127.0.0.1" in log
 
 
+LINE = '[motion]\nenabled = true\n[[line]]\nname = "door"\nfrom_px = [0, 240]\nto_px = [640, 240]\n'
+WRITE = {"Authorization": f"Bearer {TOKEN}", "Content-Type": "application/json"}
+CORNER = [[0, 0], [80, 0], [80, 60], [0, 60]]  # the image's top-left corner: the approaching box never comes there
+
+
+def _record(d: Daemon) -> dict:
+    return json.loads(d.get("/api/record")[1])
+
+
+def _later_records(d: Daemon, n: int, after: int) -> list[dict]:
+    """The records of n different frames processed after frame `after` (the page's record is the latest)."""
+    seen: dict[int, dict] = {}
+
+    def enough() -> bool | None:
+        r = _record(d)
+        if r["frame"] > after or r["frame"] < after - 10:  # --loop starts the recording again
+            seen[r["frame"]] = r
+        return len(seen) >= n or None
+    wait_for(enough, DEADLINE_S, f"{n} frames after frame {after}", d.proc)
+    return list(seen.values())
+
+
+def test_regions_lines_and_classes_written_from_the_page_are_checked_applied_and_kept(approach, tmp_path: Path) -> None:
+    """What the page draws and teaches takes the one checked path: bad input refused naming the key, nothing
+    changed by it; a drawn region changes the zone's decision on the next frames; a line moves; a class proposed
+    from a box finds the object and, taught, is used; all kept over a restart and shown by rangecfg."""
+    d = Daemon(tmp_path, approach, write_enable=True, extra=LINE)
+    try:
+        before = json.loads(d.get("/api/config")[1])
+        for path, body, why in [
+            ("/api/zones/stop", {"region_px": [[0, 0], [10, 0]]}, "region_px: a region needs 3 to 64 points, found 2"),
+            ("/api/zones/stop", {"region_px": [[0, 0], [700, 0], [0, 100]]}, "lies outside the 640x480 image"),
+            ("/api/zones/stop", {"region_px": "all"}, "region_px: expected a list"),
+            ("/api/zones/stop", {"region_px": [[0, 0], [5, 5], [10, 10]]}, "the region encloses 0 px"),
+            ("/api/zones/stop", {"region_px": [[0, 0], [10, 0], ["a", 3]]}, "region_px[2]: expected a point"),
+            ("/api/zones/stop", {"region": CORNER}, "region: not a key of this write"),
+            ("/api/lines/door", {"from_px": [0, 0]}, "to_px: missing"),
+            ("/api/lines/door", {"from_px": [0, 0], "to_px": [1, 1]}, "under 4 px apart"),
+            ("/api/lines/door", {"from_px": [0, 0], "to_px": [0, 900]}, "to_px: point [0, 900] lies outside"),
+            ("/api/propose", {"box": [1, 2, 3]}, "box: expected [x, y, width, height]"),
+            ("/api/propose", {"box": [10, 10, 50, 50]}, "size_m: expected"),
+            ("/api/propose", {"box": [10, 10, 50, 50], "size_m": 0}, "size_m 0 is outside"),
+            ("/api/objects/taught", {"hsv_min": [0, 0], "hsv_max": [10, 255, 255], "size_m": 0.2},
+             "hsv_min: expected [h, s, v]"),
+            ("/api/objects/taught", {"hsv_min": [0, 100, 70], "hsv_max": [200, 255, 255], "size_m": 0.2},
+             "H runs 0 to 179"),
+            ("/api/objects/taught", {"hsv_min": [0, 100, 70], "hsv_max": [10, 255, 255], "size_m": 0.2,
+                                     "shape": "rectangle"}, "needs other_size_m"),
+        ]:
+            code, reply = d.post(path, json.dumps(body).encode(), WRITE)
+            assert code == 400 and why in reply.get("error", ""), (path, body, code, reply)
+        assert d.post("/api/lines/nope", json.dumps({"from_px": [0, 0], "to_px": [9, 9]}).encode(), WRITE)[0] == 404
+        assert json.loads(d.get("/api/config")[1]) == before
+        assert not (d.state / "settings.json").exists()
+
+        # The zone sees the approaching box (the whole image is its region) ...
+        rec = _record(d)
+        wait_for(lambda: any(z["distance_m"] is not None for z in _record(d)["zones"]) or None, DEADLINE_S,
+                 "the zone seeing the box", d.proc)
+        # ... and, with a region drawn where the box never comes, sees nothing from the next frames on.
+        code, reply = d.post("/api/zones/stop", json.dumps({"region_px": CORNER}).encode(), WRITE)
+        assert code == 200 and reply["region_px"] == CORNER, reply
+        wait_for(lambda: json.loads(d.get("/api/config")[1])["zone"][0].get("region_px") == CORNER, DEADLINE_S,
+                 "the region in the effective config", d.proc)
+        rec = _record(d)
+        for r in _later_records(d, 10, rec["frame"]):
+            assert r["objects"] and r["zones"][0]["distance_m"] is None and not r["zones"][0]["alarm"], r
+        code, reply = d.post("/api/lines/door", json.dumps({"from_px": [320, 0], "to_px": [320, 480]}).encode(), WRITE)
+        assert code == 200, reply
+        wait_for(lambda: json.loads(d.get("/api/config")[1])["line"][0]["from_px"] == [320, 0] or None, DEADLINE_S,
+                 "the line in the effective config", d.proc)
+
+        # Teach a class from a box around the box: proposed by the daemon from its own frame, then used.
+        x, y, w, h = _record(d)["objects"][0]["bbox"]
+        box = [x - w // 3, y - h // 3, w + 2 * (w // 3), h + 2 * (h // 3)]
+        ask = {"box": box, "size_m": 0.2, "name": "taught"}
+        code, proposal = d.post("/api/propose", json.dumps(ask).encode(), WRITE)
+        assert code == 200 and proposal["found"], proposal
+        assert "[[object]]" in proposal["toml"] and 'name = "taught"' in proposal["toml"], proposal["toml"]
+        code, reply = d.post("/api/objects/taught", json.dumps(proposal["class"]).encode(), WRITE)
+        assert code == 200 and reply["new_class"] is True, reply
+        wait_for(lambda: any(o["class"] == "taught" for o in _record(d)["objects"]) or None, DEADLINE_S,
+                 "the taught class measuring the box", d.proc)
+        taught = next(o for o in json.loads(d.get("/api/config")[1])["object"] if o["name"] == "taught")
+        assert taught["hsv_min"] == proposal["class"]["hsv_min"] and taught["override"]["origin"].startswith("http (")
+        saved = json.loads((d.state / "settings.json").read_text())
+        assert saved["zones"][0]["region_px"] == CORNER and saved["zones"][0]["config"]["region_px"] == []
+        assert saved["lines"][0]["from_px"] == [320, 0] and saved["objects"][0]["name"] == "taught"
+        assert saved["objects"][0]["config"] is None
+    finally:
+        log = d.stop()
+    assert "zone stop: region_px [[0, 0], [80, 0], [80, 60], [0, 60]] (drawn by http (127.0.0.1" in log, log
+    assert "line door: from_px [320, 0], to_px [320, 480] (drawn by http (127.0.0.1" in log, log
+    assert "object taught: hsv_min" in log and "ranging rebuilt for a class taught" in log, log
+
+    # Over a restart: all of it in force again, from the state folder.
+    d = Daemon(tmp_path, approach, write_enable=True, extra=LINE)
+    try:
+        config = json.loads(d.get("/api/config")[1])
+        assert config["zone"][0]["region_px"] == CORNER and config["line"][0]["to_px"] == [320, 480]
+        wait_for(lambda: any(o["class"] == "taught" for o in _record(d)["objects"]) or None, DEADLINE_S,
+                 "the taught class after a restart", d.proc)
+    finally:
+        log = d.stop()
+    assert "object taught: class taught (http (127.0.0.1" in log, log
+
+    # The host tool shows and applies them; the config it writes passes the check.
+    cfg = tmp_path / "ranged.toml"
+    shown = rangecfg("config", "show", "--effective", str(cfg))
+    assert shown.returncode == 0, shown.stderr
+    assert "region_px = [[0, 0], [80, 0], [80, 60], [0, 60]] # override from http" in shown.stdout, shown.stdout
+    listed = rangecfg("config", "overrides", str(cfg)).stdout
+    assert "line.door.from_px = [320, 0]" in listed and "object.taught.hsv_min = " in listed, listed
+    applied = rangecfg("config", "overrides", str(cfg), "--apply")
+    assert applied.returncode == 0, applied.stdout + applied.stderr
+    text = cfg.read_text()
+    assert 'name = "taught"' in text and "from_px = [320, 0]" in text, text
+    assert rangecfg("config", "check", str(cfg)).returncode == 0
+
+
 def test_idle_and_slow_clients_stall_nothing(approach, tmp_path: Path) -> None:
     d = Daemon(tmp_path, approach, write_enable=False)
     idle = []
@@ -237,6 +364,91 @@ def test_the_page_in_a_real_browser_shows_the_live_view_and_teaches_a_zone(appro
     finally:
         browser.quit()
         d.stop()
+
+
+@pytest.mark.skipif(shutil.which("chromedriver") is None, reason="needs Debian's chromium and chromium-driver")
+def test_a_technician_commissions_from_the_page_alone(approach, tmp_path: Path) -> None:
+    """In a real browser: pick the object by dragging a box around it, use the class proposed, draw the zone's
+    region and the counting line by clicking on the image; the daemon's config and decisions follow."""
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+    from selenium.webdriver.common.action_chains import ActionChains
+    from selenium.webdriver.common.by import By
+
+    d = Daemon(tmp_path, approach, write_enable=True, extra=LINE)
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = shutil.which("chromium") or "/usr/bin/chromium"
+    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--window-size=1400,1100"):
+        opts.add_argument(a)
+    browser = webdriver.Chrome(service=Service(shutil.which("chromedriver")), options=opts)
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+
+    def at(px: float, py: float) -> ActionChains:
+        """The pointer over image pixel (px, py) of the 640x480 frame (Selenium's offsets are from the centre)."""
+        canvas = browser.find_element(By.ID, "draw")
+        w = browser.execute_script("return arguments[0].clientWidth", canvas)
+        h = browser.execute_script("return arguments[0].clientHeight", canvas)
+        return ActionChains(browser).move_to_element_with_offset(canvas, int(px * w / 640 - w / 2),
+                                                                  int(py * h / 480 - h / 2))
+
+    def says(text: str) -> bool | None:
+        return text in browser.find_element(By.ID, "drawinfo").text or None
+
+    try:
+        browser.get(d.url("/"))
+        view = browser.find_element(By.ID, "view")
+        wait_for(lambda: view.get_attribute("src") or None, DEADLINE_S, "the live view's first frame", d.proc)
+        wait_for(lambda: browser.find_element(By.ID, "zone-draw").is_enabled() or None, DEADLINE_S,
+                 "the drawing tools", d.proc)
+        browser.find_element(By.ID, "token").send_keys(TOKEN)
+        # Pick the object: a box dragged a little larger than it, its size typed; the daemon proposes a class.
+        wait_for(lambda: _record(d)["objects"] or None, DEADLINE_S, "the box in view", d.proc)
+        x, y, w, h = _record(d)["objects"][0]["bbox"]
+        browser.find_element(By.ID, "class-name").clear()
+        browser.find_element(By.ID, "class-name").send_keys("taught")
+        browser.find_element(By.ID, "class-size").send_keys("0.2")
+        browser.find_element(By.ID, "class-box").click()
+        at(x - w / 3, y - h / 3).click_and_hold().perform()
+        at(x + w * 4 / 3, y + h * 4 / 3).release().perform()
+        wait_for(lambda: says("finds the object again"), DEADLINE_S, "the class proposed from the box", d.proc)
+        assert 'name = "taught"' in browser.find_element(By.ID, "proposal").text
+        browser.save_screenshot(str(ARTIFACTS / "http-page-teach.png"))
+        browser.find_element(By.ID, "class-apply").click()
+        wait_for(lambda: says("object taught: a new class in use"), DEADLINE_S, "the class in use", d.proc)
+        wait_for(lambda: any(o["class"] == "taught" for o in _record(d)["objects"]) or None, DEADLINE_S,
+                 "the daemon measuring with the taught class", d.proc)
+        # Draw the zone's region: four corners clicked, then finish.
+        browser.find_element(By.ID, "zone-draw").click()
+        for px, py in CORNER:
+            at(max(px, 1), max(py, 1)).click().perform()
+        browser.find_element(By.ID, "draw-finish").click()
+        wait_for(lambda: says("zone stop: region of 4 points"), DEADLINE_S, "the region sent", d.proc)
+        region = wait_for(lambda: json.loads(d.get("/api/config")[1])["zone"][0].get("region_px"), DEADLINE_S,
+                          "the region in the config", d.proc)
+        assert len(region) == 4 and all(abs(p[0] - max(q[0], 1)) <= 2 and abs(p[1] - max(q[1], 1)) <= 2
+                                        for p, q in zip(region, CORNER, strict=True)), region
+        rec = _record(d)
+        for r in _later_records(d, 5, rec["frame"]):
+            assert r["objects"] and r["zones"][0]["distance_m"] is None, r
+        # Draw the line: its two ends clicked.
+        browser.find_element(By.ID, "line-draw").click()
+        at(320, 10).click().perform()
+        at(320, 470).click().perform()
+        wait_for(lambda: says("line door: from"), DEADLINE_S, "the line sent", d.proc)
+        line = wait_for(lambda: (lambda c: c if c["from_px"] != [0, 240] else None)(
+            json.loads(d.get("/api/config")[1])["line"][0]), DEADLINE_S, "the line in the config", d.proc)
+        assert abs(line["from_px"][0] - 320) <= 2 and abs(line["to_px"][1] - 470) <= 2, line
+        # Two new view frames, so the screenshot shows the region and the line as the daemon draws them.
+        for _ in range(2):
+            src = view.get_attribute("src")
+            wait_for(lambda old=src: view.get_attribute("src") != old or None, DEADLINE_S, "a new view frame", d.proc)
+        browser.save_screenshot(str(ARTIFACTS / "http-page-commissioned.png"))
+    finally:
+        browser.quit()
+        d.stop()
+    saved = json.loads((d.state / "settings.json").read_text())
+    assert [z["name"] for z in saved["zones"]] == ["stop"] and saved["lines"][0]["name"] == "door"
+    assert saved["objects"][0]["name"] == "taught"
 
 
 def test_the_page_shows_a_fault_banner_with_its_cause(recordings, tmp_path: Path) -> None:

@@ -396,3 +396,88 @@ TEST_F(StateStoreTest, AFileThatIsThereButUnreadableIsAnErrorNotNoState) {
     EXPECT_TRUE(StateStore(root_.string()).load_counts(err).empty());
     EXPECT_TRUE(err.empty()) << err;
 }
+
+// Regions, lines and classes drawn and taught on the web page go through the same file: kept whole over a
+// restart, and a file holding one the write rules refuse is refused whole.
+TEST_F(StateStoreTest, RegionsLinesAndTaughtClassesRoundTripAndAreCheckedOnLoad) {
+    StateStore store(root_.string());
+    Overrides o;
+    ZoneSetting z{"stop", 0.8, 0.05};
+    z.region_px = {{0, 0}, {80, 0}, {80, 60}, {0, 60}};
+    z.config_region_px = std::vector<PointPx>{};
+    z.origin = "http (127.0.0.1)";
+    o.zones.push_back(z);
+    o.lines.push_back({"door", {320, 0}, {320, 480}, "http (127.0.0.1)", "2026-12-22T03:00:00Z",
+                       std::make_pair(PointPx{0, 240}, PointPx{640, 240})});
+    ClassSetting c;
+    c.name = "taught";
+    c.hsv_min = {172, 133, 45};
+    c.hsv_max = {8, 255, 255};
+    c.size_m = 0.2;
+    c.other_size_m = 0.1;
+    c.shape = ObjectShape::Rectangle;
+    ObjectClass was;
+    was.name = "taught";
+    was.method = DetectMethod::Difference;
+    was.size_m = 0.3;
+    c.config_class = was;
+    o.classes.push_back(c);
+    std::string error;
+    ASSERT_TRUE(store.save_overrides(o, error)) << error;
+    const Overrides back = store.load_overrides(error);
+    ASSERT_TRUE(error.empty()) << error;
+    ASSERT_EQ(back.zones.size(), 1u);
+    EXPECT_EQ(back.zones[0].region_px, z.region_px);
+    ASSERT_TRUE(back.zones[0].config_region_px.has_value());
+    EXPECT_TRUE(back.zones[0].config_region_px->empty());
+    ASSERT_EQ(back.lines.size(), 1u);
+    EXPECT_EQ(back.lines[0].to_px, (PointPx{320, 480}));
+    EXPECT_EQ(back.lines[0].config_px->first, (PointPx{0, 240}));
+    ASSERT_EQ(back.classes.size(), 1u);
+    EXPECT_EQ(back.classes[0].hsv_min, c.hsv_min);
+    EXPECT_EQ(back.classes[0].shape, ObjectShape::Rectangle);
+    ASSERT_TRUE(back.classes[0].config_class.has_value());
+    EXPECT_TRUE(same_taught_keys(*back.classes[0].config_class, was));
+
+    const std::pair<const char*, const char*> refused[] = {
+        {"a region of two points", R"({"zones": [{"name": "stop", "distance_m": 0.8, "hysteresis_m": 0.05,
+            "region_px": [[0, 0], [9, 9]]}]})"},
+        {"a line of no length", R"({"zones": [], "lines": [{"name": "door", "from_px": [5, 5], "to_px": [5, 6]}]})"},
+        {"a point that is not one", R"({"zones": [], "lines": [{"name": "door", "from_px": [5], "to_px": [50, 6]}]})"},
+        {"a hue past 179", R"({"zones": [], "objects": [{"name": "t", "hsv_min": [0, 0, 0], "hsv_max": [180, 255, 255],
+            "size_m": 0.2}]})"},
+        {"a size of zero", R"({"zones": [], "objects": [{"name": "t", "hsv_min": [0, 0, 0], "hsv_max": [10, 255, 255],
+            "size_m": 0}]})"},
+        {"an unknown shape", R"({"zones": [], "objects": [{"name": "t", "hsv_min": [0, 0, 0], "hsv_max": [10, 255, 255],
+            "size_m": 0.2, "shape": "star"}]})"},
+    };
+    for (const auto& [what, text] : refused) {
+        SCOPED_TRACE(what);
+        write_text(root_ / "settings.json", text);
+        std::string err;
+        EXPECT_TRUE(store.load_overrides(err).empty());
+        EXPECT_NE(err.find("settings.json: damaged, the config's values apply"), std::string::npos) << err;
+    }
+}
+
+TEST(WriteRules, RegionsLinesAndClassesSayWhatIsWrong) {
+    EXPECT_NE(region_problem({{0, 0}, {10, 0}}, 640, 480)->find("3 to 64 points, found 2"), std::string::npos);
+    EXPECT_NE(region_problem({{0, 0}, {641, 0}, {0, 10}}, 640, 480)->find("[641, 0] lies outside the 640x480 image"),
+              std::string::npos);
+    EXPECT_NE(region_problem({{0, 0}, {5, 5}, {10, 10}}, 640, 480)->find("encloses 0 px"), std::string::npos);
+    EXPECT_FALSE(region_problem({{0, 0}, {640, 0}, {640, 480}}, 640, 480));
+    EXPECT_NE(line_problem({0, 0}, {2, 2}, 640, 480)->find("under 4 px apart"), std::string::npos);
+    EXPECT_NE(line_problem({0, 0}, {NAN, 2}, 640, 480)->find("to_px"), std::string::npos);
+    ClassSetting c;
+    c.name = "box";
+    c.size_m = 0.2;
+    EXPECT_FALSE(class_setting_problem(c));
+    c.hsv_min = {170, 100, 50};
+    c.hsv_max = {10, 255, 255};  // a hue range through red
+    EXPECT_FALSE(class_setting_problem(c));
+    c.hsv_min[1] = 200, c.hsv_max[1] = 100;
+    EXPECT_NE(class_setting_problem(c)->find("S min 200 is above max 100"), std::string::npos);
+    c.hsv_min[1] = 0;
+    c.name = "a b";
+    EXPECT_NE(class_setting_problem(c)->find("name:"), std::string::npos);
+}

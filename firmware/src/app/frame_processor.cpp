@@ -19,6 +19,7 @@ FrameProcessor::FrameProcessor(const Config& config, std::unique_ptr<Ranging> ra
       budget_ms_(budget_ms),
       health_(config.faults),
       applied_version_(control.version()) {
+    live_ = config_;
     if (config_.motion.enabled) motion_.emplace(config_.lines, config_.motion);
     for (const auto& z : config_.zones) {
         zones_.emplace_back(z);
@@ -26,14 +27,71 @@ FrameProcessor::FrameProcessor(const Config& config, std::unique_ptr<Ranging> ra
     }
 }
 
-void FrameProcessor::apply_zone_settings(const std::vector<ZoneSetting>& saved) {
-    for (const auto& s : saved)
-        for (auto& z : zones_)
-            if (z.config().name == s.name) z.set_thresholds(s.distance_m, s.hysteresis_m);
+void FrameProcessor::apply_overrides(const Overrides& saved) {
+    for (const auto& s : saved.zones)
+        for (size_t k = 0; k < zones_.size(); ++k) {
+            if (zones_[k].config().name != s.name) continue;
+            zones_[k].set_thresholds(s.distance_m, s.hysteresis_m);
+            if (s.config_region_px) zones_[k].set_region(s.region_px), live_.zones[k].region_px = s.region_px;
+        }
+    for (const auto& s : saved.lines)
+        for (size_t k = 0; k < live_.lines.size(); ++k) {
+            if (live_.lines[k].name != s.name) continue;
+            live_.lines[k].from_px = s.from_px, live_.lines[k].to_px = s.to_px;
+            if (motion_) motion_->set_line(k, s.from_px, s.to_px);
+        }
     overrides_ = saved;
+    bool stereo_region = false;
+    for (const auto& s : saved.zones)
+        for (const auto& z : config_.zones)
+            if (z.name == s.name && s.config_region_px && z.source == ZoneSource::Stereo) stereo_region = true;
+    if (!saved.classes.empty() || stereo_region) {
+        applied_classes_ = saved.classes;
+        rebuild_ranging("the overrides restored at start");
+    }
+}
+
+std::vector<ObjectClass> FrameProcessor::classes_with(const std::vector<ClassSetting>& taught) const {
+    std::vector<ObjectClass> out = config_.objects;
+    for (const auto& t : taught) {
+        auto it = std::find_if(out.begin(), out.end(), [&](const ObjectClass& c) { return c.name == t.name; });
+        if (it != out.end()) *it = apply_class_setting(t, *it);
+        else out.push_back(apply_class_setting(t, std::nullopt));
+    }
+    return out;
+}
+
+void FrameProcessor::rebuild_ranging(const std::string& why) {
+    Config next = live_;
+    next.objects = classes_with(applied_classes_);
+    for (size_t k = 0; k < zones_.size(); ++k) {
+        next.zones[k].region_px = zones_[k].config().region_px;
+        next.zones[k].distance_m = zones_[k].config().distance_m;
+        next.zones[k].hysteresis_m = zones_[k].config().hysteresis_m;
+    }
+    try {
+        auto ranging = make_ranging(next);
+        ranging_ = std::move(ranging);
+    } catch (const std::exception& e) {
+        // What start-up accepted cannot fail here but for a file gone since (a calibration): keep what runs.
+        log::error("ranging not rebuilt for " + why + ": " + e.what() + "; the ranging in force stays");
+        return;
+    }
+    live_ = next;
+    for (size_t k = 0; k < zones_.size(); ++k)
+        ranged_thresholds_[k] = {next.zones[k].distance_m, next.zones[k].hysteresis_m};
+    first_frame_done_ = false;
+    log::info("ranging rebuilt for " + why + ": " + std::to_string(next.objects.size()) + " object class(es)");
 }
 
 namespace {
+
+std::string points_text(const std::vector<PointPx>& points) {
+    if (points.empty()) return "[] (the whole image)";
+    std::string out;
+    for (const auto& p : points) out += (out.empty() ? "[" : ", [") + fixed(p.x, 0) + ", " + fixed(p.y, 0) + "]";
+    return points.size() == 1 ? out : "[" + out + "]";
+}
 
 std::string utc_now() {
     const std::time_t t = std::time(nullptr);
@@ -49,7 +107,7 @@ std::string utc_now() {
 void FrameProcessor::save_overrides() {
     if (!store_.enabled()) return;
     std::string err;
-    const bool ok = store_.save_settings(overrides_, err);
+    const bool ok = store_.save_overrides(overrides_, err);
     note_save(ok, "overrides", err);
     // The written values replace the refused file: the operator has set them.
     if (ok) settings_refused_ = false;
@@ -113,15 +171,39 @@ void FrameProcessor::apply_commands() {
     // Clearing the overrides (a Modbus coil): every zone back to the config's values, at this frame boundary.
     if (const std::string who = control_.take_clear_overrides(); !who.empty()) {
         std::vector<ZoneSetting> from_config;
+        bool stereo_region = false;
         for (size_t k = 0; k < zones_.size(); ++k) {
             const auto& c = config_.zones[k];
-            from_config.push_back({c.name, c.distance_m, c.hysteresis_m});
+            ZoneSetting z{c.name, c.distance_m, c.hysteresis_m};
+            z.region_px = c.region_px;
+            from_config.push_back(z);
             zones_[k].set_thresholds(c.distance_m, c.hysteresis_m);
+            if (c.source == ZoneSource::Stereo && zones_[k].config().region_px != c.region_px) stereo_region = true;
+            zones_[k].set_region(c.region_px);
+            live_.zones[k].region_px = c.region_px;
         }
-        control_.reset_zones(from_config);
-        log::info("overrides cleared (" + who + "): " + std::to_string(overrides_.size()) +
-                  " zone(s) back to the config's values");
-        overrides_.clear();
+        std::vector<LineSetting> lines;
+        for (size_t k = 0; k < config_.lines.size(); ++k) {
+            const auto& l = config_.lines[k];
+            lines.push_back({l.name, l.from_px, l.to_px, {}, {}, std::nullopt});
+            if (motion_ && (live_.lines[k].from_px != l.from_px || live_.lines[k].to_px != l.to_px))
+                motion_->set_line(k, l.from_px, l.to_px);
+            live_.lines[k] = l;
+        }
+        control_.reset(from_config, lines);
+        std::string also;
+        if (!overrides_.lines.empty())
+            also += ", " + std::to_string(overrides_.lines.size()) + " line(s) back to the config's end points";
+        if (!overrides_.classes.empty())
+            also += ", " + std::to_string(overrides_.classes.size()) + " taught class(es) dropped";
+        log::info("overrides cleared (" + who + "): " + std::to_string(overrides_.zones.size()) +
+                  " zone(s) back to the config's values" + also);
+        overrides_ = {};
+        if (!applied_classes_.empty() || stereo_region) {
+            applied_classes_.clear();
+            rebuild_ranging("the overrides cleared");
+        }
+        applied_version_ = control_.version();
         save_overrides();
     }
     // Values changed at run time go one way: checked by the write rules where they arrive, applied here at a
@@ -130,27 +212,87 @@ void FrameProcessor::apply_commands() {
         applied_version_ = control_.version();
         const auto now = control_.zones();
         std::vector<ZoneSetting> overrides;
+        bool stereo_region = false;
         for (size_t k = 0; k < zones_.size() && k < now.size(); ++k) {
             const ZoneConfig before = zones_[k].config();
             const ZoneConfig& file = config_.zones[k];
             const bool changed = before.distance_m != now[k].distance_m || before.hysteresis_m != now[k].hysteresis_m;
+            const bool redrawn = before.region_px != now[k].region_px;
             if (changed) {
                 zones_[k].set_thresholds(now[k].distance_m, now[k].hysteresis_m);
                 log::info("zone " + now[k].name + ": distance_m " + fixed(now[k].distance_m, 3) + ", hysteresis_m " +
                           fixed(now[k].hysteresis_m, 3) + " (written by " + now[k].origin + "; the config has " +
                           fixed(file.distance_m, 3) + ", " + fixed(file.hysteresis_m, 3) + ")");
             }
-            if (now[k].distance_m == file.distance_m && now[k].hysteresis_m == file.hysteresis_m) continue;
+            if (redrawn) {
+                zones_[k].set_region(now[k].region_px);
+                live_.zones[k].region_px = now[k].region_px;
+                if (file.source == ZoneSource::Stereo) stereo_region = true;
+                log::info("zone " + now[k].name + ": region_px " + points_text(now[k].region_px) + " (drawn by " +
+                          now[k].origin + "; the config has " + points_text(file.region_px) + ")");
+            }
+            const bool region_own = now[k].region_px != file.region_px;
+            if (now[k].distance_m == file.distance_m && now[k].hysteresis_m == file.hysteresis_m && !region_own) continue;
             ZoneSetting o = now[k];
             o.config_distance_m = file.distance_m;
             o.config_hysteresis_m = file.hysteresis_m;
+            if (region_own) o.config_region_px = file.region_px;
+            else o.config_region_px.reset();
             o.time_utc = utc_now();
-            if (!changed)  // an override kept as it was keeps its origin and time
-                for (const auto& old : overrides_)
+            if (!changed && !redrawn)  // an override kept as it was keeps its origin and time
+                for (const auto& old : overrides_.zones)
                     if (old.name == o.name) o.origin = old.origin, o.time_utc = old.time_utc;
             overrides.push_back(o);
         }
-        overrides_ = std::move(overrides);
+        std::vector<LineSetting> line_overrides;
+        const auto lines = control_.lines();
+        for (size_t k = 0; k < lines.size() && k < config_.lines.size(); ++k) {
+            const LineConfig& file = config_.lines[k];
+            LineConfig& in_force = live_.lines[k];
+            const bool moved = in_force.from_px != lines[k].from_px || in_force.to_px != lines[k].to_px;
+            if (moved) {
+                in_force.from_px = lines[k].from_px, in_force.to_px = lines[k].to_px;
+                if (motion_) motion_->set_line(k, lines[k].from_px, lines[k].to_px);
+                log::info("line " + file.name + ": from_px " + points_text({lines[k].from_px}) + ", to_px " +
+                          points_text({lines[k].to_px}) + " (drawn by " + lines[k].origin + "; the config has " +
+                          points_text({file.from_px}) + ", " + points_text({file.to_px}) + ")");
+            }
+            if (lines[k].from_px == file.from_px && lines[k].to_px == file.to_px) continue;
+            LineSetting o = lines[k];
+            o.config_px = std::make_pair(file.from_px, file.to_px);
+            o.time_utc = utc_now();
+            if (!moved)
+                for (const auto& old : overrides_.lines)
+                    if (old.name == o.name) o.origin = old.origin, o.time_utc = old.time_utc;
+            line_overrides.push_back(o);
+        }
+        auto classes = control_.classes();
+        bool taught = classes.size() != applied_classes_.size();
+        for (auto& c : classes) {
+            const auto it = std::find_if(config_.objects.begin(), config_.objects.end(),
+                                         [&](const ObjectClass& o) { return o.name == c.name; });
+            c.config_class = it != config_.objects.end() ? std::optional<ObjectClass>(*it) : std::nullopt;
+            // A class as it was applied keeps its time; one taught (again) since is new.
+            const auto same = std::find_if(applied_classes_.begin(), applied_classes_.end(), [&](const ClassSetting& a) {
+                return a.name == c.name && a.origin == c.origin &&
+                       same_taught_keys(apply_class_setting(a, std::nullopt), apply_class_setting(c, std::nullopt));
+            });
+            if (same != applied_classes_.end()) {
+                c.time_utc = same->time_utc;
+                continue;
+            }
+            taught = true;
+            c.time_utc = utc_now();
+            auto hsv = [](const std::array<int, 3>& v) {
+                return "[" + std::to_string(v[0]) + ", " + std::to_string(v[1]) + ", " + std::to_string(v[2]) + "]";
+            };
+            log::info("object " + c.name + ": hsv_min " + hsv(c.hsv_min) + ", hsv_max " + hsv(c.hsv_max) + ", size_m " +
+                      fixed(c.size_m, 3) + " (taught by " + c.origin +
+                      (c.config_class ? "; over the config's class)" : "; a class the config does not have)"));
+        }
+        if (taught) applied_classes_ = classes;
+        overrides_ = {std::move(overrides), std::move(line_overrides), applied_classes_};
+        if (taught || stereo_region) rebuild_ranging(taught ? "a class taught" : "a stereo zone redrawn");
         save_overrides();
     }
     for (int line : control_.take_count_resets()) {

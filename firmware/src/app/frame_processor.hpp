@@ -43,9 +43,9 @@ public:
     // processing_overrun on the next frame.
     void account(double total_ms);
 
-    // Zone thresholds read from the state folder at start (already checked); applied before the first frame.
-    // The overrides restored from the state folder (values changed at run time, over the config's).
-    void apply_zone_settings(const std::vector<ZoneSetting>& saved);
+    // The overrides restored from the state folder at start (values changed at run time, over the config's;
+    // already checked): applied before the first frame.
+    void apply_overrides(const Overrides& saved);
     void restore_counts(const std::vector<LineReport>& counts);
     // A saved file was refused at start (fault state_invalid until acknowledged: a count reset for the counts,
     // a zone write for the settings). `kept_aside`: the refused file was moved out of the way, so new state may
@@ -64,7 +64,13 @@ public:
 
 private:
     void save_overrides();
-    std::vector<ZoneSetting> overrides_;
+    // The classes in effect: the config's with the taught ones over them (by name) or added.
+    std::vector<ObjectClass> classes_with(const std::vector<ClassSetting>& taught) const;
+    // A new ranging for the classes and zone regions in effect (a class taught, a stereo zone redrawn).
+    void rebuild_ranging(const std::string& why);
+    Overrides overrides_;
+    std::vector<ClassSetting> applied_classes_;
+    Config live_;  // the config in effect: the file's with the overrides (regions, lines, classes) applied
     uint32_t events_total_ = 0;  // crossings since start (Modbus event counter)
     std::optional<CrossingEvent> last_event_;  // zones whose values differ from the config's, with origin and time
     void apply_commands();

@@ -1,5 +1,6 @@
 #include "app/session.hpp"
 
+#include <algorithm>
 #include <cstdio>
 #include <sstream>
 
@@ -28,15 +29,21 @@ namespace ranged {
 Session::Session(const Config& config, const Options& options, Carry& carry) : store_(config.state.path) {
     open_source(config, options);
     std::vector<ZoneSetting> zone_settings;
-    for (const auto& z : config.zones) zone_settings.push_back({z.name, z.distance_m, z.hysteresis_m});
-    const std::vector<ZoneSetting> saved = restore_settings(config, zone_settings);
-    control_ = std::make_unique<ControlState>(zone_settings);
+    for (const auto& z : config.zones) {
+        zone_settings.push_back({z.name, z.distance_m, z.hysteresis_m});
+        zone_settings.back().region_px = z.region_px;
+    }
+    std::vector<LineSetting> line_settings;
+    for (const auto& l : config.lines) line_settings.push_back({l.name, l.from_px, l.to_px, {}, {}, std::nullopt});
+    const Overrides saved = restore_settings(config, zone_settings, line_settings);
+    control_ = std::make_unique<ControlState>(zone_settings, line_settings);
+    control_->reset(zone_settings, line_settings, saved.classes);
     // The processing budget: a recording has no deadline unless one is configured.
     std::optional<double> budget_ms;
     if (config.faults.overrun_ms) budget_ms = *config.faults.overrun_ms;
     else if (source_->live()) budget_ms = 1000.0 / source_->fps();
     processor_ = std::make_unique<FrameProcessor>(config, make_ranging(config), *control_, store_, budget_ms);
-    processor_->apply_zone_settings(saved);
+    processor_->apply_overrides(saved);
     if (settings_refused_) processor_->refuse_saved_settings(settings_refused_why_);
     restore_counts(config, carry);
     build_sinks(config, options, carry);
@@ -63,52 +70,89 @@ void Session::open_source(const Config& config, const Options& opt) {
     start_error_ = error;  // the capture thread starts by re-opening
 }
 
-std::vector<ZoneSetting> Session::restore_settings(const Config& config, std::vector<ZoneSetting>& zones) {
-    // Values changed at run time (over Modbus) are overrides kept in the state folder, applied over the config at
-    // start, each named in the log with its origin and time. One the config has been edited under since (its
-    // values are no longer those the override replaced) is dropped: the file is the newer intent.
-    std::vector<ZoneSetting> applied;
+Overrides Session::restore_settings(const Config& config, std::vector<ZoneSetting>& zones,
+                                   std::vector<LineSetting>& lines) {
+    // Values changed at run time (Modbus, MQTT, the web page) are overrides kept in the state folder, applied
+    // over the config at start, each named in the log with its origin and time. One the config has been edited
+    // under since (its values are no longer those the override replaced) is dropped: the file is the newer intent.
+    Overrides applied;
     if (!store_.enabled()) return applied;
     std::string err;
     if (!store_.prepare(err)) throw StartupError(err);
     bool dropped = false;
-    for (const auto& s : store_.load_settings(err)) {
+    const Overrides saved = store_.load_overrides(err);
+    auto from = [&](const std::string& origin, const std::string& time) {
+        return " (" + (origin.empty() ? std::string("modbus") : origin) + (time.empty() ? "" : " at " + time) + ", " +
+               config.state.path + "/settings.json)";
+    };
+    for (const auto& s : saved.zones) {
         for (auto& z : zones) {
             if (z.name != s.name) continue;
-            const std::string from = " (" + (s.origin.empty() ? std::string("modbus") : s.origin) +
-                                     (s.time_utc.empty() ? "" : " at " + s.time_utc) + ", " + config.state.path +
-                                     "/settings.json)";
+            const std::string said = from(s.origin, s.time_utc);
             if ((s.config_distance_m && *s.config_distance_m != z.distance_m) ||
-                (s.config_hysteresis_m && *s.config_hysteresis_m != z.hysteresis_m)) {
+                (s.config_hysteresis_m && *s.config_hysteresis_m != z.hysteresis_m) ||
+                (s.config_region_px && *s.config_region_px != z.region_px)) {
                 log::info("zone " + s.name + ": the override distance_m " + fixed(s.distance_m, 3) + ", hysteresis_m " +
-                          fixed(s.hysteresis_m, 3) + from + " is dropped: the config was changed since (it has " +
-                          fixed(z.distance_m, 3) + ", " + fixed(z.hysteresis_m, 3) + ")");
+                          fixed(s.hysteresis_m, 3) + (s.config_region_px ? ", region_px drawn" : "") + said +
+                          " is dropped: the config was changed since (it has " + fixed(z.distance_m, 3) + ", " +
+                          fixed(z.hysteresis_m, 3) + ")");
                 dropped = true;
                 continue;
             }
-            if (s.distance_m == z.distance_m && s.hysteresis_m == z.hysteresis_m) {
+            if (s.distance_m == z.distance_m && s.hysteresis_m == z.hysteresis_m && !s.config_region_px) {
                 dropped = true;  // the config's own values (older files kept every zone): no override
                 continue;
             }
             ZoneSetting o = s;
             if (!o.config_distance_m) o.config_distance_m = z.distance_m;  // a file from before they were kept
             if (!o.config_hysteresis_m) o.config_hysteresis_m = z.hysteresis_m;
+            if (!o.config_region_px) o.region_px = z.region_px;
             if (o.origin.empty()) o.origin = "modbus";
             z = o;
-            applied.push_back(o);
+            applied.zones.push_back(o);
             log::info("zone " + s.name + ": distance_m " + fixed(s.distance_m, 3) + ", hysteresis_m " +
-                      fixed(s.hysteresis_m, 3) + " override" + from);
+                      fixed(s.hysteresis_m, 3) + (s.config_region_px ? ", region_px drawn" : "") + " override" + said);
         }
+    }
+    for (const auto& s : saved.lines) {
+        for (auto& l : lines) {
+            if (l.name != s.name) continue;
+            if (s.config_px && (s.config_px->first != l.from_px || s.config_px->second != l.to_px)) {
+                log::info("line " + s.name + ": the override" + from(s.origin, s.time_utc) +
+                          " is dropped: the config was changed since");
+                dropped = true;
+                continue;
+            }
+            LineSetting o = s;
+            o.config_px = std::make_pair(l.from_px, l.to_px);
+            l = o;
+            applied.lines.push_back(o);
+            log::info("line " + s.name + ": end points override" + from(s.origin, s.time_utc));
+        }
+    }
+    for (const auto& s : saved.classes) {
+        const auto it = std::find_if(config.objects.begin(), config.objects.end(),
+                                     [&](const ObjectClass& o) { return o.name == s.name; });
+        const bool in_config = it != config.objects.end();
+        if (in_config != s.config_class.has_value() || (in_config && !same_taught_keys(*it, *s.config_class))) {
+            log::info("object " + s.name + ": the class taught" + from(s.origin, s.time_utc) +
+                      " is dropped: the config was changed since");
+            dropped = true;
+            continue;
+        }
+        applied.classes.push_back(s);
+        log::info("object " + s.name + ": class taught" + from(s.origin, s.time_utc) +
+                  (in_config ? ", over the config's" : ", not in the config"));
     }
     if (dropped && err.empty()) {
         std::string why;
-        if (!store_.save_settings(applied, why)) log::error("overrides not saved: " + why);
+        if (!store_.save_overrides(applied, why)) log::error("overrides not saved: " + why);
     }
     if (!err.empty()) {
         // Refused whole: the config's values stay in force, and the fault says the saved ones were not applied.
         std::string kept;
         const bool moved = store_.keep_aside("settings.json", kept);
-        log::error(err + "; the config's zone values apply (fault state_invalid" +
+        log::error(err + "; the config's zone values apply, and its lines and classes (fault state_invalid" +
                    (moved ? ", the file is kept as " + kept : std::string()) + ")");
         settings_refused_ = true;
         settings_refused_why_ = err + (moved ? "; kept as " + kept : std::string());

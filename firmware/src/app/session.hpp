@@ -62,7 +62,8 @@ public:
 private:
     void open_source(const Config& config, const Options& options);
     // Merges the saved zone settings into `zones`; returns those applied.
-    std::vector<ZoneSetting> restore_settings(const Config& config, std::vector<ZoneSetting>& zones);
+    // The overrides in settings.json the config still agrees with; `zones` and `lines` (the config's) get them.
+    Overrides restore_settings(const Config& config, std::vector<ZoneSetting>& zones, std::vector<LineSetting>& lines);
     void restore_counts(const Config& config, const Carry& carry);
     void build_sinks(const Config& config, const Options& options, Carry& carry);
     void banner(const Config& config) const;

@@ -130,18 +130,92 @@ bool StateStore::keep_aside(const std::string& name, std::string& kept) const {
     return !ec;
 }
 
-std::vector<ZoneSetting> StateStore::load_settings(std::string& error) const {
+Overrides StateStore::load_overrides(std::string& error) const {
     if (!enabled()) return {};
     auto text = read("settings.json", error);
     if (!text) return {};
-    return parse_settings(*text, folder_ + "/settings.json", error);
+    return parse_overrides(*text, folder_ + "/settings.json", error);
 }
 
-std::vector<ZoneSetting> StateStore::parse_settings(const std::string& text, const std::string& where,
-                                                    std::string& error) {
-    std::vector<ZoneSetting> out;
+namespace {
+
+using nlohmann::json;
+using nlohmann::ordered_json;
+
+// A saved region or point is checked against no image (its size is not known before the first frame): the
+// count of points and their being finite and not negative. The frame loop checks them against the frame.
+constexpr int kAnyImagePx = 1 << 16;
+
+PointPx point_from(const json& j) {
+    if (!j.is_array() || j.size() != 2 || !j[0].is_number() || !j[1].is_number())
+        throw std::runtime_error("expected a point [x, y], found " + j.dump());
+    return {j[0].get<double>(), j[1].get<double>()};
+}
+
+std::vector<PointPx> region_from(const json& j, const std::string& who) {
+    if (!j.is_array()) throw std::runtime_error(who + ": region_px: expected a list of points");
+    std::vector<PointPx> out;
+    for (const auto& p : j) out.push_back(point_from(p));
+    if (auto why = region_problem(out, kAnyImagePx, kAnyImagePx)) throw std::runtime_error(who + ": region_px: " + *why);
+    return out;
+}
+
+ordered_json point_json(const PointPx& p) { return ordered_json::array({p.x, p.y}); }
+ordered_json region_json(const std::vector<PointPx>& r) {
+    ordered_json out = ordered_json::array();
+    for (const auto& p : r) out.push_back(point_json(p));
+    return out;
+}
+
+const char* shape_name(ObjectShape s) {
+    return s == ObjectShape::Rectangle ? "rectangle" : s == ObjectShape::Ellipse ? "ellipse" : "any";
+}
+ObjectShape shape_from(const std::string& s) {
+    if (s == "rectangle") return ObjectShape::Rectangle;
+    if (s == "ellipse") return ObjectShape::Ellipse;
+    if (s == "any") return ObjectShape::Any;
+    throw std::runtime_error("shape: expected rectangle, ellipse or any, found \"" + s + "\"");
+}
+const char* method_name(DetectMethod m) {
+    return m == DetectMethod::Difference ? "difference" : m == DetectMethod::Marker ? "marker" : "hsv";
+}
+DetectMethod method_from(const std::string& s) {
+    if (s == "hsv") return DetectMethod::Hsv;
+    if (s == "difference") return DetectMethod::Difference;
+    if (s == "marker") return DetectMethod::Marker;
+    throw std::runtime_error("method: expected hsv, difference or marker, found \"" + s + "\"");
+}
+std::array<int, 3> hsv_from(const json& j) {
+    if (!j.is_array() || j.size() != 3) throw std::runtime_error("expected [h, s, v], found " + j.dump());
+    return {j[0].get<int>(), j[1].get<int>(), j[2].get<int>()};
+}
+
+// The taught keys of a class as the file keeps them (the config's class an override replaced).
+ordered_json taught_json(const ObjectClass& c) {
+    ordered_json j = {{"method", method_name(c.method)}, {"hsv_min", c.hsv_min}, {"hsv_max", c.hsv_max},
+                      {"size_m", c.size_m}, {"shape", shape_name(c.shape)}};
+    if (!c.extra_ranges.empty()) j["hsv_ranges"] = c.extra_ranges;
+    if (c.other_size_m) j["other_size_m"] = *c.other_size_m;
+    return j;
+}
+ObjectClass taught_from(const json& j) {
+    ObjectClass c;
+    c.method = method_from(j.at("method").get<std::string>());
+    c.hsv_min = hsv_from(j.at("hsv_min"));
+    c.hsv_max = hsv_from(j.at("hsv_max"));
+    c.size_m = j.at("size_m").get<double>();
+    c.shape = shape_from(j.value("shape", std::string("any")));
+    if (j.contains("hsv_ranges")) c.extra_ranges = j.at("hsv_ranges").get<std::vector<std::array<int, 6>>>();
+    if (j.contains("other_size_m")) c.other_size_m = j.at("other_size_m").get<double>();
+    return c;
+}
+
+}  // namespace
+
+Overrides StateStore::parse_overrides(const std::string& text, const std::string& where, std::string& error) {
+    Overrides out;
     try {
-        const auto j = nlohmann::json::parse(text);
+        const auto j = json::parse(text);
         for (const auto& z : j.at("zones")) {
             ZoneSetting s{z.at("name").get<std::string>(), z.at("distance_m").get<double>(),
                           z.at("hysteresis_m").get<double>()};
@@ -152,31 +226,97 @@ std::vector<ZoneSetting> StateStore::parse_settings(const std::string& text, con
                 const auto& c = z.at("config");
                 if (c.contains("distance_m")) s.config_distance_m = c.at("distance_m").get<double>();
                 if (c.contains("hysteresis_m")) s.config_hysteresis_m = c.at("hysteresis_m").get<double>();
+                if (c.contains("region_px")) {
+                    // The config's region may be the whole image: an empty list.
+                    s.config_region_px.emplace();
+                    for (const auto& p : c.at("region_px")) s.config_region_px->push_back(point_from(p));
+                }
+            }
+            if (z.contains("region_px")) {
+                s.region_px = region_from(z.at("region_px"), "zone " + s.name);
+                if (!s.config_region_px) s.config_region_px.emplace();
             }
             // The same rules as a write over Modbus: a saved value is applied only if it could have been written.
             if (auto why = zone_setting_problem(s)) throw std::runtime_error("zone " + s.name + ": " + *why);
-            out.push_back(s);
+            out.zones.push_back(s);
         }
+        // Files from before lines and classes were kept have neither.
+        if (j.contains("lines"))
+            for (const auto& l : j.at("lines")) {
+                LineSetting s;
+                s.name = l.at("name").get<std::string>();
+                s.from_px = point_from(l.at("from_px"));
+                s.to_px = point_from(l.at("to_px"));
+                s.origin = l.value("origin", std::string());
+                s.time_utc = l.value("time", std::string());
+                if (l.contains("config"))
+                    s.config_px = std::make_pair(point_from(l.at("config").at("from_px")),
+                                                 point_from(l.at("config").at("to_px")));
+                if (auto why = line_problem(s.from_px, s.to_px, kAnyImagePx, kAnyImagePx))
+                    throw std::runtime_error("line " + s.name + ": " + *why);
+                out.lines.push_back(s);
+            }
+        if (j.contains("objects"))
+            for (const auto& o : j.at("objects")) {
+                ClassSetting s;
+                s.name = o.at("name").get<std::string>();
+                s.hsv_min = hsv_from(o.at("hsv_min"));
+                s.hsv_max = hsv_from(o.at("hsv_max"));
+                s.size_m = o.at("size_m").get<double>();
+                if (o.contains("other_size_m")) s.other_size_m = o.at("other_size_m").get<double>();
+                s.shape = shape_from(o.value("shape", std::string("any")));
+                s.origin = o.value("origin", std::string());
+                s.time_utc = o.value("time", std::string());
+                if (o.contains("config") && !o.at("config").is_null()) s.config_class = taught_from(o.at("config"));
+                if (auto why = class_setting_problem(s)) throw std::runtime_error("object " + s.name + ": " + *why);
+                out.classes.push_back(s);
+            }
     } catch (const std::exception& e) {
         error = where + ": damaged, the config's values apply (" + e.what() + ")";
-        out.clear();
+        out = {};
     }
     return out;
 }
 
-bool StateStore::save_settings(const std::vector<ZoneSetting>& zones, std::string& error) const {
-    nlohmann::ordered_json j;
-    j["zones"] = nlohmann::ordered_json::array();
-    for (const auto& z : zones) {
-        nlohmann::ordered_json e = {{"name", z.name}, {"distance_m", z.distance_m}, {"hysteresis_m", z.hysteresis_m}};
+bool StateStore::save_overrides(const Overrides& o, std::string& error) const {
+    ordered_json j;
+    j["zones"] = ordered_json::array();
+    for (const auto& z : o.zones) {
+        ordered_json e = {{"name", z.name}, {"distance_m", z.distance_m}, {"hysteresis_m", z.hysteresis_m}};
+        if (z.config_region_px) e["region_px"] = region_json(z.region_px);
         if (!z.origin.empty()) e["origin"] = z.origin;
         if (!z.time_utc.empty()) e["time"] = z.time_utc;
-        if (z.config_distance_m || z.config_hysteresis_m) {
-            e["config"] = nlohmann::ordered_json::object();
+        if (z.config_distance_m || z.config_hysteresis_m || z.config_region_px) {
+            e["config"] = ordered_json::object();
             if (z.config_distance_m) e["config"]["distance_m"] = *z.config_distance_m;
             if (z.config_hysteresis_m) e["config"]["hysteresis_m"] = *z.config_hysteresis_m;
+            if (z.config_region_px) e["config"]["region_px"] = region_json(*z.config_region_px);
         }
         j["zones"].push_back(e);
+    }
+    if (!o.lines.empty()) {
+        j["lines"] = ordered_json::array();
+        for (const auto& l : o.lines) {
+            ordered_json e = {{"name", l.name}, {"from_px", point_json(l.from_px)}, {"to_px", point_json(l.to_px)}};
+            if (!l.origin.empty()) e["origin"] = l.origin;
+            if (!l.time_utc.empty()) e["time"] = l.time_utc;
+            if (l.config_px)
+                e["config"] = {{"from_px", point_json(l.config_px->first)}, {"to_px", point_json(l.config_px->second)}};
+            j["lines"].push_back(e);
+        }
+    }
+    if (!o.classes.empty()) {
+        j["objects"] = ordered_json::array();
+        for (const auto& c : o.classes) {
+            ordered_json e = {{"name", c.name}, {"method", "hsv"}, {"hsv_min", c.hsv_min}, {"hsv_max", c.hsv_max},
+                              {"size_m", c.size_m}};
+            if (c.other_size_m) e["other_size_m"] = *c.other_size_m;
+            e["shape"] = shape_name(c.shape);
+            if (!c.origin.empty()) e["origin"] = c.origin;
+            if (!c.time_utc.empty()) e["time"] = c.time_utc;
+            e["config"] = c.config_class ? taught_json(*c.config_class) : ordered_json(nullptr);
+            j["objects"].push_back(e);
+        }
     }
     return write_atomic("settings.json", j.dump(2) + "\n", error);
 }

@@ -12,6 +12,15 @@
 
 namespace ranged {
 
+// Everything changed at run time and kept over a restart (settings.json): zone thresholds and regions, line end
+// points, classes taught from the web page.
+struct Overrides {
+    std::vector<ZoneSetting> zones;
+    std::vector<LineSetting> lines;
+    std::vector<ClassSetting> classes;
+    bool empty() const { return zones.empty() && lines.empty() && classes.empty(); }
+};
+
 class StateStore {
 public:
     explicit StateStore(std::string folder) : folder_(std::move(folder)) {}
@@ -27,12 +36,21 @@ public:
 
     // Zone settings by name; entries for zones no longer in the config are ignored. A file that is there but
     // cannot be read, is damaged, or holds a value the write rules refuse is refused whole (empty, `error` set).
-    std::vector<ZoneSetting> load_settings(std::string& error) const;
-    bool save_settings(const std::vector<ZoneSetting>& zones, std::string& error) const;
+    std::vector<ZoneSetting> load_settings(std::string& error) const { return load_overrides(error).zones; }
+    bool save_settings(const std::vector<ZoneSetting>& zones, std::string& error) const {
+        return save_overrides({zones, {}, {}}, error);
+    }
+    // The whole file: zones, lines and classes; refused whole as above (a region, line or class the write rules
+    // refuse included).
+    Overrides load_overrides(std::string& error) const;
+    bool save_overrides(const Overrides& overrides, std::string& error) const;
 
     // The readers of the two files' text (`where` names the file in errors); the fuzzer calls them directly.
     static std::vector<LineReport> parse_counts(const std::string& text, const std::string& where, std::string& error);
-    static std::vector<ZoneSetting> parse_settings(const std::string& text, const std::string& where, std::string& error);
+    static std::vector<ZoneSetting> parse_settings(const std::string& text, const std::string& where, std::string& error) {
+        return parse_overrides(text, where, error).zones;
+    }
+    static Overrides parse_overrides(const std::string& text, const std::string& where, std::string& error);
     static constexpr uintmax_t kMaxStateBytes = 1 << 20;
 
     // A refused file is renamed NAME.refused (kept for a person to look at, never overwritten by new state);

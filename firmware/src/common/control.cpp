@@ -3,6 +3,8 @@
 #include <cmath>
 #include <cstdio>
 
+#include <opencv2/imgproc.hpp>
+
 namespace ranged {
 
 namespace {
@@ -20,6 +22,80 @@ std::optional<std::string> zone_setting_problem(const ZoneSetting& s) {
     if (!std::isfinite(s.hysteresis_m) || s.hysteresis_m < 0 || s.hysteresis_m > kZoneSettingHysteresisMaxM)
         return "hysteresis_m " + metres(s.hysteresis_m) + " is outside 0 to " + metres(kZoneSettingHysteresisMaxM) + " m";
     return std::nullopt;
+}
+
+namespace {
+std::string point_text(const PointPx& p) { return "[" + metres(p.x) + ", " + metres(p.y) + "]"; }
+
+std::optional<std::string> outside(const PointPx& p, int w, int h) {
+    if (!std::isfinite(p.x) || !std::isfinite(p.y) || p.x < 0 || p.y < 0 || p.x > w || p.y > h)
+        return "point " + point_text(p) + " lies outside the " + std::to_string(w) + "x" + std::to_string(h) +
+               " image; x runs 0 to " + std::to_string(w) + ", y 0 to " + std::to_string(h);
+    return std::nullopt;
+}
+}  // namespace
+
+std::optional<std::string> region_problem(const std::vector<PointPx>& region, int w, int h) {
+    if (region.size() < 3 || region.size() > kRegionMaxPoints)
+        return "a region needs 3 to " + std::to_string(kRegionMaxPoints) + " points, found " + std::to_string(region.size());
+    std::vector<cv::Point2f> poly;
+    for (const auto& p : region) {
+        if (auto why = outside(p, w, h)) return why;
+        poly.emplace_back(static_cast<float>(p.x), static_cast<float>(p.y));
+    }
+    // A polygon whose points lie on one line, or that folds over itself to nothing, watches nothing.
+    if (std::abs(cv::contourArea(poly)) < 16)
+        return "the region encloses " + metres(std::abs(cv::contourArea(poly))) + " px²; at least 16 are needed";
+    return std::nullopt;
+}
+
+std::optional<std::string> line_problem(const PointPx& from, const PointPx& to, int w, int h) {
+    if (auto why = outside(from, w, h)) return "from_px: " + *why;
+    if (auto why = outside(to, w, h)) return "to_px: " + *why;
+    if (std::hypot(to.x - from.x, to.y - from.y) < 4)
+        return "from_px " + point_text(from) + " and to_px " + point_text(to) + " are under 4 px apart";
+    return std::nullopt;
+}
+
+std::optional<std::string> class_setting_problem(const ClassSetting& c) {
+    if (c.name.empty() || c.name.size() > 64 || c.name.find_first_not_of("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-") != std::string::npos)
+        return "name: expected 1 to 64 letters, digits, '_' or '-'";
+    const int top[3] = {179, 255, 255};
+    const char* channel[3] = {"H", "S", "V"};
+    for (int i = 0; i < 3; ++i) {
+        if (c.hsv_min[i] < 0 || c.hsv_min[i] > top[i] || c.hsv_max[i] < 0 || c.hsv_max[i] > top[i])
+            return std::string("hsv_min/hsv_max: ") + channel[i] + " runs 0 to " + std::to_string(top[i]);
+        // A hue range may wrap through red (min above max); saturation and value may not.
+        if (i > 0 && c.hsv_min[i] > c.hsv_max[i])
+            return std::string("hsv_min/hsv_max: ") + channel[i] + " min " + std::to_string(c.hsv_min[i]) +
+                   " is above max " + std::to_string(c.hsv_max[i]);
+    }
+    auto size_ok = [](double v) { return std::isfinite(v) && v >= 0.001 && v <= 100; };
+    if (!size_ok(c.size_m)) return "size_m " + metres(c.size_m) + " is outside 0.001 to 100 m";
+    if (c.other_size_m && !size_ok(*c.other_size_m))
+        return "other_size_m " + metres(*c.other_size_m) + " is outside 0.001 to 100 m";
+    if (c.shape != ObjectShape::Any && !c.other_size_m) return "shape rectangle or ellipse needs other_size_m";
+    return std::nullopt;
+}
+
+ObjectClass apply_class_setting(const ClassSetting& s, std::optional<ObjectClass> base) {
+    ObjectClass c = base.value_or(ObjectClass{});
+    c.name = s.name;
+    c.method = DetectMethod::Hsv;
+    c.hsv_min = s.hsv_min;
+    c.hsv_max = s.hsv_max;
+    c.extra_ranges.clear();  // the proposal's one range replaces whatever ranges the class had
+    c.size_m = s.size_m;
+    c.other_size_m = s.other_size_m;
+    c.shape = s.shape;
+    if (!base) c.dimension = Dimension::Width;
+    return c;
+}
+
+bool same_taught_keys(const ObjectClass& a, const ObjectClass& b) {
+    return a.method == b.method && a.hsv_min == b.hsv_min && a.hsv_max == b.hsv_max &&
+           a.extra_ranges == b.extra_ranges && a.size_m == b.size_m && a.other_size_m == b.other_size_m &&
+           a.shape == b.shape;
 }
 
 }  // namespace ranged

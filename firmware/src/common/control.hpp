@@ -1,12 +1,15 @@
 // Settings and commands that arrive from outside (Modbus writes, reset inputs) and the frame loop applies.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <mutex>
 #include <optional>
 #include <string>
 #include <utility>
 #include <vector>
+
+#include "config/config.hpp"
 
 namespace ranged {
 
@@ -22,6 +25,31 @@ struct ZoneSetting {
     std::string origin;
     std::string time_utc;
     std::optional<double> config_distance_m, config_hysteresis_m;
+    // The region the zone watches (empty: the whole image), drawn on the web page; as an override, with the
+    // config's region it replaced (unset when the override leaves the region alone).
+    std::vector<PointPx> region_px;
+    std::optional<std::vector<PointPx>> config_region_px;
+};
+
+// A counting line's end points, drawn on the web page; as an override, with the config's it replaced.
+struct LineSetting {
+    std::string name;
+    PointPx from_px, to_px;
+    std::string origin, time_utc;
+    std::optional<std::pair<PointPx, PointPx>> config_px;
+};
+
+// An object class taught from the web page (a colour class proposed from a box dragged around the object):
+// the keys the proposal sets, over the config's class of that name, or a new class when the config has none.
+struct ClassSetting {
+    std::string name;
+    std::array<int, 3> hsv_min{0, 0, 0}, hsv_max{179, 255, 255};
+    double size_m = 0;
+    std::optional<double> other_size_m;
+    ObjectShape shape = ObjectShape::Any;
+    std::string origin, time_utc;
+    // The config's class it replaced, as those keys were (unset: the config had no class of that name).
+    std::optional<ObjectClass> config_class;
 };
 
 // The write rules of a zone setting changed at run time (the Modbus holding registers take exactly these, in
@@ -29,12 +57,25 @@ struct ZoneSetting {
 constexpr double kZoneSettingDistanceMinM = 0.05, kZoneSettingDistanceMaxM = 60.0, kZoneSettingHysteresisMaxM = 5.0;
 // The reason a setting breaks those rules (NaN and infinities included), or nullopt.
 std::optional<std::string> zone_setting_problem(const ZoneSetting& setting);
+// A region drawn at run time: 3 to 64 points inside the image (edges included), enclosing at least 16 px².
+constexpr size_t kRegionMaxPoints = 64;
+std::optional<std::string> region_problem(const std::vector<PointPx>& region, int width_px, int height_px);
+// A line drawn at run time: both ends inside the image, at least 4 px apart.
+std::optional<std::string> line_problem(const PointPx& from, const PointPx& to, int width_px, int height_px);
+// A taught class: HSV within OpenCV's ranges (H 0-179, S and V 0-255, min <= max, a hue range may wrap),
+// size_m and other_size_m 0.001 to 100 m, a name of letters, digits, '_' and '-'.
+std::optional<std::string> class_setting_problem(const ClassSetting& setting);
+// The class the config's class (or, when the config has none, the defaults) becomes with the taught keys.
+ObjectClass apply_class_setting(const ClassSetting& setting, std::optional<ObjectClass> base);
+// The taught keys of a class, as a setting (to tell whether a config's class was edited since).
+bool same_taught_keys(const ObjectClass& a, const ObjectClass& b);
 
 // Thread-safe: servers write, the processing thread reads once per frame. Reads of the current values
 // (Modbus holding registers) see a write at once, before the frame loop has applied it.
 class ControlState {
 public:
-    explicit ControlState(std::vector<ZoneSetting> zones) : zones_(std::move(zones)) {}
+    explicit ControlState(std::vector<ZoneSetting> zones, std::vector<LineSetting> lines = {})
+        : zones_(std::move(zones)), lines_(std::move(lines)) {}
 
     std::vector<ZoneSetting> zones() const {
         std::lock_guard<std::mutex> lock(mutex_);
@@ -61,7 +102,51 @@ public:
         ++version_;
         ++settings_changes_;
     }
-    // Every zone back to these values (the config's), as one change; not counted as a write.
+    // A zone's region (checked by region_problem where it arrives).
+    void set_zone_region(size_t k, std::vector<PointPx> region_px, const std::string& origin) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        if (k >= zones_.size()) return;
+        zones_[k].region_px = std::move(region_px);
+        zones_[k].origin = origin;
+        ++version_;
+        ++settings_changes_;
+    }
+    std::vector<LineSetting> lines() const {
+        std::lock_guard<std::mutex> lock(mutex_);
+        return lines_;
+    }
+    void set_line(size_t k, PointPx from, PointPx to, const std::string& origin) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        if (k >= lines_.size()) return;
+        lines_[k].from_px = from;
+        lines_[k].to_px = to;
+        lines_[k].origin = origin;
+        ++version_;
+        ++settings_changes_;
+    }
+    // The classes taught at run time, in the order taught (one per name).
+    std::vector<ClassSetting> classes() const {
+        std::lock_guard<std::mutex> lock(mutex_);
+        return classes_;
+    }
+    void set_class(ClassSetting c) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        bool found = false;
+        for (auto& old : classes_)
+            if (old.name == c.name) old = c, found = true;
+        if (!found) classes_.push_back(std::move(c));
+        ++version_;
+        ++settings_changes_;
+    }
+    // Every zone and line back to these values (the config's), no taught class, as one change; not a write.
+    void reset(const std::vector<ZoneSetting>& zones, const std::vector<LineSetting>& lines,
+               const std::vector<ClassSetting>& classes = {}) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        zones_ = zones;
+        lines_ = lines;
+        classes_ = classes;
+        ++settings_changes_;
+    }
     void reset_zones(const std::vector<ZoneSetting>& zones) {
         std::lock_guard<std::mutex> lock(mutex_);
         zones_ = zones;
@@ -103,6 +188,8 @@ public:
 private:
     mutable std::mutex mutex_;
     std::vector<ZoneSetting> zones_;
+    std::vector<LineSetting> lines_;
+    std::vector<ClassSetting> classes_;
     uint64_t version_ = 0;
     uint64_t settings_changes_ = 0;
     std::vector<int> count_resets_;

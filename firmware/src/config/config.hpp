@@ -13,6 +13,8 @@ namespace ranged {
 struct PointPx {
     double x = 0;
     double y = 0;
+    friend bool operator==(const PointPx& a, const PointPx& b) { return a.x == b.x && a.y == b.y; }
+    friend bool operator!=(const PointPx& a, const PointPx& b) { return !(a == b); }
 };
 
 struct CameraConfig {

@@ -1,6 +1,7 @@
 // The effective config as outputs publish it (MQTT's config topic, the web page's /api/config): the config
-// file's keys as JSON, with each [[zone]]'s thresholds as they are in effect now (Modbus, MQTT and HTTP
-// writes, the overrides restored at start or cleared since).
+// file's keys as JSON, with what is in effect now over them: each [[zone]]'s thresholds and region, each
+// [[line]]'s end points, the classes taught from the web page (Modbus, MQTT and HTTP writes, the overrides
+// restored at start or cleared since).
 #pragma once
 
 #include <string>
@@ -12,8 +13,16 @@
 
 namespace ranged {
 
-// `annotate_overrides`: a zone written at run time also says who wrote it and when ("override").
+// `annotate_overrides`: a value written at run time also says who wrote it and when ("override").
 nlohmann::ordered_json with_zone_settings(nlohmann::ordered_json config, const std::vector<ZoneSetting>& zones,
-                                          bool annotate_overrides);
+                                          bool annotate_overrides, const std::vector<LineSetting>& lines = {},
+                                          const std::vector<ClassSetting>& classes = {});
+
+// All of it from the control state.
+inline nlohmann::ordered_json effective_config(nlohmann::ordered_json config, const ControlState& control,
+                                               bool annotate_overrides) {
+    return with_zone_settings(std::move(config), control.zones(), annotate_overrides, control.lines(),
+                              control.classes());
+}
 
 }  // namespace ranged

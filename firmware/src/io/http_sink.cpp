@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <sstream>
 
 #include <opencv2/imgcodecs.hpp>
@@ -20,6 +21,7 @@
 #include "io/record_format.hpp"
 #include "io/register_map.hpp"
 #include "net/endpoint.hpp"
+#include "vision/class_proposal.hpp"
 
 namespace ranged {
 
@@ -31,6 +33,7 @@ using nlohmann::ordered_json;
 constexpr int64_t kViewerIdleNs = 2'000'000'000;  // a viewer that has not asked for 2 s is gone
 constexpr size_t kMaxBodyBytes = 16 * 1024;       // a zone write is a few dozen bytes
 constexpr size_t kHistorySamples = 1200;          // 10 minutes at 2 a second
+constexpr size_t kMaxTaughtClasses = 16;          // the config's classes and the taught ones together
 
 std::string read_token(const std::string& path) {
     const auto token = read_secret_file(path);
@@ -108,6 +111,7 @@ void HttpSink::publish(const Report& report) {
     std::lock_guard<std::mutex> lock(mutex_);
     latest_ = shared;
     ++stats_.written;
+    if (!report.image.empty()) image_size_ = report.image.size();
     if (report.time_s - last_sample_t_ >= 0.5 || report.time_s < last_sample_t_) {
         uint32_t in = 0, out = 0;
         for (const auto& l : report.lines) in += l.in, out += l.out;
@@ -164,6 +168,7 @@ void HttpSink::encoder() {
         {
             std::lock_guard<std::mutex> lock(mutex_);
             jpeg_ = jpeg;
+            last_image_ = image;
             ++jpeg_seq_;
         }
         jpeg_cv_.notify_all();
@@ -178,30 +183,41 @@ std::vector<uint8_t> HttpSink::draw_and_encode(const cv::Mat& image, const Repor
     const double font = std::max(0.4, 0.5 * view.cols / 640.0);
     const cv::Scalar green(60, 200, 60), red(40, 40, 230), orange(0, 160, 255), white(255, 255, 255);
     const bool faulted = r.faults != 0;
-    // Zones: their polygon (the whole image when none), coloured by state.
-    for (size_t i = 0; i < r.zones.size() && i < config_.zones.size(); ++i) {
+    // Zones: their polygon in effect (the whole image when none), coloured by state.
+    const auto zone_settings = control_.zones();
+    for (size_t i = 0; i < r.zones.size() && i < zone_settings.size(); ++i) {
         const auto& z = r.zones[i];
-        const auto& zc = config_.zones[i];
         std::vector<cv::Point> poly;
-        for (const auto& p : zc.region_px) poly.push_back(P(p.x, p.y));
+        for (const auto& p : zone_settings[i].region_px) poly.push_back(P(p.x, p.y));
         if (poly.empty()) poly = {P(2, 2), P(image.cols - 3, 2), P(image.cols - 3, image.rows - 3), P(2, image.rows - 3)};
         const cv::Scalar c = faulted ? orange : z.alarm ? red : green;
         cv::polylines(view, poly, true, c, 2);
         const std::string label = z.name + ": " + (faulted ? "fault" : z.alarm ? "ALARM" : "clear") + " < " +
-                                  fixed(control_.zones().at(i).distance_m, 2) + " m";
+                                  fixed(zone_settings[i].distance_m, 2) + " m";
         cv::putText(view, label, poly[0] + cv::Point(4, static_cast<int>(18 + 18 * i)), cv::FONT_HERSHEY_SIMPLEX, font, c, 2);
     }
-    // Objects: box, class, id and distance.
+    // Objects: box, class, id and distance. Two classes that find one object (a class taught over a colour
+    // another has) get their labels stacked, not printed over each other.
+    std::vector<cv::Point> labels;
+    const int label_h = static_cast<int>(22 * font / 0.5);
     for (const auto& o : r.objects) {
         const cv::Rect b(P(o.bbox.x, o.bbox.y), P(o.bbox.x + o.bbox.width, o.bbox.y + o.bbox.height));
         cv::rectangle(view, b, cv::Scalar(255, 200, 0), 2);
         const std::string label = o.class_name + " #" + std::to_string(o.id) +
                                   (o.distance_m ? " " + fixed(*o.distance_m, 2) + " m" : std::string());
-        cv::putText(view, label, b.tl() + cv::Point(0, -4), cv::FONT_HERSHEY_SIMPLEX, font, cv::Scalar(255, 200, 0), 2);
+        cv::Point at = b.tl() + cv::Point(0, -4);
+        for (bool moved = true; moved;) {
+            moved = false;
+            for (const auto& q : labels)
+                if (std::abs(q.x - at.x) < 120 && std::abs(q.y - at.y) < label_h) at.y = q.y - label_h, moved = true;
+        }
+        labels.push_back(at);
+        cv::putText(view, label, at, cv::FONT_HERSHEY_SIMPLEX, font, cv::Scalar(255, 200, 0), 2);
     }
     // Counting lines with their counts and the last crossing.
-    for (size_t i = 0; i < r.lines.size() && i < config_.lines.size(); ++i) {
-        const auto& lc = config_.lines[i];
+    const auto line_settings = control_.lines();
+    for (size_t i = 0; i < r.lines.size() && i < line_settings.size(); ++i) {
+        const auto& lc = line_settings[i];
         const cv::Point a = P(lc.from_px.x, lc.from_px.y), b = P(lc.to_px.x, lc.to_px.y);
         cv::line(view, a, b, cv::Scalar(255, 0, 255), 2);
         std::string label = lc.name + " in " + std::to_string(r.lines[i].in) + " out " + std::to_string(r.lines[i].out);
@@ -292,12 +308,14 @@ void HttpSink::routes() {
                     {"fault_causes", causes},
                     {"uptime_s", static_cast<double>(monotonic_ns() - start_ns_) / 1e9},
                     {"write_enable", http_.write_enable},
+                    {"image_size", {image_size().width, image_size().height}},
+                    {"view_width_px", http_.view_width_px},
                     {"view_frames_encoded", frames_encoded_.load()},
                     {"requests", requests_.load()},
                     {"refused", refused_.load()}});
     });
     s.Get("/api/config", [this](const httplib::Request&, httplib::Response& res) {
-        json_reply(res, 200, with_zone_settings(config_json_, control_.zones(), true));
+        json_reply(res, 200, effective_config(config_json_, control_, true));
     });
     s.Get("/api/registers", [](const httplib::Request&, httplib::Response& res) {
         res.set_content(register_map_json(), "application/json");
@@ -328,6 +346,9 @@ void HttpSink::routes() {
         res.set_content(std::string(jpeg->begin(), jpeg->end()), "image/jpeg");
     });
     s.Post(R"(/api/zones/([A-Za-z0-9_-]+))", [this](const httplib::Request& req, httplib::Response& res) { post_zone(req, res); });
+    s.Post(R"(/api/lines/([A-Za-z0-9_-]+))", [this](const httplib::Request& req, httplib::Response& res) { post_line(req, res); });
+    s.Post("/api/propose", [this](const httplib::Request& req, httplib::Response& res) { post_propose(req, res); });
+    s.Post(R"(/api/objects/([A-Za-z0-9_-]+))", [this](const httplib::Request& req, httplib::Response& res) { post_object(req, res); });
     s.set_error_handler([](const httplib::Request&, httplib::Response& res) {
         if (res.body.empty()) {
             const std::string what = res.status == 404   ? "no such page or API"
@@ -338,6 +359,57 @@ void HttpSink::routes() {
     });
 }
 
+namespace {
+
+// One point [x, y] in pixels of the full image.
+std::optional<std::string> read_point(const ordered_json& j, PointPx& out) {
+    if (!j.is_array() || j.size() != 2 || !j[0].is_number() || !j[1].is_number())
+        return "expected a point [x, y] in pixels of the full image";
+    out = {j[0].get<double>(), j[1].get<double>()};
+    return std::nullopt;
+}
+
+// Keys of a write body the handler does not know are refused by name, not ignored: a typo never "works".
+std::optional<std::string> unknown_key(const ordered_json& body, std::initializer_list<const char*> known) {
+    for (const auto& [key, value] : body.items()) {
+        bool ok = false;
+        for (const char* k : known) ok = ok || key == k;
+        if (!ok) {
+            std::string list;
+            for (const char* k : known) list += (list.empty() ? "" : ", ") + std::string(k);
+            return key + ": not a key of this write (expected " + list + ")";
+        }
+    }
+    return std::nullopt;
+}
+
+ordered_json parse_object_body(const httplib::Request& req, std::string& error) {
+    ordered_json body = ordered_json::parse(req.body, nullptr, false);
+    if (body.is_discarded() || !body.is_object()) error = "the body must be a JSON object";
+    return body;
+}
+
+ordered_json rect_json(const cv::Rect& r) { return ordered_json::array({r.x, r.y, r.width, r.height}); }
+const char* shape_text(ObjectShape s) {
+    return s == ObjectShape::Rectangle ? "rectangle" : s == ObjectShape::Ellipse ? "ellipse" : "any";
+}
+
+}  // namespace
+
+cv::Size HttpSink::image_size() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return image_size_;
+}
+
+cv::Mat HttpSink::fresh_image() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    // Asking is watching: the frame loop copies the next frame for the encoder, which keeps it.
+    last_view_request_ns_ = monotonic_ns();
+    const uint64_t seq = jpeg_seq_;
+    jpeg_cv_.wait_for(lock, std::chrono::seconds(2), [&] { return stopping_ || jpeg_seq_ > seq; });
+    return jpeg_seq_ > seq ? last_image_.clone() : cv::Mat();
+}
+
 void HttpSink::post_zone(const httplib::Request& req, httplib::Response& res) {
     const std::string name = req.matches[1];
     const auto it = std::find_if(config_.zones.begin(), config_.zones.end(), [&](const ZoneConfig& z) { return z.name == name; });
@@ -346,20 +418,171 @@ void HttpSink::post_zone(const httplib::Request& req, httplib::Response& res) {
     const ordered_json body = ordered_json::parse(req.body, nullptr, false);
     if (body.is_discarded() || !body.is_object())
         return json_reply(res, 400, {{"error", "the body must be a JSON object, e.g. {\"distance_m\": 0.8}"}});
+    if (auto why = unknown_key(body, {"distance_m", "hysteresis_m", "region_px"})) return json_reply(res, 400, {{"error", *why}});
     std::optional<double> d, h;
     for (const char* key : {"distance_m", "hysteresis_m"}) {
         if (!body.contains(key)) continue;
         if (!body[key].is_number()) return json_reply(res, 400, {{"error", std::string(key) + ": expected a number in metres"}});
         (std::string(key) == "distance_m" ? d : h) = body[key].get<double>();
     }
-    if (!d && !h) return json_reply(res, 400, {{"error", "expected distance_m and/or hysteresis_m"}});
+    std::optional<std::vector<PointPx>> region;
+    if (body.contains("region_px")) {
+        const auto& j = body["region_px"];
+        if (!j.is_array() || j.size() > kRegionMaxPoints)
+            return json_reply(res, 400, {{"error", "region_px: expected a list of 3 to " + std::to_string(kRegionMaxPoints) +
+                                                       " points [x, y]"}});
+        region.emplace();
+        for (size_t i = 0; i < j.size(); ++i) {
+            PointPx p;
+            if (auto why = read_point(j[i], p))
+                return json_reply(res, 400, {{"error", "region_px[" + std::to_string(i) + "]: " + *why}});
+            region->push_back(p);
+        }
+        const cv::Size size = image_size();
+        if (size.empty()) return json_reply(res, 409, {{"error", "region_px: no frame yet, so the image size is not known"}});
+        if (auto why = region_problem(*region, size.width, size.height))
+            return json_reply(res, 400, {{"error", "region_px: " + *why}});
+    }
+    if (!d && !h && !region) return json_reply(res, 400, {{"error", "expected distance_m, hysteresis_m and/or region_px"}});
     ZoneSetting next = control_.zones().at(k);
     if (d) next.distance_m = *d;
     if (h) next.hysteresis_m = *h;
     if (const auto why = zone_setting_problem(next)) return json_reply(res, 400, {{"error", *why}});
     // The one checked path: applied at the next frame boundary, logged with who, kept as an override.
-    control_.set_zone(k, d, h, "http (" + req.remote_addr + ")");
-    json_reply(res, 200, {{"ok", true}, {"zone", name}, {"distance_m", next.distance_m}, {"hysteresis_m", next.hysteresis_m}});
+    const std::string who = "http (" + req.remote_addr + ")";
+    if (d || h) control_.set_zone(k, d, h, who);
+    if (region) control_.set_zone_region(k, *region, who), next.region_px = *region;
+    ordered_json pts = ordered_json::array();
+    for (const auto& p : next.region_px) pts.push_back({p.x, p.y});
+    json_reply(res, 200, {{"ok", true}, {"zone", name}, {"distance_m", next.distance_m}, {"hysteresis_m", next.hysteresis_m},
+                          {"region_px", pts}});
+}
+
+void HttpSink::post_line(const httplib::Request& req, httplib::Response& res) {
+    const std::string name = req.matches[1];
+    const auto it = std::find_if(config_.lines.begin(), config_.lines.end(), [&](const LineConfig& l) { return l.name == name; });
+    if (it == config_.lines.end()) return json_reply(res, 404, {{"error", "no line is named \"" + name + "\""}});
+    const size_t k = static_cast<size_t>(it - config_.lines.begin());
+    std::string error;
+    const ordered_json body = parse_object_body(req, error);
+    if (!error.empty()) return json_reply(res, 400, {{"error", error + ", e.g. {\"from_px\": [0, 240], \"to_px\": [640, 240]}"}});
+    if (auto why = unknown_key(body, {"from_px", "to_px"})) return json_reply(res, 400, {{"error", *why}});
+    PointPx from, to;
+    for (const char* key : {"from_px", "to_px"}) {
+        if (!body.contains(key)) return json_reply(res, 400, {{"error", std::string(key) + ": missing; a line needs both ends"}});
+        if (auto why = read_point(body[key], std::string(key) == "from_px" ? from : to))
+            return json_reply(res, 400, {{"error", std::string(key) + ": " + *why}});
+    }
+    const cv::Size size = image_size();
+    if (size.empty()) return json_reply(res, 409, {{"error", "no frame yet, so the image size is not known"}});
+    if (auto why = line_problem(from, to, size.width, size.height)) return json_reply(res, 400, {{"error", *why}});
+    control_.set_line(k, from, to, "http (" + req.remote_addr + ")");
+    json_reply(res, 200, {{"ok", true}, {"line", name}, {"from_px", {from.x, from.y}}, {"to_px", {to.x, to.y}}});
+}
+
+void HttpSink::post_propose(const httplib::Request& req, httplib::Response& res) {
+    std::string error;
+    const ordered_json body = parse_object_body(req, error);
+    if (!error.empty())
+        return json_reply(res, 400, {{"error", error + ", e.g. {\"box\": [100, 80, 60, 40], \"size_m\": 0.2}"}});
+    if (auto why = unknown_key(body, {"box", "size_m", "other_size_m", "name"})) return json_reply(res, 400, {{"error", *why}});
+    ProposalRequest rq;
+    const auto& box = body.value("box", ordered_json());
+    if (!box.is_array() || box.size() != 4 || !std::all_of(box.begin(), box.end(), [](const ordered_json& v) {
+            return v.is_number() && std::isfinite(v.get<double>()) && std::abs(v.get<double>()) < 1e6;
+        }))
+        return json_reply(res, 400, {{"error", "box: expected [x, y, width, height] in pixels of the full image"}});
+    rq.box = cv::Rect(static_cast<int>(box[0].get<double>()), static_cast<int>(box[1].get<double>()),
+                      static_cast<int>(box[2].get<double>()), static_cast<int>(box[3].get<double>()));
+    if (!body.contains("size_m") || !body["size_m"].is_number())
+        return json_reply(res, 400, {{"error", "size_m: expected the object's size in metres"}});
+    rq.size_m = body["size_m"].get<double>();
+    if (body.contains("other_size_m")) {
+        if (!body["other_size_m"].is_number())
+            return json_reply(res, 400, {{"error", "other_size_m: expected the object's other side in metres"}});
+        rq.other_size_m = body["other_size_m"].get<double>();
+    }
+    if (body.contains("name")) {
+        if (!body["name"].is_string()) return json_reply(res, 400, {{"error", "name: expected a class name"}});
+        rq.name = body["name"].get<std::string>();
+    }
+    ClassSetting check;
+    check.name = rq.name;
+    check.size_m = rq.size_m;
+    check.other_size_m = rq.other_size_m;
+    if (auto why = class_setting_problem(check)) return json_reply(res, 400, {{"error", *why}});
+    const cv::Mat image = fresh_image();
+    if (image.empty()) return json_reply(res, 503, {{"error", "no frame to teach from (no frame processed in 2 s)"}});
+    ClassProposal p;
+    try {
+        if (!propose_class(image, rq, p, error)) return json_reply(res, 422, {{"error", error}});
+    } catch (const cv::Exception& e) {
+        return json_reply(res, 422, {{"error", std::string("the proposal failed on this frame: ") + e.what()}});
+    }
+    ordered_json cls = {{"name", p.cls.name}, {"method", "hsv"}, {"hsv_min", p.cls.hsv_min}, {"hsv_max", p.cls.hsv_max},
+                        {"size_m", p.cls.size_m}, {"shape", shape_text(p.cls.shape)}};
+    if (p.cls.other_size_m) cls["other_size_m"] = *p.cls.other_size_m;
+    ordered_json det = ordered_json::array();
+    for (const auto& d : p.detected) det.push_back({{"bbox", rect_json(d.bbox)}, {"iou", d.iou}});
+    json_reply(res, 200, {{"class", cls},
+                          {"toml", proposal_toml(p, "the web page, box " + box.dump())},
+                          {"image_size", {image.cols, image.rows}},
+                          {"box", rect_json(rq.box)},
+                          {"outline_box", rect_json(p.outline_box)},
+                          {"surroundings_matched", p.surroundings_matched},
+                          {"detected", det},
+                          {"found", p.found},
+                          {"notes", p.notes}});
+}
+
+void HttpSink::post_object(const httplib::Request& req, httplib::Response& res) {
+    std::string error;
+    const ordered_json body = parse_object_body(req, error);
+    if (!error.empty()) return json_reply(res, 400, {{"error", error + " (a class as /api/propose gives it)"}});
+    if (auto why = unknown_key(body, {"name", "method", "hsv_min", "hsv_max", "size_m", "other_size_m", "shape"}))
+        return json_reply(res, 400, {{"error", *why}});
+    ClassSetting c;
+    c.name = req.matches[1];
+    if (body.contains("name") && body["name"] != c.name)
+        return json_reply(res, 400, {{"error", "name: the body says " + body["name"].dump() + ", the path " + c.name}});
+    if (body.contains("method") && body["method"] != "hsv")
+        return json_reply(res, 400, {{"error", "method: only a colour class (hsv) is taught from the page"}});
+    for (const char* key : {"hsv_min", "hsv_max"}) {
+        const auto& v = body.value(key, ordered_json());
+        if (!v.is_array() || v.size() != 3 || !std::all_of(v.begin(), v.end(), [](const ordered_json& x) { return x.is_number_integer(); }))
+            return json_reply(res, 400, {{"error", std::string(key) + ": expected [h, s, v], whole numbers"}});
+        auto& out = std::string(key) == "hsv_min" ? c.hsv_min : c.hsv_max;
+        for (int i = 0; i < 3; ++i) {
+            const auto n = v[static_cast<size_t>(i)].get<int64_t>();
+            out[static_cast<size_t>(i)] = static_cast<int>(std::clamp<int64_t>(n, -1, 256));
+        }
+    }
+    if (!body.contains("size_m") || !body["size_m"].is_number())
+        return json_reply(res, 400, {{"error", "size_m: expected the object's size in metres"}});
+    c.size_m = body["size_m"].get<double>();
+    if (body.contains("other_size_m")) {
+        if (!body["other_size_m"].is_number()) return json_reply(res, 400, {{"error", "other_size_m: expected metres"}});
+        c.other_size_m = body["other_size_m"].get<double>();
+    }
+    if (body.contains("shape")) {
+        const std::string shape = body["shape"].is_string() ? body["shape"].get<std::string>() : "";
+        if (shape == "rectangle") c.shape = ObjectShape::Rectangle;
+        else if (shape == "ellipse") c.shape = ObjectShape::Ellipse;
+        else if (shape != "any") return json_reply(res, 400, {{"error", "shape: expected rectangle, ellipse or any"}});
+    }
+    if (auto why = class_setting_problem(c)) return json_reply(res, 400, {{"error", *why}});
+    const auto taught = control_.classes();
+    const bool known = std::any_of(config_.objects.begin(), config_.objects.end(), [&](const ObjectClass& o) { return o.name == c.name; }) ||
+                       std::any_of(taught.begin(), taught.end(), [&](const ClassSetting& t) { return t.name == c.name; });
+    size_t classes = config_.objects.size();
+    for (const auto& t : taught)
+        if (std::none_of(config_.objects.begin(), config_.objects.end(), [&](const ObjectClass& o) { return o.name == t.name; })) ++classes;
+    if (!known && classes >= kMaxTaughtClasses)
+        return json_reply(res, 409, {{"error", "already " + std::to_string(classes) + " classes; at most " +
+                                                   std::to_string(kMaxTaughtClasses) + " (teach over one of them)"}});
+    c.origin = "http (" + req.remote_addr + ")";
+    control_.set_class(c);
+    json_reply(res, 200, {{"ok", true}, {"object", c.name}, {"new_class", !known}});
 }
 
 }  // namespace ranged

@@ -57,6 +57,13 @@ private:
     void encoder();
     std::vector<uint8_t> draw_and_encode(const cv::Mat& image, const Report& r) const;
     void post_zone(const httplib::Request& req, httplib::Response& res);
+    void post_line(const httplib::Request& req, httplib::Response& res);
+    void post_propose(const httplib::Request& req, httplib::Response& res);
+    void post_object(const httplib::Request& req, httplib::Response& res);
+    // The image size of the frames now (0 x 0 before the first): what drawn regions and lines are checked against.
+    cv::Size image_size() const;
+    // A full-resolution frame no older than a view period, for a class proposal; empty when none comes in 2 s.
+    cv::Mat fresh_image();
 
     HttpConfig http_;
     Config config_;
@@ -72,6 +79,8 @@ private:
     std::shared_ptr<const Report> latest_;
     std::shared_ptr<const Report> to_encode_;  // with its own copy of the frame
     cv::Mat to_encode_image_;
+    cv::Mat last_image_;   // the frame of the last view encoded, full resolution (a proposal's image)
+    cv::Size image_size_;  // of the latest frame
     std::shared_ptr<const std::vector<uint8_t>> jpeg_;
     uint64_t jpeg_seq_ = 0;
     int64_t last_view_request_ns_ = 0;  // a viewer within the last 2 s keeps the encoder busy

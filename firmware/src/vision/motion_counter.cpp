@@ -211,6 +211,16 @@ void MotionCounter::reset(int line) {
         if (line < 0 || static_cast<size_t>(line) == k) counts_[k].in = counts_[k].out = 0;
 }
 
+void MotionCounter::set_line(size_t k, PointPx from_px, PointPx to_px) {
+    if (k >= lines_.size()) return;
+    lines_[k].from_px = from_px;
+    lines_[k].to_px = to_px;
+    // Every track's side of the old line means nothing for the new one: each settles again before it counts,
+    // so moving a line never counts the people it moves across.
+    for (auto& t : tracks_)
+        if (k < t.lines.size()) t.lines[k] = LineState{};
+}
+
 std::vector<MotionTrack> MotionCounter::tracks() const {
     std::vector<MotionTrack> out;
     for (const auto& t : tracks_)

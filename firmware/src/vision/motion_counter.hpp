@@ -57,6 +57,8 @@ public:
     std::vector<LineReport> counts() const { return counts_; }
     void set_counts(const std::vector<LineReport>& counts);  // restored state, matched by line name
     void reset(int line);                                     // one line's counts, or every line's with -1
+    // New end points for line k (drawn on the web page); its counts carry over.
+    void set_line(size_t k, PointPx from_px, PointPx to_px);
     std::vector<MotionTrack> tracks() const;
     // The crossings counted since the last call, each with the frame on which the object crossed: a crossing is
     // counted once the object has settled on the new side, so that frame is a little earlier than the count's.

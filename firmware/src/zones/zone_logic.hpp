@@ -22,6 +22,8 @@ public:
         c_.distance_m = distance_m;
         c_.hysteresis_m = hysteresis_m;
     }
+    // A new region (drawn on the web page): the decision state carries over.
+    void set_region(std::vector<PointPx> region_px) { c_.region_px = std::move(region_px); }
     const ZoneConfig& config() const { return c_; }
 
 private:
