@@ -679,6 +679,9 @@ def source_problem(uri: str) -> tuple[str | None, str | None, tuple[int, int] | 
                 ok = bool(_STOL.fullmatch(value)) and opt["min"] <= int(value) <= opt["max"]
                 if ok:
                     values[key] = int(value)
+            elif opt["type"] == "number":
+                # Digits with one optional fraction (1, 2.5), as the daemon's reader takes them.
+                ok = bool(re.fullmatch(r"[0-9]+(\.[0-9]+)?", value)) and opt["min"] <= float(value) <= opt["max"]
             else:
                 ok = value in opt["values"]
             if not ok:

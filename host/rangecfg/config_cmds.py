@@ -282,7 +282,31 @@ def overrides(path: str, doc: tomlkit.TOMLDocument) -> tuple[Path | None, list[d
             if value is None or value == cfg.get(key):
                 continue
             add(f"object.{name}.{key}", value, cfg.get(key), o, new_class=target is None)
+    camera = saved.get("camera")
+    if isinstance(camera, dict) and ("exposure_us" in camera or "gain" in camera):
+        # Exposure and gain set from the page are the camera URI's options.
+        for table in ("camera", "stereo"):
+            t = doc.get(table)
+            if not isinstance(t, dict):
+                continue
+            for key in ("source", "left", "right"):
+                if isinstance(t.get(key), str):
+                    add(f"{table}.{key}", uri_with_camera_setting(str(t[key]), camera), str(t[key]), camera)
     return settings, found, notes
+
+
+def uri_with_camera_setting(uri: str, camera: dict) -> str:
+    """A camera URI with exposure_us and gain set in its options (as the daemon's uri_with_camera_setting)."""
+    head, q, query = uri.partition("?")
+    keep = [kv for kv in (query.split("&") if q else []) if kv and not (
+        (kv.partition("=")[0] == "exposure_us" and "exposure_us" in camera)
+        or (kv.partition("=")[0] == "gain" and "gain" in camera))]
+    if "exposure_us" in camera:
+        keep.append(f"exposure_us={int(camera['exposure_us'])}")
+    if "gain" in camera:
+        g = float(camera["gain"])
+        keep.append(f"gain={g:g}")
+    return head + ("?" + "&".join(keep) if keep else "")
 
 
 def _pixels(value):
@@ -299,7 +323,15 @@ def _apply(doc: tomlkit.TOMLDocument, found: list[dict], target: str, settings: 
     """Writes the overrides into `doc`: each key into its [[zone]], [[line]] or [[object]] table; a class taught
     on the page that the config lacks becomes a new [[object]] table."""
     for o in found:
-        kind, name, key = o["key"].split(".")
+        parts = o["key"].split(".")
+        if len(parts) == 2:  # a plain table's key: camera.source
+            kind, key = parts
+            doc[kind][key] = o["value"]
+            if annotate:
+                doc[kind][key].comment(f"override from {o['origin']} at {o['time']} (the config has "
+                                       f"{o['config']}); in {settings}")
+            continue
+        kind, name, key = parts
         tables = {str(t.get("name")): t for t in _tables(doc, kind, target)}
         table = tables.get(name)
         if table is None:

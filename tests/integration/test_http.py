@@ -210,10 +210,19 @@ def test_regions_lines_and_classes_written_from_the_page_are_checked_applied_and
              "H runs 0 to 179"),
             ("/api/objects/taught", {"hsv_min": [0, 100, 70], "hsv_max": [10, 255, 255], "size_m": 0.2,
                                      "shape": "rectangle"}, "needs other_size_m"),
+            ("/api/camera", {"exposure_us": "fast"}, "exposure_us: expected a whole number of microseconds"),
+            ("/api/camera", {"exposure_us": 0}, "exposure_us 0 is outside 1 to 10000000"),
+            ("/api/camera", {"gain": -1}, "gain -1 is outside"),
+            ("/api/camera", {"iso": 100}, "iso: not a key of this write"),
+            ("/api/camera", {}, "expected exposure_us and/or gain"),
         ]:
             code, reply = d.post(path, json.dumps(body).encode(), WRITE)
             assert code == 400 and why in reply.get("error", ""), (path, body, code, reply)
         assert d.post("/api/lines/nope", json.dumps({"from_px": [0, 0], "to_px": [9, 9]}).encode(), WRITE)[0] == 404
+        # A recording has no exposure or gain: the capture thread says so (a camera's own refusals, and a
+        # camera that takes them, are in the VM's tests against vivid).
+        code, reply = d.post("/api/camera", json.dumps({"exposure_us": 8000}).encode(), WRITE)
+        assert code == 409 and "has no exposure or gain control: a recording plays as it was recorded" in reply["error"]
         assert json.loads(d.get("/api/config")[1]) == before
         assert not (d.state / "settings.json").exists()
 

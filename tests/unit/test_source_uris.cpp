@@ -56,6 +56,14 @@ TEST(SourceUris, EachSchemeTakesExactlyTheSchemaOptionsWithTheirRanges) {
                 EXPECT_TRUE(refused(std::to_string(hi + 1)));
                 EXPECT_TRUE(refused("1.5"));
                 EXPECT_TRUE(refused(""));
+            } else if (o.at("type") == "number") {
+                const double lo = o.at("min"), hi = o.at("max");
+                EXPECT_TRUE(parse(head + "?" + key + "=" + std::to_string(lo), err)) << err;
+                EXPECT_TRUE(parse(head + "?" + key + "=" + std::to_string((lo + hi) / 2), err)) << err;
+                EXPECT_TRUE(refused(std::to_string(lo - 0.5)));
+                EXPECT_TRUE(refused(std::to_string(hi + 0.5)));
+                EXPECT_TRUE(refused("fast"));
+                EXPECT_TRUE(refused(""));
             } else {
                 for (const auto& v : o.at("values")) EXPECT_TRUE(parse(head + "?" + key + "=" + v.get<std::string>(), err)) << err;
                 EXPECT_TRUE(refused("nosuch"));

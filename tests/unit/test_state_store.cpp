@@ -481,3 +481,38 @@ TEST(WriteRules, RegionsLinesAndClassesSayWhatIsWrong) {
     c.name = "a b";
     EXPECT_NE(class_setting_problem(c)->find("name:"), std::string::npos);
 }
+
+TEST(WriteRules, CameraSettingsBecomeTheUrisOptions) {
+    CameraSetting c;
+    EXPECT_NE(camera_setting_problem(c)->find("expected exposure_us and/or gain"), std::string::npos);
+    c.exposure_us = 8000;
+    EXPECT_FALSE(camera_setting_problem(c));
+    EXPECT_EQ(uri_with_camera_setting("v4l2:/dev/video0", c), "v4l2:/dev/video0?exposure_us=8000");
+    c.gain = 2.5;
+    EXPECT_EQ(uri_with_camera_setting("v4l2:/dev/video0?width=640&gain=16&exposure_us=100", c),
+              "v4l2:/dev/video0?width=640&exposure_us=8000&gain=2.5");
+    CameraSetting only_gain;
+    only_gain.gain = 16;
+    EXPECT_EQ(uri_with_camera_setting("libcamera:0?exposure_us=100", only_gain), "libcamera:0?exposure_us=100&gain=16");
+    c.exposure_us = 0;
+    EXPECT_NE(camera_setting_problem(c)->find("exposure_us 0 is outside"), std::string::npos);
+}
+
+TEST_F(StateStoreTest, TheCamerasExposureAndGainAreKept) {
+    StateStore store(root_.string());
+    Overrides o;
+    CameraSetting c;
+    c.gain = 77;
+    c.origin = "http (127.0.0.1)";
+    o.camera = c;
+    std::string error;
+    ASSERT_TRUE(store.save_overrides(o, error)) << error;
+    const auto back = store.load_overrides(error);
+    ASSERT_TRUE(error.empty()) << error;
+    ASSERT_TRUE(back.camera.has_value());
+    EXPECT_EQ(back.camera->gain, 77);
+    EXPECT_FALSE(back.camera->exposure_us.has_value());
+    write_text(root_ / "settings.json", R"({"zones": [], "camera": {"exposure_us": -5}})");
+    EXPECT_TRUE(store.load_overrides(error).empty());
+    EXPECT_NE(error.find("camera: exposure_us -5 is outside"), std::string::npos) << error;
+}

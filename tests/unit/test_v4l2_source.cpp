@@ -72,7 +72,7 @@ TEST(LibcameraUri, OptionsAndBadOptions) {
               std::string::npos)
         << err;
     EXPECT_FALSE(parse_libcamera_uri("0?fsp=30", o, err));
-    EXPECT_NE(err.find("unknown option \"fsp\"; expected width, height, fps, buffers or timeout_ms"), std::string::npos)
+    EXPECT_NE(err.find("unknown option \"fsp\"; expected width, height, fps, buffers, timeout_ms, exposure_us or gain"), std::string::npos)
         << err;
     EXPECT_FALSE(parse_libcamera_uri("", o, err));
     EXPECT_NE(err.find("no camera"), std::string::npos) << err;

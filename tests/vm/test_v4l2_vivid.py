@@ -70,6 +70,73 @@ def test_gain_is_set_manually(tmp_path: Path) -> None:
     assert "gain_automatic: 0" in got and "gain: 42" in got, got
 
 
+def _saved_camera(state: Path) -> dict:
+    try:
+        return json.loads((state / "settings.json").read_text()).get("camera", {})
+    except (OSError, ValueError):
+        return {}
+
+
+def test_gain_is_set_live_from_the_web_page_and_kept_over_a_restart(tmp_path: Path) -> None:
+    """POST /api/camera: the capture thread sets the camera's gain between frames; a control the camera lacks
+    (vivid has no exposure) and a value out of its range are refused with the camera's reason."""
+    import urllib.error
+    import urllib.request
+
+    from ranged_test import free_port, start_ranged
+
+    port = free_port()
+    token = tmp_path / "token"
+    token.write_text("vivid-commissioning-token-0123\n")
+    token.chmod(0o600)
+    cfg = counting_config(tmp_path, "v4l2:/dev/video0?gain=42", extra=f"""[state]
+path = "{tmp_path / 'state'}"
+[outputs.http]
+listen = "127.0.0.1:{port}"
+write_enable = true
+token_file = "{token}"
+""")
+
+    def post(body: dict) -> tuple[int, dict]:
+        req = urllib.request.Request(f"http://127.0.0.1:{port}/api/camera", data=json.dumps(body).encode(),
+                                     method="POST", headers={"Authorization": "Bearer vivid-commissioning-token-0123",
+                                                             "Content-Type": "application/json"})
+        try:
+            with urllib.request.urlopen(req, timeout=20) as r:
+                return r.status, json.loads(r.read())
+        except urllib.error.HTTPError as e:
+            return e.code, json.loads(e.read())
+
+    def serving() -> bool:
+        try:
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/record", timeout=5) as r:
+                return r.status == 200
+        except OSError:
+            return False
+
+    for restart in (False, True):
+        err = tmp_path / f"stderr-{restart}"
+        proc = start_ranged(["-c", str(cfg)], err)
+        try:
+            wait_for(serving, 120, "the page serving records", proc)
+            if restart:
+                # The override from before the restart is set on the camera at start, over the URI's 42.
+                assert "gain: 77" in v4l2_ctl("-d", "/dev/video0", "--get-ctrl", "gain")
+                continue
+            assert post({"gain": 77}) == (200, {"ok": True, "gain": 77}), post({"gain": 77})
+            assert "gain: 77" in v4l2_ctl("-d", "/dev/video0", "--get-ctrl", "gain")
+            code, reply = post({"exposure_us": 8000})
+            assert code == 409 and "the camera has no exposure_auto control" in reply["error"], reply
+            code, reply = post({"gain": 999})
+            assert code == 409 and "gain 999 is outside the camera's range 0 to 255" in reply["error"], reply
+            wait_for(lambda: _saved_camera(tmp_path / "state").get("gain") == 77, 60, "the gain kept as an override",
+                     proc)
+        finally:
+            proc.terminate()
+            assert proc.wait(timeout=60) == 0
+    assert "camera: exposure and gain override (http (127.0.0.1" in (tmp_path / "stderr-True").read_text()
+
+
 @pytest.mark.parametrize(("query", "message"), [
     ("format=MJPG", "format MJPG is not offered; the camera has YUYV"),
     ("width=641&height=480", "size 641x480 is not offered in YUYV"),

@@ -198,6 +198,10 @@ void FrameProcessor::apply_commands() {
             also += ", " + std::to_string(overrides_.classes.size()) + " taught class(es) dropped";
         log::info("overrides cleared (" + who + "): " + std::to_string(overrides_.zones.size()) +
                   " zone(s) back to the config's values" + also);
+        if (overrides_.camera)
+            log::info("overrides cleared: the camera keeps its exposure and gain until the daemon restarts (then the "
+                      "URI's)");
+        control_.reset_camera({});
         overrides_ = {};
         if (!applied_classes_.empty() || stereo_region) {
             applied_classes_.clear();
@@ -291,7 +295,14 @@ void FrameProcessor::apply_commands() {
                       (c.config_class ? "; over the config's class)" : "; a class the config does not have)"));
         }
         if (taught) applied_classes_ = classes;
-        overrides_ = {std::move(overrides), std::move(line_overrides), applied_classes_};
+        std::optional<CameraSetting> camera;
+        if (CameraSetting c = control_.camera(); !c.empty()) {
+            const auto& old = overrides_.camera;
+            const bool same = old && old->exposure_us == c.exposure_us && old->gain == c.gain && old->origin == c.origin;
+            c.time_utc = same && !old->time_utc.empty() ? old->time_utc : utc_now();
+            camera = c;
+        }
+        overrides_ = {std::move(overrides), std::move(line_overrides), applied_classes_, camera};
         if (taught || stereo_region) rebuild_ranging(taught ? "a class taught" : "a stereo zone redrawn");
         save_overrides();
     }

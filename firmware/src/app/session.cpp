@@ -38,6 +38,7 @@ Session::Session(const Config& config, const Options& options, Carry& carry) : s
     const Overrides saved = restore_settings(config, zone_settings, line_settings);
     control_ = std::make_unique<ControlState>(zone_settings, line_settings);
     control_->reset(zone_settings, line_settings, saved.classes);
+    if (saved.camera) control_->reset_camera(*saved.camera);
     // The processing budget: a recording has no deadline unless one is configured.
     std::optional<double> budget_ms;
     if (config.faults.overrun_ms) budget_ms = *config.faults.overrun_ms;
@@ -143,6 +144,21 @@ Overrides Session::restore_settings(const Config& config, std::vector<ZoneSettin
         applied.classes.push_back(s);
         log::info("object " + s.name + ": class taught" + from(s.origin, s.time_utc) +
                   (in_config ? ", over the config's" : ", not in the config"));
+    }
+    if (saved.camera) {
+        // Set on the camera now, before the first frame; a camera that refuses them (another camera on the
+        // port, a recording given on the command line) runs with the URI's values, and the override is dropped.
+        const std::string said = from(saved.camera->origin, saved.camera->time_utc);
+        if (!start_error_.empty()) {
+            log::warn("camera: exposure and gain override" + said + " not applied: the camera is not there yet; dropped");
+            dropped = true;
+        } else if (auto why = source_->set_controls({saved.camera->exposure_us, saved.camera->gain})) {
+            log::warn("camera: exposure and gain override" + said + " not applied: " + *why + "; dropped");
+            dropped = true;
+        } else {
+            applied.camera = saved.camera;
+            log::info("camera: exposure and gain override" + said);
+        }
     }
     if (dropped && err.empty()) {
         std::string why;
@@ -267,7 +283,7 @@ void Session::banner(const Config& config) const {
 
 void Session::start() {
     mailbox_ = std::make_unique<Mailbox<Frame>>(lossless_ ? MailboxPolicy::Lossless : MailboxPolicy::Newest);
-    capture_ = std::make_unique<CaptureThread>(*source_, *mailbox_, paced_, max_frames_, start_error_);
+    capture_ = std::make_unique<CaptureThread>(*source_, *mailbox_, paced_, max_frames_, start_error_, control_.get());
 }
 
 FrameContext Session::context() const {

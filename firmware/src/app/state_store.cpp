@@ -271,6 +271,16 @@ Overrides StateStore::parse_overrides(const std::string& text, const std::string
                 if (auto why = class_setting_problem(s)) throw std::runtime_error("object " + s.name + ": " + *why);
                 out.classes.push_back(s);
             }
+        if (j.contains("camera")) {
+            const auto& c = j.at("camera");
+            CameraSetting s;
+            if (c.contains("exposure_us")) s.exposure_us = c.at("exposure_us").get<int>();
+            if (c.contains("gain")) s.gain = c.at("gain").get<double>();
+            s.origin = c.value("origin", std::string());
+            s.time_utc = c.value("time", std::string());
+            if (auto why = camera_setting_problem(s)) throw std::runtime_error("camera: " + *why);
+            out.camera = s;
+        }
     } catch (const std::exception& e) {
         error = where + ": damaged, the config's values apply (" + e.what() + ")";
         out = {};
@@ -317,6 +327,14 @@ bool StateStore::save_overrides(const Overrides& o, std::string& error) const {
             e["config"] = c.config_class ? taught_json(*c.config_class) : ordered_json(nullptr);
             j["objects"].push_back(e);
         }
+    }
+    if (o.camera) {
+        ordered_json c = ordered_json::object();
+        if (o.camera->exposure_us) c["exposure_us"] = *o.camera->exposure_us;
+        if (o.camera->gain) c["gain"] = *o.camera->gain;
+        if (!o.camera->origin.empty()) c["origin"] = o.camera->origin;
+        if (!o.camera->time_utc.empty()) c["time"] = o.camera->time_utc;
+        j["camera"] = c;
     }
     return write_atomic("settings.json", j.dump(2) + "\n", error);
 }

@@ -18,7 +18,8 @@ struct Overrides {
     std::vector<ZoneSetting> zones;
     std::vector<LineSetting> lines;
     std::vector<ClassSetting> classes;
-    bool empty() const { return zones.empty() && lines.empty() && classes.empty(); }
+    std::optional<CameraSetting> camera;
+    bool empty() const { return zones.empty() && lines.empty() && classes.empty() && !camera; }
 };
 
 class StateStore {
@@ -38,7 +39,7 @@ public:
     // cannot be read, is damaged, or holds a value the write rules refuse is refused whole (empty, `error` set).
     std::vector<ZoneSetting> load_settings(std::string& error) const { return load_overrides(error).zones; }
     bool save_settings(const std::vector<ZoneSetting>& zones, std::string& error) const {
-        return save_overrides({zones, {}, {}}, error);
+        return save_overrides({zones, {}, {}, std::nullopt}, error);
     }
     // The whole file: zones, lines and classes; refused whole as above (a region, line or class the write rules
     // refuse included).

@@ -2,18 +2,20 @@
 #include "capture/capture_thread.hpp"
 
 #include <chrono>
+#include <cstdio>
 
 #include "common/log.hpp"
 
 namespace ranged {
 
 CaptureThread::CaptureThread(FrameSource& source, Mailbox<Frame>& mailbox, bool paced, long max_frames,
-                             std::string start_error)
+                             std::string start_error, ControlState* control)
     : source_(source),
       mailbox_(mailbox),
       paced_(paced),
       max_frames_(max_frames),
       start_lost_(!start_error.empty()),
+      control_(control),
       last_error_(std::move(start_error)),
       thread_([this] { run(); }) {}
 
@@ -32,6 +34,7 @@ void CaptureThread::run() {
     if (start_lost_) reopen();
     while (!stop_) {
         if (max_frames_ > 0 && static_cast<long>(stats_.frames) >= max_frames_) break;
+        serve_controls();
         Frame f;
         const ReadStatus st = source_.read(f);
         if (st == ReadStatus::EndOfStream) break;
@@ -74,6 +77,30 @@ void CaptureThread::run() {
 // A live camera that is gone (unplugged, driver reset) is re-opened with backoff: 0.25 s doubling to
 // 4 s, so a camera that returns is back within 4 s and a missing one costs little CPU. The frame loop
 // meanwhile raises camera_lost and stale_frames and keeps every output in its safe state.
+namespace {
+std::string shortest(double v) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%g", v);
+    return b;
+}
+}  // namespace
+
+void CaptureThread::serve_controls() {
+    // Between reads, on this thread: the source's device is never touched by two threads at once, and a
+    // camera being re-opened is not changed under the re-open.
+    if (!control_) return;
+    CameraSetting asked;
+    uint64_t ticket = 0;
+    if (!control_->take_camera_request(asked, ticket)) return;
+    const auto why = source_.set_controls({asked.exposure_us, asked.gain});
+    if (why) log::warn("camera controls from " + asked.origin + " refused: " + *why);
+    else
+        log::info(source_.describe() + ": " + (asked.exposure_us ? "exposure_us " + std::to_string(*asked.exposure_us) : "") +
+                  (asked.exposure_us && asked.gain ? ", " : "") +
+                  (asked.gain ? "gain " + shortest(*asked.gain) : "") + " (set by " + asked.origin + ")");
+    control_->answer_camera(ticket, why, asked);
+}
+
 void CaptureThread::reopen() {
     stats_.camera_lost = true;
     if (!start_lost_) log::error(source_.describe() + ": camera lost (fault camera_lost); re-opening with backoff");
@@ -83,8 +110,10 @@ void CaptureThread::reopen() {
     std::string error, last_error;
     while (!stop_) {
         const auto until = std::chrono::steady_clock::now() + backoff;
-        while (!stop_ && std::chrono::steady_clock::now() < until)
+        while (!stop_ && std::chrono::steady_clock::now() < until) {
+            serve_controls();  // answered (refused: not open) at once, not after the backoff
             std::this_thread::sleep_for(std::chrono::milliseconds(50));
+        }
         if (stop_) return;
         if (source_.open(error)) {
             {

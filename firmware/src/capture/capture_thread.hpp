@@ -9,6 +9,7 @@
 
 #include "capture/mailbox.hpp"
 #include "capture/source.hpp"
+#include "common/control.hpp"
 
 namespace ranged {
 
@@ -26,8 +27,9 @@ public:
     // `paced`: a recording is released at its recorded rate (not for --fast or live cameras).
     // `start_error`: why the camera could not be opened at start (it is not there); the thread begins by
     // re-opening it with backoff. Empty: the source is open.
+    // `control`: where camera control writes (exposure, gain) arrive; the thread applies them between reads.
     CaptureThread(FrameSource& source, Mailbox<Frame>& mailbox, bool paced, long max_frames,
-                  std::string start_error = {});
+                  std::string start_error = {}, ControlState* control = nullptr);
     ~CaptureThread();
     void stop();
     const CaptureStats& stats() const { return stats_; }
@@ -40,12 +42,14 @@ public:
 private:
     void run();
     void reopen();
+    void serve_controls();
 
     FrameSource& source_;
     Mailbox<Frame>& mailbox_;
     bool paced_;
     long max_frames_;
     bool start_lost_;
+    ControlState* control_;
     std::atomic<bool> stop_{false};
     CaptureStats stats_;
     mutable std::mutex error_mutex_;

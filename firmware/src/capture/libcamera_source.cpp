@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include <libcamera/libcamera.h>
+#include <libcamera/version.h>
 #include <opencv2/imgproc.hpp>
 
 #include "common/log.hpp"
@@ -128,6 +129,11 @@ bool LibcameraSource::open(std::string& error) {
     ControlList controls(controls::controls);
     const int64_t period_us = static_cast<int64_t>(1e6 / opt_.fps);
     controls.set(controls::FrameDurationLimits, Span<const int64_t, 2>({period_us, period_us}));
+    const CameraControls manual{opt_.exposure_us, opt_.gain};
+    if (manual.exposure_us || manual.gain) {
+        if (auto problem = controls_problem(manual)) return fail(*problem);
+        add_controls(controls, manual);
+    }
     if (camera_->start(&controls) != 0) return fail("the camera did not start");
     started_ = true;
     for (auto& r : requests_)
@@ -207,8 +213,54 @@ ReadStatus LibcameraSource::read(Frame& frame) {
     frame.time_s = ts ? static_cast<double>(ts) * 1e-9 : static_cast<double>(monotonic_ns()) * 1e-9;
     const bool ok = convert(buffer, frame.image);
     request->reuse(libcamera::Request::ReuseBuffers);
+    // Controls are set on a request and stay in force from the frame it makes on.
+    if (pending_) add_controls(request->controls(), *pending_), pending_.reset();
     if (camera_->queueRequest(request) != 0) return ReadStatus::Lost;
     return ok ? ReadStatus::Ok : ReadStatus::Corrupt;
+}
+
+std::optional<std::string> LibcameraSource::controls_problem(const CameraControls& c) const {
+    const auto& info = camera_->controls();
+    auto range = [&](const libcamera::ControlId& id, const char* key, double value,
+                     auto as) -> std::optional<std::string> {
+        const auto it = info.find(&id);
+        if (it == info.end()) return describe() + ": the camera has no " + key + " control";
+        const double lo = static_cast<double>(it->second.min().template get<decltype(as)>());
+        const double hi = static_cast<double>(it->second.max().template get<decltype(as)>());
+        if (hi > lo && (value < lo || value > hi))
+            return describe() + ": " + key + " " + std::to_string(value) + " is outside the camera's range " +
+                   std::to_string(lo) + " to " + std::to_string(hi);
+        return std::nullopt;
+    };
+    if (c.exposure_us)
+        if (auto why = range(libcamera::controls::ExposureTime, "exposure_us", *c.exposure_us, int32_t{})) return why;
+    if (c.gain)
+        if (auto why = range(libcamera::controls::AnalogueGain, "gain", *c.gain, float{})) return why;
+    return std::nullopt;
+}
+
+void LibcameraSource::add_controls(libcamera::ControlList& list, const CameraControls& c) const {
+    using namespace libcamera;
+    // Manual values need the automatic loops off: AeEnable up to libcamera 0.4, one mode per control since 0.5.
+#if LIBCAMERA_VERSION_MAJOR > 0 || LIBCAMERA_VERSION_MINOR >= 5
+    if (c.exposure_us) list.set(controls::ExposureTimeMode, controls::ExposureTimeModeManual);
+    if (c.gain) list.set(controls::AnalogueGainMode, controls::AnalogueGainModeManual);
+#else
+    if (c.exposure_us || c.gain) list.set(controls::AeEnable, false);
+#endif
+    if (c.exposure_us) list.set(controls::ExposureTime, static_cast<int32_t>(*c.exposure_us));
+    if (c.gain) list.set(controls::AnalogueGain, static_cast<float>(*c.gain));
+}
+
+std::optional<std::string> LibcameraSource::set_controls(const CameraControls& c) {
+    if (!camera_ || !started_) return describe() + ": the camera is not open now (fault camera_lost); try again when it is back";
+    if (c.gain && !(*c.gain >= 1.0 && *c.gain <= 64.0)) return "gain: a libcamera camera takes an analogue gain, 1.0 to 64";
+    if (auto why = controls_problem(c)) return why;
+    CameraControls next = pending_.value_or(CameraControls{});
+    if (c.exposure_us) next.exposure_us = c.exposure_us, opt_.exposure_us = c.exposure_us;
+    if (c.gain) next.gain = c.gain, opt_.gain = c.gain;
+    pending_ = next;
+    return std::nullopt;
 }
 
 }  // namespace ranged

@@ -12,6 +12,7 @@
 #include <deque>
 #include <map>
 #include <memory>
+#include <optional>
 #include <mutex>
 #include <string>
 
@@ -19,6 +20,7 @@
 
 namespace libcamera {
 class Camera;
+class ControlList;
 class CameraManager;
 class FrameBuffer;
 class FrameBufferAllocator;
@@ -35,6 +37,8 @@ struct LibcameraOptions {
     double fps = 30.0;
     int buffers = 4;
     int timeout_ms = 1000;
+    std::optional<int> exposure_us;  // manual exposure; unset: the camera's auto exposure
+    std::optional<double> gain;      // manual analogue gain (1.0 = unity); unset: automatic
 };
 
 bool parse_libcamera_uri(const std::string& spec, LibcameraOptions& out, std::string& error);
@@ -54,12 +58,16 @@ public:
     bool absent() const override { return absent_; }
     double fps() const override { return opt_.fps; }
     std::string describe() const override;
+    std::optional<std::string> set_controls(const CameraControls& controls) override;
     uint64_t driver_drops() const override { return drops_; }
 
 private:
     void on_request_completed(libcamera::Request* request);
     void on_camera_removed(std::shared_ptr<libcamera::Camera> camera);
     bool convert(libcamera::FrameBuffer* buffer, cv::Mat& out) const;
+    // Why the camera cannot take these (no such control, outside its range); nullopt when it can.
+    std::optional<std::string> controls_problem(const CameraControls& c) const;
+    void add_controls(libcamera::ControlList& list, const CameraControls& c) const;
 
     LibcameraOptions opt_;
     std::unique_ptr<libcamera::CameraManager> manager_;
@@ -81,6 +89,7 @@ private:
     int64_t last_frame_ns_ = 0;
     int64_t next_index_ = 0;
     uint64_t drops_ = 0;
+    std::optional<CameraControls> pending_;  // set on the next request queued (the capture thread's own)
 };
 
 }  // namespace ranged

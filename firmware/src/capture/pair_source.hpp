@@ -22,6 +22,12 @@ public:
     bool live() const override { return left_->live() || right_->live(); }
     double fps() const override { return left_->fps(); }
     std::string describe() const override { return "pair(" + left_->describe() + ", " + right_->describe() + ")"; }
+    // Both cameras alike, so the pair's images stay matched in brightness (block matching compares them).
+    std::optional<std::string> set_controls(const CameraControls& c) override {
+        if (auto why = left_->set_controls(c)) return "left: " + *why;
+        if (auto why = right_->set_controls(c)) return "right: " + *why;
+        return std::nullopt;
+    }
     uint64_t driver_drops() const override { return left_->driver_drops() + right_->driver_drops() + unpaired_; }
     bool absent() const override { return absent_; }
     std::string failure() const override {

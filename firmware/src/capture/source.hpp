@@ -2,6 +2,7 @@
 #pragma once
 
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "capture/frame.hpp"
@@ -16,6 +17,12 @@ enum class ReadStatus {
     Lost,         // the device is gone; the capture thread re-opens with backoff
     Timeout,      // a live camera had no frame within its poll interval; ask again
     Failed,       // a file or stream cannot be read on (an I/O error): the daemon exits 1, systemd restarts it
+};
+
+// Exposure and gain set while running (the web page): unset keeps what the camera does now.
+struct CameraControls {
+    std::optional<int> exposure_us;  // manual exposure time, microseconds
+    std::optional<double> gain;      // V4L2: the driver's units (whole numbers); libcamera: analogue gain, 1.0 = unity
 };
 
 class FrameSource {
@@ -39,6 +46,11 @@ public:
     virtual bool absent() const { return false; }
     // Why the last read() returned Failed.
     virtual std::string failure() const { return {}; }
+    // Sets exposure and gain now, between reads (the capture thread calls it); a camera that is opened again
+    // keeps them. The reason when it cannot (no such control, out of the camera's range, not a camera).
+    virtual std::optional<std::string> set_controls(const CameraControls& /*controls*/) {
+        return describe() + " has no exposure or gain control: a recording plays as it was recorded";
+    }
 };
 
 struct SourceOptions {

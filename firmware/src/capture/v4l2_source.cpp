@@ -123,6 +123,43 @@ bool V4l2Source::set_control(uint32_t id, const char* name, int64_t value, std::
     return true;
 }
 
+bool V4l2Source::apply_exposure_and_gain(std::string& error) {
+    if (opt_.exposure_us) {
+        // V4L2_CID_EXPOSURE_ABSOLUTE is in units of 100 us.
+        if (!set_control(V4L2_CID_EXPOSURE_AUTO, "exposure_auto", V4L2_EXPOSURE_MANUAL, error) ||
+            !set_control(V4L2_CID_EXPOSURE_ABSOLUTE, "exposure_absolute", std::max(1, *opt_.exposure_us / 100), error))
+            return false;
+    }
+    if (opt_.gain) {
+        v4l2_queryctrl qc{};
+        qc.id = V4L2_CID_AUTOGAIN;
+        if (xioctl(fd_, VIDIOC_QUERYCTRL, &qc) == 0 && !(qc.flags & V4L2_CTRL_FLAG_DISABLED) &&
+            !set_control(V4L2_CID_AUTOGAIN, "autogain", 0, error))
+            return false;
+        if (!set_control(V4L2_CID_GAIN, "gain", *opt_.gain, error)) return false;
+    }
+    return true;
+}
+
+std::optional<std::string> V4l2Source::set_controls(const CameraControls& c) {
+    if (fd_ < 0) return opt_.device + ": the camera is not open now (fault camera_lost); try again when it is back";
+    if (c.gain && (*c.gain != std::floor(*c.gain) || *c.gain < 0 || *c.gain > 1e6))
+        return "gain: a V4L2 camera takes a whole number in the driver's units, 0 to 1000000";
+    if (c.exposure_us && (*c.exposure_us < 1 || *c.exposure_us > 10000000)) return "exposure_us: 1 to 10000000";
+    V4l2Options before = opt_;
+    if (c.exposure_us) opt_.exposure_us = c.exposure_us;
+    if (c.gain) opt_.gain = static_cast<int>(*c.gain);
+    std::string error;
+    // Only what was asked for is set now; both are kept for a re-open.
+    V4l2Options asked = opt_;
+    if (!c.exposure_us) opt_.exposure_us.reset();
+    if (!c.gain) opt_.gain.reset();
+    const bool ok = apply_exposure_and_gain(error);
+    opt_ = ok ? asked : before;
+    if (!ok) return error;
+    return std::nullopt;
+}
+
 bool V4l2Source::open(std::string& error) {
     close();
     fd_ = ::open(opt_.device.c_str(), O_RDWR | O_NONBLOCK | O_CLOEXEC);
@@ -211,26 +248,9 @@ bool V4l2Source::open(std::string& error) {
                       std::to_string(fps_) + " fps");
     }
 
-    if (opt_.exposure_us) {
-        // V4L2_CID_EXPOSURE_ABSOLUTE is in units of 100 us.
-        if (!set_control(V4L2_CID_EXPOSURE_AUTO, "exposure_auto", V4L2_EXPOSURE_MANUAL, error) ||
-            !set_control(V4L2_CID_EXPOSURE_ABSOLUTE, "exposure_absolute", std::max(1, *opt_.exposure_us / 100), error)) {
-            close();
-            return false;
-        }
-    }
-    if (opt_.gain) {
-        v4l2_queryctrl qc{};
-        qc.id = V4L2_CID_AUTOGAIN;
-        if (xioctl(fd_, VIDIOC_QUERYCTRL, &qc) == 0 && !(qc.flags & V4L2_CTRL_FLAG_DISABLED) &&
-            !set_control(V4L2_CID_AUTOGAIN, "autogain", 0, error)) {
-            close();
-            return false;
-        }
-        if (!set_control(V4L2_CID_GAIN, "gain", *opt_.gain, error)) {
-            close();
-            return false;
-        }
+    if (!apply_exposure_and_gain(error)) {
+        close();
+        return false;
     }
 
     v4l2_requestbuffers req{};

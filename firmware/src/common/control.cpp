@@ -1,5 +1,6 @@
 #include "common/control.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 
@@ -34,6 +35,36 @@ std::optional<std::string> outside(const PointPx& p, int w, int h) {
     return std::nullopt;
 }
 }  // namespace
+
+std::optional<std::string> camera_setting_problem(const CameraSetting& c) {
+    if (c.empty()) return "expected exposure_us and/or gain";
+    if (c.exposure_us && (*c.exposure_us < 1 || *c.exposure_us > 10000000))
+        return "exposure_us " + std::to_string(*c.exposure_us) + " is outside 1 to 10000000";
+    if (c.gain && (!std::isfinite(*c.gain) || *c.gain < 0 || *c.gain > 1000000))
+        return "gain " + metres(*c.gain) + " is outside 0 to 1000000";
+    return std::nullopt;
+}
+
+std::string uri_with_camera_setting(const std::string& uri, const CameraSetting& c) {
+    const size_t q = uri.find('?');
+    std::string head = uri.substr(0, q), out;
+    std::vector<std::string> keep;
+    if (q != std::string::npos) {
+        const std::string query = uri.substr(q + 1);
+        size_t start = 0;
+        while (start <= query.size()) {
+            const size_t end = std::min(query.find('&', start), query.size());
+            const std::string kv = query.substr(start, end - start);
+            const std::string key = kv.substr(0, kv.find('='));
+            if (!kv.empty() && !(key == "exposure_us" && c.exposure_us) && !(key == "gain" && c.gain)) keep.push_back(kv);
+            start = end + 1;
+        }
+    }
+    if (c.exposure_us) keep.push_back("exposure_us=" + std::to_string(*c.exposure_us));
+    if (c.gain) keep.push_back("gain=" + metres(*c.gain));
+    for (const auto& kv : keep) out += (out.empty() ? "?" : "&") + kv;
+    return head + out;
+}
 
 std::optional<std::string> region_problem(const std::vector<PointPx>& region, int w, int h) {
     if (region.size() < 3 || region.size() > kRegionMaxPoints)

@@ -2,6 +2,8 @@
 #pragma once
 
 #include <array>
+#include <chrono>
+#include <condition_variable>
 #include <cstdint>
 #include <mutex>
 #include <optional>
@@ -51,6 +53,18 @@ struct ClassSetting {
     // The config's class it replaced, as those keys were (unset: the config had no class of that name).
     std::optional<ObjectClass> config_class;
 };
+
+// A camera's exposure and gain set from the web page; unset keeps the camera's own (the URI's options).
+struct CameraSetting {
+    std::optional<int> exposure_us;
+    std::optional<double> gain;
+    std::string origin, time_utc;
+    bool empty() const { return !exposure_us && !gain; }
+};
+// exposure_us 1 to 10000000; gain 0 to 1000000 (V4L2's driver units; libcamera's analogue gain checks its own).
+std::optional<std::string> camera_setting_problem(const CameraSetting& setting);
+// A camera URI with exposure_us and gain set in its options (replaced where it has them, else added).
+std::string uri_with_camera_setting(const std::string& uri, const CameraSetting& setting);
 
 // The write rules of a zone setting changed at run time (the Modbus holding registers take exactly these, in
 // mm) and of one restored from the state folder: 0.05 to 60 m, hysteresis 0 to 5 m.
@@ -147,6 +161,54 @@ public:
         classes_ = classes;
         ++settings_changes_;
     }
+    // Camera controls: a write asks, the capture thread applies them between frames and answers; the write
+    // waits for the answer (the camera may refuse: no such control, out of its range).
+    uint64_t request_camera(const CameraSetting& c) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        camera_request_ = c;
+        return ++camera_ticket_;
+    }
+    // The capture thread's side: the newest request not answered yet.
+    bool take_camera_request(CameraSetting& c, uint64_t& ticket) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        if (!camera_request_) return false;
+        c = *camera_request_;
+        camera_request_.reset();
+        ticket = camera_ticket_;
+        return true;
+    }
+    void answer_camera(uint64_t ticket, std::optional<std::string> error, const CameraSetting& asked) {
+        {
+            std::lock_guard<std::mutex> lock(mutex_);
+            camera_answers_[ticket % kAnswers] = {ticket, error};
+            if (!error) {
+                if (asked.exposure_us) camera_.exposure_us = asked.exposure_us;
+                if (asked.gain) camera_.gain = asked.gain;
+                camera_.origin = asked.origin;
+                camera_.time_utc.clear();
+                ++version_;
+                ++settings_changes_;
+            }
+        }
+        camera_cv_.notify_all();
+    }
+    // The answer to `ticket`: nullopt when none came within `timeout`; else the camera's refusal, or none.
+    std::optional<std::optional<std::string>> wait_camera_answer(uint64_t ticket, std::chrono::milliseconds timeout) {
+        std::unique_lock<std::mutex> lock(mutex_);
+        const auto& slot = camera_answers_[ticket % kAnswers];
+        if (!camera_cv_.wait_for(lock, timeout, [&] { return slot.first == ticket; })) return std::nullopt;
+        return slot.second;
+    }
+    CameraSetting camera() const {
+        std::lock_guard<std::mutex> lock(mutex_);
+        return camera_;
+    }
+    // The camera's setting restored at start (already applied), or cleared with the overrides.
+    void reset_camera(const CameraSetting& c) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        camera_ = c;
+        ++settings_changes_;
+    }
     void reset_zones(const std::vector<ZoneSetting>& zones) {
         std::lock_guard<std::mutex> lock(mutex_);
         zones_ = zones;
@@ -190,6 +252,12 @@ private:
     std::vector<ZoneSetting> zones_;
     std::vector<LineSetting> lines_;
     std::vector<ClassSetting> classes_;
+    CameraSetting camera_;
+    std::optional<CameraSetting> camera_request_;
+    uint64_t camera_ticket_ = 0;
+    static constexpr size_t kAnswers = 8;
+    std::pair<uint64_t, std::optional<std::string>> camera_answers_[kAnswers];
+    std::condition_variable camera_cv_;
     uint64_t version_ = 0;
     uint64_t settings_changes_ = 0;
     std::vector<int> count_resets_;

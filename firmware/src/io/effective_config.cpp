@@ -13,7 +13,19 @@ ordered_json override_note(const std::string& origin, const std::string& time_ut
 }  // namespace
 
 ordered_json with_zone_settings(ordered_json config, const std::vector<ZoneSetting>& zones, bool annotate_overrides,
-                                const std::vector<LineSetting>& lines, const std::vector<ClassSetting>& classes) {
+                                const std::vector<LineSetting>& lines, const std::vector<ClassSetting>& classes,
+                                const CameraSetting& camera) {
+    // Exposure and gain set at run time are the camera URI's options: its source (or the stereo pair's) with them.
+    if (!camera.empty())
+        for (const char* table : {"camera", "stereo"})
+            if (config.contains(table) && config[table].is_object())
+                for (const char* key : {"source", "left", "right"})
+                    if (config[table].contains(key) && config[table][key].is_string()) {
+                        auto& v = config[table][key];
+                        v = uri_with_camera_setting(v.get<std::string>(), camera);
+                        if (annotate_overrides)
+                            config[table]["override"] = override_note(camera.origin, camera.time_utc);
+                    }
     if (config.contains("zone") && config["zone"].is_array())
         for (auto& z : config["zone"])
             for (const auto& s : zones)

@@ -347,6 +347,7 @@ void HttpSink::routes() {
     });
     s.Post(R"(/api/zones/([A-Za-z0-9_-]+))", [this](const httplib::Request& req, httplib::Response& res) { post_zone(req, res); });
     s.Post(R"(/api/lines/([A-Za-z0-9_-]+))", [this](const httplib::Request& req, httplib::Response& res) { post_line(req, res); });
+    s.Post("/api/camera", [this](const httplib::Request& req, httplib::Response& res) { post_camera(req, res); });
     s.Post("/api/propose", [this](const httplib::Request& req, httplib::Response& res) { post_propose(req, res); });
     s.Post(R"(/api/objects/([A-Za-z0-9_-]+))", [this](const httplib::Request& req, httplib::Response& res) { post_object(req, res); });
     s.set_error_handler([](const httplib::Request&, httplib::Response& res) {
@@ -583,6 +584,34 @@ void HttpSink::post_object(const httplib::Request& req, httplib::Response& res) 
     c.origin = "http (" + req.remote_addr + ")";
     control_.set_class(c);
     json_reply(res, 200, {{"ok", true}, {"object", c.name}, {"new_class", !known}});
+}
+
+void HttpSink::post_camera(const httplib::Request& req, httplib::Response& res) {
+    std::string error;
+    const ordered_json body = parse_object_body(req, error);
+    if (!error.empty()) return json_reply(res, 400, {{"error", error + ", e.g. {\"exposure_us\": 8000, \"gain\": 2}"}});
+    if (auto why = unknown_key(body, {"exposure_us", "gain"})) return json_reply(res, 400, {{"error", *why}});
+    CameraSetting c;
+    if (body.contains("exposure_us")) {
+        if (!body["exposure_us"].is_number_integer())
+            return json_reply(res, 400, {{"error", "exposure_us: expected a whole number of microseconds"}});
+        c.exposure_us = static_cast<int>(std::clamp<int64_t>(body["exposure_us"].get<int64_t>(), -1, 100000000));
+    }
+    if (body.contains("gain")) {
+        if (!body["gain"].is_number()) return json_reply(res, 400, {{"error", "gain: expected a number"}});
+        c.gain = body["gain"].get<double>();
+    }
+    if (auto why = camera_setting_problem(c)) return json_reply(res, 400, {{"error", *why}});
+    c.origin = "http (" + req.remote_addr + ")";
+    // The capture thread sets them between frames and answers; the camera may refuse.
+    const uint64_t ticket = control_.request_camera(c);
+    const auto answer = control_.wait_camera_answer(ticket, std::chrono::milliseconds(3000));
+    if (!answer) return json_reply(res, 504, {{"error", "the camera did not answer within 3 s (no frames?)"}});
+    if (*answer) return json_reply(res, 409, {{"error", **answer}});
+    ordered_json reply = {{"ok", true}};
+    if (c.exposure_us) reply["exposure_us"] = *c.exposure_us;
+    if (c.gain) reply["gain"] = *c.gain;
+    json_reply(res, 200, reply);
 }
 
 }  // namespace ranged

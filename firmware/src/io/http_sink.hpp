@@ -60,6 +60,7 @@ private:
     void post_line(const httplib::Request& req, httplib::Response& res);
     void post_propose(const httplib::Request& req, httplib::Response& res);
     void post_object(const httplib::Request& req, httplib::Response& res);
+    void post_camera(const httplib::Request& req, httplib::Response& res);
     // The image size of the frames now (0 x 0 before the first): what drawn regions and lines are checked against.
     cv::Size image_size() const;
     // A full-resolution frame no older than a view period, for a class proposal; empty when none comes in 2 s.
