@@ -156,19 +156,21 @@ install: build
 
 FUZZ_SECONDS ?= 600
 FLOOD_FRAMES ?= 100000
-# Three libFuzzer targets (ASan, UBSan), FUZZ_SECONDS each: the Modbus request handler, the config loader
-# and the state folder's readers; then the flood of the running server.
+# Four libFuzzer targets (ASan, UBSan), FUZZ_SECONDS each: the Modbus request handler, the config loader,
+# the state folder's readers and the web page's write bodies; then the flood of the running server.
 fuzz: all
 	@tools/install-deps clang-14 libclang-rt-14-dev
 	CXX=clang++-14 cmake -S firmware -B $(BUILD)-fuzz -G Ninja -DRANGED_FUZZ=ON -DRANGED_TESTS=OFF -DRANGED_BENCH=OFF
-	cmake --build $(BUILD)-fuzz --target ranged_fuzz_modbus ranged_fuzz_config ranged_fuzz_state
-	@mkdir -p $(BUILD)-fuzz/corpus $(BUILD)-fuzz/corpus-config $(BUILD)-fuzz/corpus-state
+	cmake --build $(BUILD)-fuzz --target ranged_fuzz_modbus ranged_fuzz_config ranged_fuzz_state ranged_fuzz_http
+	@mkdir -p $(BUILD)-fuzz/corpus $(BUILD)-fuzz/corpus-config $(BUILD)-fuzz/corpus-state $(BUILD)-fuzz/corpus-http
 	$(BUILD)-fuzz/ranged_fuzz_modbus -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 -artifact_prefix=$(BUILD)-fuzz/ \
 	    $(BUILD)-fuzz/corpus firmware/fuzz/corpus
 	$(BUILD)-fuzz/ranged_fuzz_config -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 \
 	    -artifact_prefix=$(BUILD)-fuzz/config- $(BUILD)-fuzz/corpus-config firmware/fuzz/corpus-config
 	$(BUILD)-fuzz/ranged_fuzz_state -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 \
 	    -artifact_prefix=$(BUILD)-fuzz/state- $(BUILD)-fuzz/corpus-state firmware/fuzz/corpus-state
+	$(BUILD)-fuzz/ranged_fuzz_http -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 \
+	    -artifact_prefix=$(BUILD)-fuzz/http- $(BUILD)-fuzz/corpus-http firmware/fuzz/corpus-http
 	$(PY) tools/modbus_flood.py --build $(BUILD) --frames $(FLOOD_FRAMES)
 
 # make soak (not in make test; in make test-all): SOAK_FRAMES frames of a short recording played in a loop as

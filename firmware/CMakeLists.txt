@@ -214,7 +214,8 @@ install(FILES ${COMPLETION_DIR}/ranged.bash DESTINATION ${CMAKE_INSTALL_DATADIR}
         RENAME ranged)
 install(FILES ${COMPLETION_DIR}/_rangecfg DESTINATION ${CMAKE_INSTALL_DATADIR}/zsh/vendor-completions)
 
-# make fuzz: libFuzzer on the Modbus request handler (needs clang: CXX=clang++-14).
+# make fuzz: libFuzzer on the Modbus request handler, the config and state readers and the web page's write
+# bodies (needs clang: CXX=clang++-14).
 option(RANGED_FUZZ "Build the libFuzzer target" OFF)
 if(RANGED_FUZZ)
   add_executable(ranged_fuzz_modbus fuzz/fuzz_modbus_request.cpp src/io/modbus_handler.cpp src/io/register_map.cpp)
@@ -237,4 +238,12 @@ if(RANGED_FUZZ)
     target_link_libraries(${t} PRIVATE PkgConfig::TOMLPP nlohmann_json::nlohmann_json)
     set_target_properties(${t} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
   endforeach()
+  # The bodies of the web page's writes (io/http_writes), as a request reaches them.
+  add_executable(ranged_fuzz_http fuzz/fuzz_http_write.cpp src/io/http_writes.cpp src/common/control.cpp)
+  target_include_directories(ranged_fuzz_http PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+  target_include_directories(ranged_fuzz_http SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+  target_compile_options(ranged_fuzz_http PRIVATE -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined)
+  target_link_options(ranged_fuzz_http PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_link_libraries(ranged_fuzz_http PRIVATE nlohmann_json::nlohmann_json ${OpenCV_LIBS})
+  set_target_properties(ranged_fuzz_http PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 endif()

@@ -4,8 +4,6 @@
 #include <cmath>
 #include <cstdio>
 
-#include <opencv2/imgproc.hpp>
-
 namespace ranged {
 
 namespace {
@@ -69,14 +67,16 @@ std::string uri_with_camera_setting(const std::string& uri, const CameraSetting&
 std::optional<std::string> region_problem(const std::vector<PointPx>& region, int w, int h) {
     if (region.size() < 3 || region.size() > kRegionMaxPoints)
         return "a region needs 3 to " + std::to_string(kRegionMaxPoints) + " points, found " + std::to_string(region.size());
-    std::vector<cv::Point2f> poly;
-    for (const auto& p : region) {
-        if (auto why = outside(p, w, h)) return why;
-        poly.emplace_back(static_cast<float>(p.x), static_cast<float>(p.y));
+    double twice_area = 0;  // the shoelace formula, as OpenCV's contourArea
+    for (size_t i = 0; i < region.size(); ++i) {
+        if (auto why = outside(region[i], w, h)) return why;
+        const PointPx& a = region[i];
+        const PointPx& b = region[(i + 1) % region.size()];
+        twice_area += a.x * b.y - b.x * a.y;
     }
     // A polygon whose points lie on one line, or that folds over itself to nothing, watches nothing.
-    if (std::abs(cv::contourArea(poly)) < 16)
-        return "the region encloses " + metres(std::abs(cv::contourArea(poly))) + " px²; at least 16 are needed";
+    const double area = std::abs(twice_area) / 2;
+    if (area < 16) return "the region encloses " + metres(area) + " px²; at least 16 are needed";
     return std::nullopt;
 }
 

@@ -21,6 +21,7 @@
 #include "io/record_format.hpp"
 #include "io/register_map.hpp"
 #include "net/endpoint.hpp"
+#include "io/http_writes.hpp"
 #include "vision/class_proposal.hpp"
 
 namespace ranged {
@@ -361,40 +362,11 @@ void HttpSink::routes() {
 }
 
 namespace {
-
-// One point [x, y] in pixels of the full image.
-std::optional<std::string> read_point(const ordered_json& j, PointPx& out) {
-    if (!j.is_array() || j.size() != 2 || !j[0].is_number() || !j[1].is_number())
-        return "expected a point [x, y] in pixels of the full image";
-    out = {j[0].get<double>(), j[1].get<double>()};
-    return std::nullopt;
-}
-
-// Keys of a write body the handler does not know are refused by name, not ignored: a typo never "works".
-std::optional<std::string> unknown_key(const ordered_json& body, std::initializer_list<const char*> known) {
-    for (const auto& [key, value] : body.items()) {
-        bool ok = false;
-        for (const char* k : known) ok = ok || key == k;
-        if (!ok) {
-            std::string list;
-            for (const char* k : known) list += (list.empty() ? "" : ", ") + std::string(k);
-            return key + ": not a key of this write (expected " + list + ")";
-        }
-    }
-    return std::nullopt;
-}
-
-ordered_json parse_object_body(const httplib::Request& req, std::string& error) {
-    ordered_json body = ordered_json::parse(req.body, nullptr, false);
-    if (body.is_discarded() || !body.is_object()) error = "the body must be a JSON object";
-    return body;
-}
-
 ordered_json rect_json(const cv::Rect& r) { return ordered_json::array({r.x, r.y, r.width, r.height}); }
 const char* shape_text(ObjectShape s) {
     return s == ObjectShape::Rectangle ? "rectangle" : s == ObjectShape::Ellipse ? "ellipse" : "any";
 }
-
+void refuse(httplib::Response& res, const WriteRefusal& r) { json_reply(res, r.status, {{"error", r.message}}); }
 }  // namespace
 
 cv::Size HttpSink::image_size() const {
@@ -416,43 +388,15 @@ void HttpSink::post_zone(const httplib::Request& req, httplib::Response& res) {
     const auto it = std::find_if(config_.zones.begin(), config_.zones.end(), [&](const ZoneConfig& z) { return z.name == name; });
     if (it == config_.zones.end()) return json_reply(res, 404, {{"error", "no zone is named \"" + name + "\""}});
     const size_t k = static_cast<size_t>(it - config_.zones.begin());
-    const ordered_json body = ordered_json::parse(req.body, nullptr, false);
-    if (body.is_discarded() || !body.is_object())
-        return json_reply(res, 400, {{"error", "the body must be a JSON object, e.g. {\"distance_m\": 0.8}"}});
-    if (auto why = unknown_key(body, {"distance_m", "hysteresis_m", "region_px"})) return json_reply(res, 400, {{"error", *why}});
-    std::optional<double> d, h;
-    for (const char* key : {"distance_m", "hysteresis_m"}) {
-        if (!body.contains(key)) continue;
-        if (!body[key].is_number()) return json_reply(res, 400, {{"error", std::string(key) + ": expected a number in metres"}});
-        (std::string(key) == "distance_m" ? d : h) = body[key].get<double>();
-    }
-    std::optional<std::vector<PointPx>> region;
-    if (body.contains("region_px")) {
-        const auto& j = body["region_px"];
-        if (!j.is_array() || j.size() > kRegionMaxPoints)
-            return json_reply(res, 400, {{"error", "region_px: expected a list of 3 to " + std::to_string(kRegionMaxPoints) +
-                                                       " points [x, y]"}});
-        region.emplace();
-        for (size_t i = 0; i < j.size(); ++i) {
-            PointPx p;
-            if (auto why = read_point(j[i], p))
-                return json_reply(res, 400, {{"error", "region_px[" + std::to_string(i) + "]: " + *why}});
-            region->push_back(p);
-        }
-        const cv::Size size = image_size();
-        if (size.empty()) return json_reply(res, 409, {{"error", "region_px: no frame yet, so the image size is not known"}});
-        if (auto why = region_problem(*region, size.width, size.height))
-            return json_reply(res, 400, {{"error", "region_px: " + *why}});
-    }
-    if (!d && !h && !region) return json_reply(res, 400, {{"error", "expected distance_m, hysteresis_m and/or region_px"}});
     ZoneSetting next = control_.zones().at(k);
-    if (d) next.distance_m = *d;
-    if (h) next.hysteresis_m = *h;
-    if (const auto why = zone_setting_problem(next)) return json_reply(res, 400, {{"error", *why}});
+    ZoneWrite w;
+    if (auto r = read_zone_write(req.body, next, image_size(), w)) return refuse(res, *r);
     // The one checked path: applied at the next frame boundary, logged with who, kept as an override.
     const std::string who = "http (" + req.remote_addr + ")";
-    if (d || h) control_.set_zone(k, d, h, who);
-    if (region) control_.set_zone_region(k, *region, who), next.region_px = *region;
+    if (w.distance_m || w.hysteresis_m) control_.set_zone(k, w.distance_m, w.hysteresis_m, who);
+    if (w.region_px) control_.set_zone_region(k, *w.region_px, who), next.region_px = *w.region_px;
+    if (w.distance_m) next.distance_m = *w.distance_m;
+    if (w.hysteresis_m) next.hysteresis_m = *w.hysteresis_m;
     ordered_json pts = ordered_json::array();
     for (const auto& p : next.region_px) pts.push_back({p.x, p.y});
     json_reply(res, 200, {{"ok", true}, {"zone", name}, {"distance_m", next.distance_m}, {"hysteresis_m", next.hysteresis_m},
@@ -464,57 +408,19 @@ void HttpSink::post_line(const httplib::Request& req, httplib::Response& res) {
     const auto it = std::find_if(config_.lines.begin(), config_.lines.end(), [&](const LineConfig& l) { return l.name == name; });
     if (it == config_.lines.end()) return json_reply(res, 404, {{"error", "no line is named \"" + name + "\""}});
     const size_t k = static_cast<size_t>(it - config_.lines.begin());
-    std::string error;
-    const ordered_json body = parse_object_body(req, error);
-    if (!error.empty()) return json_reply(res, 400, {{"error", error + ", e.g. {\"from_px\": [0, 240], \"to_px\": [640, 240]}"}});
-    if (auto why = unknown_key(body, {"from_px", "to_px"})) return json_reply(res, 400, {{"error", *why}});
-    PointPx from, to;
-    for (const char* key : {"from_px", "to_px"}) {
-        if (!body.contains(key)) return json_reply(res, 400, {{"error", std::string(key) + ": missing; a line needs both ends"}});
-        if (auto why = read_point(body[key], std::string(key) == "from_px" ? from : to))
-            return json_reply(res, 400, {{"error", std::string(key) + ": " + *why}});
-    }
-    const cv::Size size = image_size();
-    if (size.empty()) return json_reply(res, 409, {{"error", "no frame yet, so the image size is not known"}});
-    if (auto why = line_problem(from, to, size.width, size.height)) return json_reply(res, 400, {{"error", *why}});
-    control_.set_line(k, from, to, "http (" + req.remote_addr + ")");
-    json_reply(res, 200, {{"ok", true}, {"line", name}, {"from_px", {from.x, from.y}}, {"to_px", {to.x, to.y}}});
+    LineWrite w;
+    if (auto r = read_line_write(req.body, image_size(), w)) return refuse(res, *r);
+    control_.set_line(k, w.from_px, w.to_px, "http (" + req.remote_addr + ")");
+    json_reply(res, 200, {{"ok", true}, {"line", name}, {"from_px", {w.from_px.x, w.from_px.y}}, {"to_px", {w.to_px.x, w.to_px.y}}});
 }
 
 void HttpSink::post_propose(const httplib::Request& req, httplib::Response& res) {
-    std::string error;
-    const ordered_json body = parse_object_body(req, error);
-    if (!error.empty())
-        return json_reply(res, 400, {{"error", error + ", e.g. {\"box\": [100, 80, 60, 40], \"size_m\": 0.2}"}});
-    if (auto why = unknown_key(body, {"box", "size_m", "other_size_m", "name"})) return json_reply(res, 400, {{"error", *why}});
     ProposalRequest rq;
-    const auto& box = body.value("box", ordered_json());
-    if (!box.is_array() || box.size() != 4 || !std::all_of(box.begin(), box.end(), [](const ordered_json& v) {
-            return v.is_number() && std::isfinite(v.get<double>()) && std::abs(v.get<double>()) < 1e6;
-        }))
-        return json_reply(res, 400, {{"error", "box: expected [x, y, width, height] in pixels of the full image"}});
-    rq.box = cv::Rect(static_cast<int>(box[0].get<double>()), static_cast<int>(box[1].get<double>()),
-                      static_cast<int>(box[2].get<double>()), static_cast<int>(box[3].get<double>()));
-    if (!body.contains("size_m") || !body["size_m"].is_number())
-        return json_reply(res, 400, {{"error", "size_m: expected the object's size in metres"}});
-    rq.size_m = body["size_m"].get<double>();
-    if (body.contains("other_size_m")) {
-        if (!body["other_size_m"].is_number())
-            return json_reply(res, 400, {{"error", "other_size_m: expected the object's other side in metres"}});
-        rq.other_size_m = body["other_size_m"].get<double>();
-    }
-    if (body.contains("name")) {
-        if (!body["name"].is_string()) return json_reply(res, 400, {{"error", "name: expected a class name"}});
-        rq.name = body["name"].get<std::string>();
-    }
-    ClassSetting check;
-    check.name = rq.name;
-    check.size_m = rq.size_m;
-    check.other_size_m = rq.other_size_m;
-    if (auto why = class_setting_problem(check)) return json_reply(res, 400, {{"error", *why}});
+    if (auto r = read_proposal_request(req.body, rq)) return refuse(res, *r);
     const cv::Mat image = fresh_image();
     if (image.empty()) return json_reply(res, 503, {{"error", "no frame to teach from (no frame processed in 2 s)"}});
     ClassProposal p;
+    std::string error;
     try {
         if (!propose_class(image, rq, p, error)) return json_reply(res, 422, {{"error", error}});
     } catch (const cv::Exception& e) {
@@ -526,7 +432,7 @@ void HttpSink::post_propose(const httplib::Request& req, httplib::Response& res)
     ordered_json det = ordered_json::array();
     for (const auto& d : p.detected) det.push_back({{"bbox", rect_json(d.bbox)}, {"iou", d.iou}});
     json_reply(res, 200, {{"class", cls},
-                          {"toml", proposal_toml(p, "the web page, box " + box.dump())},
+                          {"toml", proposal_toml(p, "the web page, box " + rect_json(rq.box).dump())},
                           {"image_size", {image.cols, image.rows}},
                           {"box", rect_json(rq.box)},
                           {"outline_box", rect_json(p.outline_box)},
@@ -537,47 +443,17 @@ void HttpSink::post_propose(const httplib::Request& req, httplib::Response& res)
 }
 
 void HttpSink::post_object(const httplib::Request& req, httplib::Response& res) {
-    std::string error;
-    const ordered_json body = parse_object_body(req, error);
-    if (!error.empty()) return json_reply(res, 400, {{"error", error + " (a class as /api/propose gives it)"}});
-    if (auto why = unknown_key(body, {"name", "method", "hsv_min", "hsv_max", "size_m", "other_size_m", "shape"}))
-        return json_reply(res, 400, {{"error", *why}});
     ClassSetting c;
-    c.name = req.matches[1];
-    if (body.contains("name") && body["name"] != c.name)
-        return json_reply(res, 400, {{"error", "name: the body says " + body["name"].dump() + ", the path " + c.name}});
-    if (body.contains("method") && body["method"] != "hsv")
-        return json_reply(res, 400, {{"error", "method: only a colour class (hsv) is taught from the page"}});
-    for (const char* key : {"hsv_min", "hsv_max"}) {
-        const auto& v = body.value(key, ordered_json());
-        if (!v.is_array() || v.size() != 3 || !std::all_of(v.begin(), v.end(), [](const ordered_json& x) { return x.is_number_integer(); }))
-            return json_reply(res, 400, {{"error", std::string(key) + ": expected [h, s, v], whole numbers"}});
-        auto& out = std::string(key) == "hsv_min" ? c.hsv_min : c.hsv_max;
-        for (int i = 0; i < 3; ++i) {
-            const auto n = v[static_cast<size_t>(i)].get<int64_t>();
-            out[static_cast<size_t>(i)] = static_cast<int>(std::clamp<int64_t>(n, -1, 256));
-        }
-    }
-    if (!body.contains("size_m") || !body["size_m"].is_number())
-        return json_reply(res, 400, {{"error", "size_m: expected the object's size in metres"}});
-    c.size_m = body["size_m"].get<double>();
-    if (body.contains("other_size_m")) {
-        if (!body["other_size_m"].is_number()) return json_reply(res, 400, {{"error", "other_size_m: expected metres"}});
-        c.other_size_m = body["other_size_m"].get<double>();
-    }
-    if (body.contains("shape")) {
-        const std::string shape = body["shape"].is_string() ? body["shape"].get<std::string>() : "";
-        if (shape == "rectangle") c.shape = ObjectShape::Rectangle;
-        else if (shape == "ellipse") c.shape = ObjectShape::Ellipse;
-        else if (shape != "any") return json_reply(res, 400, {{"error", "shape: expected rectangle, ellipse or any"}});
-    }
-    if (auto why = class_setting_problem(c)) return json_reply(res, 400, {{"error", *why}});
+    if (auto r = read_class_write(req.body, req.matches[1], c)) return refuse(res, *r);
     const auto taught = control_.classes();
-    const bool known = std::any_of(config_.objects.begin(), config_.objects.end(), [&](const ObjectClass& o) { return o.name == c.name; }) ||
+    auto in_config = [&](const std::string& n) {
+        return std::any_of(config_.objects.begin(), config_.objects.end(), [&](const ObjectClass& o) { return o.name == n; });
+    };
+    const bool known = in_config(c.name) ||
                        std::any_of(taught.begin(), taught.end(), [&](const ClassSetting& t) { return t.name == c.name; });
     size_t classes = config_.objects.size();
     for (const auto& t : taught)
-        if (std::none_of(config_.objects.begin(), config_.objects.end(), [&](const ObjectClass& o) { return o.name == t.name; })) ++classes;
+        if (!in_config(t.name)) ++classes;
     if (!known && classes >= kMaxTaughtClasses)
         return json_reply(res, 409, {{"error", "already " + std::to_string(classes) + " classes; at most " +
                                                    std::to_string(kMaxTaughtClasses) + " (teach over one of them)"}});
@@ -587,21 +463,8 @@ void HttpSink::post_object(const httplib::Request& req, httplib::Response& res) 
 }
 
 void HttpSink::post_camera(const httplib::Request& req, httplib::Response& res) {
-    std::string error;
-    const ordered_json body = parse_object_body(req, error);
-    if (!error.empty()) return json_reply(res, 400, {{"error", error + ", e.g. {\"exposure_us\": 8000, \"gain\": 2}"}});
-    if (auto why = unknown_key(body, {"exposure_us", "gain"})) return json_reply(res, 400, {{"error", *why}});
     CameraSetting c;
-    if (body.contains("exposure_us")) {
-        if (!body["exposure_us"].is_number_integer())
-            return json_reply(res, 400, {{"error", "exposure_us: expected a whole number of microseconds"}});
-        c.exposure_us = static_cast<int>(std::clamp<int64_t>(body["exposure_us"].get<int64_t>(), -1, 100000000));
-    }
-    if (body.contains("gain")) {
-        if (!body["gain"].is_number()) return json_reply(res, 400, {{"error", "gain: expected a number"}});
-        c.gain = body["gain"].get<double>();
-    }
-    if (auto why = camera_setting_problem(c)) return json_reply(res, 400, {{"error", *why}});
+    if (auto r = read_camera_write(req.body, c)) return refuse(res, *r);
     c.origin = "http (" + req.remote_addr + ")";
     // The capture thread sets them between frames and answers; the camera may refuse.
     const uint64_t ticket = control_.request_camera(c);
