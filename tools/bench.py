@@ -411,6 +411,85 @@ def modbus_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     return rows
 
 
+def _viewers(port: int, n: int, running, latencies_ms: list[float], frames: list[int]) -> None:
+    """n viewers as the page is one: each asks for the next view frame as soon as it has the last, while
+    running() says the daemon runs."""
+    import threading
+    import urllib.request
+
+    def one() -> None:
+        while running():
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/frame.jpg", timeout=5) as r:
+                    r.read()
+                    got = time.monotonic_ns()  # CLOCK_MONOTONIC, the daemon's clock for a frame's arrival
+                    arrival = int(r.headers.get("X-Frame-Arrival-Ns", "0"))
+                    if arrival:
+                        latencies_ms.append((got - arrival) / 1e6)
+                        frames.append(int(r.headers.get("X-Frame", "-1")))
+            except OSError:
+                time.sleep(0.05)
+
+    threads = [threading.Thread(target=one) for _ in range(n)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+
+
+def http_table(build: Path, cache: Path, tmp: Path, rounds: int = 3) -> list[str]:
+    import socket
+    import statistics
+
+    info = recording(cache, "demo")
+    rows = ["| viewers | frame loop median ms | frame loop mean ms | frame loop p99 ms | median vs 0 viewers | "
+            "view frames received a round | view latency median ms | view latency p99 ms |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    counts = (0, 1, 4)
+    runs: dict[int, dict[str, list]] = {n: {k: [] for k in ("median", "mean", "p99", "lat", "frames")} for n in counts}
+    # Rounds interleave the viewer counts, so that a drift of the machine (its clock, other load) falls on all.
+    for k in range(rounds):
+        for n in counts:
+            with socket.socket() as s:
+                s.bind(("127.0.0.1", 0))
+                port = s.getsockname()[1]
+            cfg = config_for(tmp, info, True)
+            cfg.write_text(cfg.read_text() + f'\n[outputs.http]\nlisten = "127.0.0.1:{port}"\n')
+            summary = tmp / f"http-summary-{n}-{k}.json"
+            # As fast as the frame loop goes (--fast), its threads where the kernel puts them (the encoder and the
+            # server's workers beside the frame loop): a busy core keeps its clock, so the runs compare; at the
+            # recording's 30 fps an idle core clocks down and a viewer's load made frames faster, not slower.
+            daemon = subprocess.Popen([str(build / "ranged"), "-c", str(cfg), "--fast", "--loop", "--frames", "3000",
+                                       "--summary-json", str(summary)],
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+            for _ in range(300):
+                with socket.socket() as s:
+                    if s.connect_ex(("127.0.0.1", port)) == 0:
+                        break
+                time.sleep(0.02)
+            got: list[int] = []
+            if n:
+                _viewers(port, n, lambda d=daemon: d.poll() is None, runs[n]["lat"], got)
+            daemon.wait(timeout=300)
+            daemon.stderr.read()
+            js = json.loads(summary.read_text())["processing_ms"]
+            runs[n]["median"].append(js["median"])
+            runs[n]["p99"].append(js["p99"])
+            # The mean shows what the median hides: only the frames copied for the view (view_fps) pay for it.
+            runs[n]["mean"].append(js["mean"])
+            runs[n]["frames"].append(len(set(got)))
+    base = statistics.median(runs[0]["median"])
+    for n in counts:
+        r = runs[n]
+        med = statistics.median(r["median"])
+        lat = sorted(r["lat"])
+        lmed = f"{lat[len(lat) // 2]:.1f}" if lat else "-"
+        lp99 = f"{lat[min(len(lat) - 1, int(0.99 * len(lat)))]:.1f}" if lat else "-"
+        rows.append(f"| {n} | {med:.3f} | {statistics.median(r['mean']):.3f} | {statistics.median(r['p99']):.3f} | "
+                    f"{100 * (med / base - 1):+.1f} % | {statistics.median(r['frames']):.0f} | {lmed} | {lp99} |")
+    return rows
+
+
 def modbus_attack_table(build: Path, cache: Path, tmp: Path, baseline: Path | None) -> list[str]:
     """A PLC polling every 50 ms (1 s timeout) while each attack of tools/modbus_attacks.py runs."""
     import socket
@@ -967,7 +1046,7 @@ def main() -> int:
     ap.add_argument("--baseline", type=Path, help="another ranged binary to run beside this build's (attacks table)")
     ap.add_argument("--cache", default=os.environ.get("RANGED_BENCH_CACHE", "/tmp/ranged-bench"))
     ap.add_argument("--only", choices=["speed", "stereo", "middlebury", "accuracy", "outline", "counting", "response",
-                                       "modbus", "attacks", "board", "mqtt", "methods"],
+                                       "modbus", "attacks", "board", "mqtt", "methods", "http"],
                     help="print one table only")
     args = ap.parse_args()
     build = ROOT / args.build
@@ -1003,6 +1082,12 @@ def main() -> int:
             print("## Response time: an intruder appears suddenly at 0.6 m in a 0.8 m stop zone (the daemon at its "
                   "recorded 30 fps, pinned to core 0, simulated GPIO chip)\n")
             print("\n".join(response_table(build, cache, tmp)))
+            print()
+        if args.only in (None, "http"):
+            print("## The web page: the frame loop with 0, 1 and 4 viewers of the live view (each asking for the next "
+                  "view frame as soon as it has one; view_fps 5, 640 px), and the view's latency from the camera's "
+                  "frame to the viewer (the demo recording at 30 fps, daemon on core 0)\n")
+            print("\n".join(http_table(build, cache, tmp)))
             print()
         if args.only in (None, "modbus"):
             print("## Modbus TCP: read of input registers 0-7 over loopback while the daemon runs the demo "

@@ -291,6 +291,45 @@ def test_regions_lines_and_classes_written_from_the_page_are_checked_applied_and
     assert rangecfg("config", "check", str(cfg)).returncode == 0
 
 
+def test_mutated_write_bodies_are_answered_and_stall_nothing(approach, tmp_path: Path) -> None:
+    """A seeded fuzz of the live server's write endpoints (libFuzzer drives the same readers in make fuzz):
+    every mutated body is answered with JSON, a refusal says why, and frames keep coming."""
+    import random
+
+    rng = random.Random(20261222)
+    seeds = {"/api/zones/stop": b'{"distance_m": 0.8, "region_px": [[0, 0], [80, 0], [80, 60], [0, 60]]}',
+             "/api/lines/door": b'{"from_px": [320, 0], "to_px": [320, 480]}',
+             "/api/objects/taught": b'{"hsv_min": [172, 133, 45], "hsv_max": [8, 255, 255], "size_m": 0.2}',
+             "/api/camera": b'{"exposure_us": 8000, "gain": 2}',
+             "/api/propose": b'{"box": [287, 194, 95, 95], "size_m": 0.2}'}
+    alphabet = b'{}[]",:0123456789.-eE truefalsn\\\x00\xff'
+    d = Daemon(tmp_path, approach, write_enable=True, extra=LINE)
+    try:
+        first = _record(d)["frame"]
+        answered: dict[int, int] = {}
+        for i in range(400):
+            path, seed = list(seeds.items())[i % len(seeds)]
+            body = bytearray(seed)
+            for _ in range(rng.randint(1, 6)):
+                op, at = rng.random(), rng.randrange(len(body) + 1)
+                if op < 0.4 and body:
+                    del body[min(at, len(body) - 1)]
+                elif op < 0.8:
+                    body.insert(at, rng.choice(alphabet))
+                else:
+                    body[at:at] = bytes(rng.choice(alphabet) for _ in range(rng.randint(1, 40)))
+            code, reply = d.post(path, bytes(body), WRITE)
+            answered[code] = answered.get(code, 0) + 1
+            assert code in (200, 400, 409, 422, 503), (path, bytes(body), code, reply)
+            assert code == 200 or reply.get("error"), (path, bytes(body), reply)
+        assert answered.get(400, 0) > 100, answered
+        # Frames kept coming all along, and the page still answers.
+        wait_for(lambda: _record(d)["frame"] != first or None, DEADLINE_S, "frames after the fuzz", d.proc)
+        assert d.get("/api/status")[0] == 200
+    finally:
+        d.stop()
+
+
 def test_idle_and_slow_clients_stall_nothing(approach, tmp_path: Path) -> None:
     d = Daemon(tmp_path, approach, write_enable=False)
     idle = []

@@ -42,7 +42,8 @@ std::string RunSummary::json(const Outcome& o) const {
     j["frames_dropped"] = o.dropped;
     j["frames_dropped_in_driver"] = o.driver_drops;
     j["frames_with_objects"] = o.frames_with_objects;
-    j["processing_ms"] = {{"median", total_ms_.percentile(0.5)}, {"p99", total_ms_.percentile(0.99)}};
+    j["processing_ms"] = {{"median", total_ms_.percentile(0.5)}, {"p99", total_ms_.percentile(0.99)},
+                          {"mean", total_ms_.mean()}};
     nlohmann::ordered_json stages = nlohmann::ordered_json::object();
     for (const auto& [name, h] : stage_ms_) stages[name] = {{"median_ms", h.percentile(0.5)}, {"p99_ms", h.percentile(0.99)}};
     j["stages"] = stages;

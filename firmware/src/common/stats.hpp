@@ -30,8 +30,10 @@ public:
         min_ = count_ == 1 ? ms : std::min(min_, ms);
         max_ = count_ == 1 ? ms : std::max(max_, ms);
         ++bins_[bin(ms)];
+        sum_ += ms;
     }
     uint64_t count() const { return count_; }
+    double mean() const { return count_ ? sum_ / static_cast<double>(count_) : 0; }
     // The nearest-rank percentile, p in [0, 1]; 0 for no samples.
     double percentile(double p) const {
         if (count_ == 0) return 0;
@@ -57,7 +59,7 @@ private:
     static constexpr size_t kBins = 1852;  // ceil(ln(kMaxMs / kMinMs) / ln(kRatio))
     std::array<uint64_t, kBins> bins_{};
     uint64_t count_ = 0;
-    double min_ = 0, max_ = 0;
+    double min_ = 0, max_ = 0, sum_ = 0;
 };
 
 }  // namespace ranged

@@ -169,6 +169,8 @@ void HttpSink::encoder() {
         {
             std::lock_guard<std::mutex> lock(mutex_);
             jpeg_ = jpeg;
+            jpeg_frame_ = r->frame;
+            jpeg_arrival_ns_ = r->arrival_ns;
             last_image_ = image;
             ++jpeg_seq_;
         }
@@ -334,6 +336,7 @@ void HttpSink::routes() {
     });
     s.Get("/api/frame.jpg", [this](const httplib::Request&, httplib::Response& res) {
         std::shared_ptr<const std::vector<uint8_t>> jpeg;
+        int64_t frame = -1, arrival_ns = 0;
         {
             std::unique_lock<std::mutex> lock(mutex_);
             last_view_request_ns_ = monotonic_ns();
@@ -341,9 +344,15 @@ void HttpSink::routes() {
             // A newer view than the last one asked for, or the first: the frame loop makes it within a period.
             jpeg_cv_.wait_for(lock, std::chrono::seconds(2), [&] { return stopping_ || jpeg_seq_ > seq; });
             jpeg = jpeg_;
+            frame = jpeg_frame_;
+            arrival_ns = jpeg_arrival_ns_;
         }
         if (!jpeg) return json_reply(res, 503, {{"error", "no frame to show yet (no frame processed in 2 s)"}});
         res.set_header("Cache-Control", "no-store");
+        // Which frame this is and when the camera delivered it (CLOCK_MONOTONIC ns): a client on the board
+        // measures the view's latency from it (make bench).
+        res.set_header("X-Frame", std::to_string(frame));
+        res.set_header("X-Frame-Arrival-Ns", std::to_string(arrival_ns));
         res.set_content(std::string(jpeg->begin(), jpeg->end()), "image/jpeg");
     });
     s.Post(R"(/api/zones/([A-Za-z0-9_-]+))", [this](const httplib::Request& req, httplib::Response& res) { post_zone(req, res); });

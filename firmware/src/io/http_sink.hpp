@@ -84,6 +84,7 @@ private:
     cv::Size image_size_;  // of the latest frame
     std::shared_ptr<const std::vector<uint8_t>> jpeg_;
     uint64_t jpeg_seq_ = 0;
+    int64_t jpeg_frame_ = -1, jpeg_arrival_ns_ = 0;  // the view's frame and when the camera delivered it
     int64_t last_view_request_ns_ = 0;  // a viewer within the last 2 s keeps the encoder busy
     int64_t last_capture_ns_ = 0;
     std::deque<Sample> history_;  // 2 samples a second, the last 10 minutes
