@@ -4,7 +4,7 @@
 # The sub-commands of a command path.
 _rangecfg_subs() {
     case "$1" in
-        '') echo 'synth calibrate focal teach pattern config monitor counts cameras registers' ;;
+        '') echo 'synth calibrate focal teach pattern config monitor counts cameras snapshot view registers' ;;
         'calibrate') echo 'mono stereo' ;;
         'config') echo 'init check show overrides set' ;;
     esac
@@ -30,6 +30,8 @@ _rangecfg_opts() {
         'monitor') echo '-h --help --modbus --serial --mqtt --username --password-file --ca-file -c --config --baud --json --plot --seconds --count' ;;
         'counts') echo '-h --help --modbus --line --unit' ;;
         'cameras') echo '-h --help --json' ;;
+        'snapshot') echo '-h --help --url -c --config -o --output' ;;
+        'view') echo '-h --help --url -c --config --no-browser' ;;
         'registers') echo '-h --help --json' ;;
     esac
 }
@@ -116,6 +118,14 @@ _rangecfg_value() {
         'counts|--modbus') echo '@none' ;;
         'counts|--line') echo '@none' ;;
         'counts|--unit') echo '@none' ;;
+        'snapshot|--url') echo '@files' ;;
+        'snapshot|-c') echo '@files' ;;
+        'snapshot|--config') echo '@files' ;;
+        'snapshot|-o') echo '@files' ;;
+        'snapshot|--output') echo '@files' ;;
+        'view|--url') echo '@files' ;;
+        'view|-c') echo '@files' ;;
+        'view|--config') echo '@files' ;;
     esac
 }
 

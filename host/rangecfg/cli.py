@@ -147,6 +147,15 @@ def cmd_monitor(args: argparse.Namespace) -> int:
     return monitor.run(args)
 
 
+def _web(name: str) -> Handler:
+    """A handler of rangecfg.web, imported when it runs (cv2 loads with it)."""
+    def run(args: argparse.Namespace) -> int:
+        from rangecfg import web
+
+        return getattr(web, name)(args)
+    return run
+
+
 def cmd_counts(args: argparse.Namespace) -> int:
     """Resets counts over Modbus (coil reset_all_lines, or reset_line<k> for line k); needs write_enable."""
     from pymodbus.client import ModbusTcpClient
@@ -383,6 +392,23 @@ def build_parser() -> argparse.ArgumentParser:
                         epilog="example: rangecfg cameras   or   rangecfg cameras --json")
     ca.add_argument("--json", action="store_true", help="print the listing as JSON (ranged --list-cameras --json)")
     ca.set_defaults(handler=cmd_cameras)
+
+    for name, helptext, example in (
+            ("snapshot", "save the live view's newest annotated frame from a running sensor's web page",
+             "example: rangecfg snapshot -o frame.png   or   rangecfg snapshot --url http://127.0.0.1:8080 -o f.png"),
+            ("view", "open a running sensor's web page in the browser (after checking that it answers)",
+             "example: rangecfg view   or   rangecfg view -c /etc/ranged/ranged.toml")):
+        w = sub.add_parser(name, help=helptext, epilog=example)
+        w.add_argument("--url", help="the page, http://HOST:PORT (default: -c's [outputs.http] listen, else "
+                                     "$RANGECFG_URL, else http://127.0.0.1:8080)")
+        w.add_argument("-c", "--config", default=os.environ.get("RANGECFG_CONFIG"),
+                       help="the sensor's config: its [outputs.http] listen is the page (default $RANGECFG_CONFIG)")
+        if name == "snapshot":
+            w.add_argument("-o", "--output", required=True, help="the image to write (.png or .jpg)")
+            w.set_defaults(handler=_web("cmd_snapshot"))
+        else:
+            w.add_argument("--no-browser", action="store_true", help="only check the page and print its address")
+            w.set_defaults(handler=_web("cmd_view"))
 
     r = sub.add_parser("registers", help="print the Modbus register map (from the daemon's one definition)",
                        epilog="example: rangecfg registers --json")

@@ -330,6 +330,33 @@ def test_mutated_write_bodies_are_answered_and_stall_nothing(approach, tmp_path:
         d.stop()
 
 
+def test_rangecfg_snapshot_saves_the_annotated_view_and_view_checks_the_page(approach, tmp_path: Path) -> None:
+    d = Daemon(tmp_path, approach, write_enable=False)
+    try:
+        out = tmp_path / "frame.png"
+        r = rangecfg("snapshot", "-c", str(tmp_path / "ranged.toml"), "-o", str(out))
+        assert r.returncode == 0 and f"wrote {out}: frame " in r.stdout, r.stdout + r.stderr
+        img = cv2.imread(str(out))
+        assert img is not None and img.shape[1] == 640
+        # The annotation is drawn: the zone's green outline along the image's border (clear, no fault).
+        assert img[3, 320, 1] > 150 and img[3, 320, 2] < 120, img[3, 320]
+        r = rangecfg("view", "--url", f"127.0.0.1:{d.port}", "--no-browser")
+        assert r.returncode == 0 and f"http://127.0.0.1:{d.port}/: ranged " in r.stdout, r.stdout + r.stderr
+        assert "faults: none; writes off" in r.stdout
+    finally:
+        d.stop()
+    # Nobody there, a wrong output and a config without a page: one line each, saying what to do.
+    r = rangecfg("snapshot", "--url", f"http://127.0.0.1:{d.port}", "-o", str(tmp_path / "x.png"))
+    assert r.returncode == 1 and "no sensor answers" in r.stderr and "[outputs.http]" in r.stderr, r.stderr
+    r = rangecfg("snapshot", "--url", f"http://127.0.0.1:{d.port}", "-o", str(tmp_path / "x.txt"))
+    assert r.returncode == 2 and "not an image name OpenCV can write" in r.stderr, r.stderr
+    bare = tmp_path / "bare.toml"
+    bare.write_text('[camera]\nsource = "file:x.mkv"\n')
+    r = rangecfg("view", "-c", str(bare))
+    assert r.returncode == 2 and "no [outputs.http] listen" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr
+
+
 def test_idle_and_slow_clients_stall_nothing(approach, tmp_path: Path) -> None:
     d = Daemon(tmp_path, approach, write_enable=False)
     idle = []
