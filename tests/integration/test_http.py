@@ -357,6 +357,60 @@ def test_rangecfg_snapshot_saves_the_annotated_view_and_view_checks_the_page(app
     assert "Traceback" not in r.stderr
 
 
+def test_the_depth_toggle_shows_the_stereo_depth_in_false_colour(recordings, approach, tmp_path: Path) -> None:
+    """A stereo config: ?depth=1 gives the pair's depth in false colour (near red, far blue, no match black)
+    with the same drawing; a single camera has none, and says why."""
+    rec = recordings("stereo-approach", frames=12, fmt="png")
+    port = free_port()
+    cfg = tmp_path / "stereo.toml"
+    cfg.write_text(f"""[stereo]
+source = "{rec['source']}"
+calibration = "{rec['calibration']}"
+num_disparities = 96
+block_size = 15
+[[zone]]
+name = "near"
+kind = "stop"
+source = "stereo"
+distance_m = 1.0
+region_px = [[200, 120], [440, 120], [440, 360], [200, 360]]
+[outputs.http]
+listen = "127.0.0.1:{port}"
+""")
+    proc = start_ranged(["-c", str(cfg), "--loop"], tmp_path / "stderr")
+    url = f"http://127.0.0.1:{port}"
+
+    def jpeg(path: str) -> tuple[np.ndarray] | None:
+        try:
+            with urllib.request.urlopen(url + path, timeout=10) as r:
+                img = cv2.imdecode(np.frombuffer(r.read(), np.uint8), cv2.IMREAD_COLOR)
+                return (img,) if img is not None else None
+        except OSError:
+            return None
+    try:
+        (plain,) = wait_for(lambda: jpeg("/api/frame.jpg"), DEADLINE_S, "the plain view", proc)
+        (depth,) = wait_for(lambda: jpeg("/api/frame.jpg?depth=1"), DEADLINE_S, "the depth view", proc)
+        assert depth.shape == plain.shape
+        with urllib.request.urlopen(url + "/api/status", timeout=10) as r:
+            assert json.loads(r.read())["depth_view"] is True
+        # False colour: most of the matched textured scene is strongly coloured, unlike the grey-ish camera image.
+        hsv = cv2.cvtColor(depth, cv2.COLOR_BGR2HSV)
+        matched = hsv[..., 2] > 30
+        assert matched.mean() > 0.3 and np.median(hsv[..., 1][matched]) > 150, (matched.mean(),)
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(ARTIFACTS / "http-depth.png"), np.hstack([plain, depth]))
+    finally:
+        proc.terminate()
+        assert proc.wait(timeout=30) == 0
+    (tmp_path / "mono").mkdir()
+    d = Daemon(tmp_path / "mono", approach, write_enable=False)
+    try:
+        code, body, _ = d.get("/api/frame.jpg?depth=1")
+        assert code == 409 and b"the depth view needs [stereo]" in body, body
+    finally:
+        d.stop()
+
+
 def test_idle_and_slow_clients_stall_nothing(approach, tmp_path: Path) -> None:
     d = Daemon(tmp_path, approach, write_enable=False)
     idle = []

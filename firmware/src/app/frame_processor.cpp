@@ -324,6 +324,7 @@ Report FrameProcessor::process(const Frame& frame, const FrameContext& context) 
     r.frame = frame.index;
     r.time_s = frame.time_s;
     r.image = frame.image;
+    r.right = frame.right;
     if (!first_frame_done_) {
         first_frame_done_ = true;
         ranging_->first_frame(frame);

@@ -73,6 +73,7 @@ struct Report {
     // The frame (left image) the record is of, for a sink that shows it (the live view). Shared, not copied: a
     // sink that keeps it past publish() clones it.
     cv::Mat image;
+    cv::Mat right;  // a stereo pair's right image, likewise (the live view's depth toggle); empty for one camera
 };
 
 }  // namespace ranged

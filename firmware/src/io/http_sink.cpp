@@ -69,6 +69,21 @@ HttpSink::HttpSink(const HttpConfig& http, const Config& config, ControlState& c
                    nlohmann::ordered_json config_json)
     : http_(http), config_(config), control_(control), config_json_(std::move(config_json)), start_ns_(monotonic_ns()) {
     if (!http_.token_file.empty()) token_ = read_token(http_.token_file);
+    if (!config.stereo) {
+        no_depth_why_ = "a single camera has no depth: the depth view needs [stereo]";
+    } else {
+        StereoCalibration cal;
+        std::string why;
+        if (config.stereo->calibration.empty() || !load_stereo_calibration(config.stereo->calibration, cal, why))
+            no_depth_why_ = "no stereo calibration loaded" + (why.empty() ? std::string() : ": " + why);
+        else {
+            // Blue at twice the farthest stereo zone's distance, 5 m at least: the zones' depths stand out.
+            double far_m = 0;
+            for (const auto& z : config.zones)
+                if (z.source == ZoneSource::Stereo) far_m = std::max(far_m, 2 * z.distance_m);
+            depth_ = std::make_unique<DepthView>(*config.stereo, cal, std::max(far_m, 5.0));
+        }
+    }
     std::string error;
     const auto ep = parse_endpoint(http_.listen, error);
     if (!ep) throw StartupError("outputs.http.listen: " + error);
@@ -121,10 +136,12 @@ void HttpSink::publish(const Report& report) {
         last_sample_t_ = report.time_s;
     }
     const bool watched = now - last_view_request_ns_ < kViewerIdleNs;
+    const bool depth_watched = depth_ && now - last_depth_request_ns_ < kViewerIdleNs;
     const int64_t period_ns = static_cast<int64_t>(1e9 / http_.view_fps);
     if (watched && !report.image.empty() && now - last_capture_ns_ >= period_ns) {
         // One copy per view frame (0.3 MB at 640x480), so the capture's buffers are never held by the web.
         to_encode_image_ = report.image.clone();
+        to_encode_right_ = depth_watched && !report.right.empty() ? report.right.clone() : cv::Mat();
         to_encode_ = shared;
         last_capture_ns_ = now;
         frame_cv_.notify_one();
@@ -155,16 +172,27 @@ void HttpSink::finish() {
 void HttpSink::encoder() {
     for (;;) {
         std::shared_ptr<const Report> r;
-        cv::Mat image;
+        cv::Mat image, right;
         {
             std::unique_lock<std::mutex> lock(mutex_);
             frame_cv_.wait(lock, [&] { return stopping_ || to_encode_; });
             if (stopping_) return;
             r.swap(to_encode_);
             image = std::move(to_encode_image_);
-            to_encode_image_ = cv::Mat();
+            right = std::move(to_encode_right_);
+            to_encode_image_ = to_encode_right_ = cv::Mat();
         }
-        auto jpeg = std::make_shared<const std::vector<uint8_t>>(draw_and_encode(image, *r));
+        if (!right.empty()) {
+            // The depth view, only while someone has asked for it: its own match of the whole pair, here.
+            cv::Mat depth = depth_->render(image, right, image.size());
+            if (!depth.empty()) {
+                auto d = std::make_shared<const std::vector<uint8_t>>(draw_and_encode(depth, *r, true));
+                std::lock_guard<std::mutex> lock(mutex_);
+                depth_jpeg_ = d;
+                ++depth_seq_;
+            }
+        }
+        auto jpeg = std::make_shared<const std::vector<uint8_t>>(draw_and_encode(image, *r, false));
         ++frames_encoded_;
         {
             std::lock_guard<std::mutex> lock(mutex_);
@@ -178,7 +206,7 @@ void HttpSink::encoder() {
     }
 }
 
-std::vector<uint8_t> HttpSink::draw_and_encode(const cv::Mat& image, const Report& r) const {
+std::vector<uint8_t> HttpSink::draw_and_encode(const cv::Mat& image, const Report& r, bool depth) const {
     cv::Mat view;
     const double scale = static_cast<double>(http_.view_width_px) / image.cols;
     cv::resize(image, view, cv::Size(), scale, scale, scale < 1 ? cv::INTER_AREA : cv::INTER_LINEAR);
@@ -240,8 +268,11 @@ std::vector<uint8_t> HttpSink::draw_and_encode(const cv::Mat& image, const Repor
             cv::putText(view, "FAULT " + lines[k], cv::Point(6, static_cast<int>(20 + 22 * k)), cv::FONT_HERSHEY_SIMPLEX, font,
                         white, 1);
     }
-    cv::putText(view, "frame " + std::to_string(r.frame), cv::Point(6, view.rows - 8), cv::FONT_HERSHEY_SIMPLEX, font,
-                white, 1);
+    std::string footer = "frame " + std::to_string(r.frame);
+    if (depth)
+        footer += "  depth: red " + fixed(depth_->near_m(), 2) + " m to blue " + fixed(depth_->far_m(), 1) +
+                  " m and farther, black no match";
+    cv::putText(view, footer, cv::Point(6, view.rows - 8), cv::FONT_HERSHEY_SIMPLEX, font, white, 1);
     std::vector<uint8_t> out;
     cv::imencode(".jpg", view, out, {cv::IMWRITE_JPEG_QUALITY, 80});
     return out;
@@ -312,6 +343,7 @@ void HttpSink::routes() {
                     {"uptime_s", static_cast<double>(monotonic_ns() - start_ns_) / 1e9},
                     {"write_enable", http_.write_enable},
                     {"image_size", {image_size().width, image_size().height}},
+                    {"depth_view", depth_ != nullptr},
                     {"view_width_px", http_.view_width_px},
                     {"view_frames_encoded", frames_encoded_.load()},
                     {"requests", requests_.load()},
@@ -334,16 +366,20 @@ void HttpSink::routes() {
         for (const auto& z : control_.zones()) zones.push_back({{"name", z.name}, {"distance_m", z.distance_m}});
         json_reply(res, 200, {{"columns", {"time_s", "nearest_m", "in", "out"}}, {"samples", samples}, {"zones", zones}});
     });
-    s.Get("/api/frame.jpg", [this](const httplib::Request&, httplib::Response& res) {
+    s.Get("/api/frame.jpg", [this](const httplib::Request& req, httplib::Response& res) {
+        const bool depth = req.has_param("depth") && req.get_param_value("depth") != "0";
+        if (depth && !depth_) return json_reply(res, 409, {{"error", no_depth_why_}});
         std::shared_ptr<const std::vector<uint8_t>> jpeg;
         int64_t frame = -1, arrival_ns = 0;
         {
             std::unique_lock<std::mutex> lock(mutex_);
             last_view_request_ns_ = monotonic_ns();
-            const uint64_t seq = jpeg_seq_;
+            if (depth) last_depth_request_ns_ = last_view_request_ns_;
+            const uint64_t seq = depth ? depth_seq_ : jpeg_seq_;
             // A newer view than the last one asked for, or the first: the frame loop makes it within a period.
-            jpeg_cv_.wait_for(lock, std::chrono::seconds(2), [&] { return stopping_ || jpeg_seq_ > seq; });
-            jpeg = jpeg_;
+            jpeg_cv_.wait_for(lock, std::chrono::seconds(2),
+                              [&] { return stopping_ || (depth ? depth_seq_ : jpeg_seq_) > seq; });
+            jpeg = depth ? depth_jpeg_ : jpeg_;
             frame = jpeg_frame_;
             arrival_ns = jpeg_arrival_ns_;
         }

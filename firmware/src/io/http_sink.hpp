@@ -23,6 +23,7 @@
 #include "common/control.hpp"
 #include "config/config.hpp"
 #include "io/sink.hpp"
+#include "vision/depth_view.hpp"
 
 namespace httplib {
 class Server;
@@ -55,7 +56,7 @@ private:
     void routes();
     bool authorized(const httplib::Request& req, httplib::Response& res) const;
     void encoder();
-    std::vector<uint8_t> draw_and_encode(const cv::Mat& image, const Report& r) const;
+    std::vector<uint8_t> draw_and_encode(const cv::Mat& image, const Report& r, bool depth) const;
     void post_zone(const httplib::Request& req, httplib::Response& res);
     void post_line(const httplib::Request& req, httplib::Response& res);
     void post_propose(const httplib::Request& req, httplib::Response& res);
@@ -79,7 +80,12 @@ private:
     std::condition_variable frame_cv_, jpeg_cv_;
     std::shared_ptr<const Report> latest_;
     std::shared_ptr<const Report> to_encode_;  // with its own copy of the frame
-    cv::Mat to_encode_image_;
+    cv::Mat to_encode_image_, to_encode_right_;
+    std::unique_ptr<DepthView> depth_;  // the depth toggle's renderer: a stereo config with its calibration
+    std::string no_depth_why_;          // why there is none
+    int64_t last_depth_request_ns_ = 0;  // a depth viewer within the last 2 s: the encoder renders it too
+    std::shared_ptr<const std::vector<uint8_t>> depth_jpeg_;
+    uint64_t depth_seq_ = 0;
     cv::Mat last_image_;   // the frame of the last view encoded, full resolution (a proposal's image)
     cv::Size image_size_;  // of the latest frame
     std::shared_ptr<const std::vector<uint8_t>> jpeg_;
