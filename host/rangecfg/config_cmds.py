@@ -178,7 +178,7 @@ def _overrides_file(path: str, doc: tomlkit.TOMLDocument) -> Path | None:
     return folder / "settings.json"
 
 
-def _read_overrides(settings: Path) -> dict[str, list[dict]]:
+def _read_overrides(settings: Path) -> dict:
     """settings.json's zones, lines and objects (lines and objects are absent in files from before they were kept)."""
     try:
         data = json.loads(settings.read_text(encoding="utf-8"))
@@ -189,6 +189,10 @@ def _read_overrides(settings: Path) -> dict[str, list[dict]]:
                                                       for z in items):
                 raise ValueError(f"{part}: expected a list of objects with a name")
             out[part] = items
+        camera = data.get("camera")
+        if camera is not None and not isinstance(camera, dict):
+            raise ValueError("camera: expected {exposure_us, gain}")
+        out["camera"] = camera
         return out
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
         raise UsageError(f"{settings}: damaged ({e}); the daemon refuses it (fault state_invalid)") from e
@@ -198,12 +202,19 @@ def _read_overrides(settings: Path) -> dict[str, list[dict]]:
 TAUGHT_KEYS = ("method", "hsv_min", "hsv_max", "hsv_ranges", "size_m", "other_size_m", "shape")
 
 
+# The daemon's ObjectClass defaults for the taught keys a config leaves out (a marker class has no HSV).
+TAUGHT_DEFAULTS = {"method": "hsv", "hsv_min": [0, 0, 0], "hsv_max": [179, 255, 255], "size_m": 0.0, "shape": "any"}
+
+
 def _taught(table: dict) -> dict:
-    """A config class's taught keys as the daemon reads them (the schema's defaults where left out)."""
+    """A config class's taught keys as the daemon keeps them in settings.json (state_store taught_json): the
+    schema's defaults, else the daemon's, where left out; hsv_ranges and other_size_m only when there."""
     spec = cfgcheck.schema()["tables"]["object"]
     out = {}
     for k in TAUGHT_KEYS:
-        v = cfgcheck._get(table, spec, k)
+        v = table.get(k)
+        if v is None:
+            v = spec["keys"][k].get("default", TAUGHT_DEFAULTS.get(k))
         if v is not None and not (k == "hsv_ranges" and v == []):
             out[k] = v
     return out
@@ -275,11 +286,12 @@ def overrides(path: str, doc: tomlkit.TOMLDocument) -> tuple[Path | None, list[d
         cfg = _taught(target) if target is not None else {}
         for key in TAUGHT_KEYS:
             value = o.get(key) if key != "method" else "hsv"
-            if key == "hsv_ranges":
-                if key in cfg:  # the taught range replaces the class's extra ranges
+            if value is None:
+                # The taught class has none: the daemon drops the config's (its extra hue ranges, its other side).
+                if key in cfg:
                     add(f"object.{name}.{key}", None, cfg[key], o, new_class=target is None)
                 continue
-            if value is None or value == cfg.get(key):
+            if value == cfg.get(key):
                 continue
             add(f"object.{name}.{key}", value, cfg.get(key), o, new_class=target is None)
     camera = saved.get("camera")
@@ -305,7 +317,7 @@ def uri_with_camera_setting(uri: str, camera: dict) -> str:
         keep.append(f"exposure_us={int(camera['exposure_us'])}")
     if "gain" in camera:
         g = float(camera["gain"])
-        keep.append(f"gain={g:g}")
+        keep.append(f"gain={int(g)}" if g.is_integer() else f"gain={g:g}")
     return head + ("?" + "&".join(keep) if keep else "")
 
 

@@ -411,6 +411,26 @@ listen = "127.0.0.1:{port}"
         d.stop()
 
 
+def test_exposure_and_gain_set_from_the_page_are_the_camera_uris_options_to_rangecfg(tmp_path: Path) -> None:
+    """The camera's override (written by the daemon as the VM's vivid test shows) is the URI's options to the host
+    tool: listed, shown in the effective config, applied into the config; a whole gain stays a whole number."""
+    state = tmp_path / "state"
+    state.mkdir()
+    cfg = tmp_path / "ranged.toml"
+    cfg.write_text('# the line camera\n[camera]\nsource = "v4l2:/dev/video0?width=640&gain=42"  # the door\n'
+                   f'[motion]\nenabled = true\n[state]\npath = "{state}"\n')
+    (state / "settings.json").write_text(json.dumps({"zones": [], "camera": {
+        "exposure_us": 8000, "gain": 1000000.0, "origin": "http (127.0.0.1)", "time": "2026-12-22T04:00:00Z"}}))
+    listed = rangecfg("config", "overrides", str(cfg))
+    want = '"v4l2:/dev/video0?width=640&exposure_us=8000&gain=1000000"'
+    assert listed.returncode == 0 and f"camera.source = {want}" in listed.stdout, listed.stdout + listed.stderr
+    shown = rangecfg("config", "show", "--effective", str(cfg)).stdout
+    assert f"source = {want} # override from http (127.0.0.1)" in shown, shown
+    applied = rangecfg("config", "overrides", str(cfg), "--apply")
+    assert applied.returncode == 0, applied.stdout + applied.stderr
+    assert f"source = {want}" in cfg.read_text() and "# the line camera" in cfg.read_text()
+
+
 def test_idle_and_slow_clients_stall_nothing(approach, tmp_path: Path) -> None:
     d = Daemon(tmp_path, approach, write_enable=False)
     idle = []

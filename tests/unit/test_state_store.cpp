@@ -494,6 +494,8 @@ TEST(WriteRules, CameraSettingsBecomeTheUrisOptions) {
     CameraSetting only_gain;
     only_gain.gain = 16;
     EXPECT_EQ(uri_with_camera_setting("libcamera:0?exposure_us=100", only_gain), "libcamera:0?exposure_us=100&gain=16");
+    only_gain.gain = 1000000;  // whole, never 1e+06 (V4L2's gain option takes whole numbers only)
+    EXPECT_EQ(uri_with_camera_setting("v4l2:/dev/video0", only_gain), "v4l2:/dev/video0?gain=1000000");
     c.exposure_us = 0;
     EXPECT_NE(camera_setting_problem(c)->find("exposure_us 0 is outside"), std::string::npos);
 }
@@ -514,5 +516,16 @@ TEST_F(StateStoreTest, TheCamerasExposureAndGainAreKept) {
     EXPECT_FALSE(back.camera->exposure_us.has_value());
     write_text(root_ / "settings.json", R"({"zones": [], "camera": {"exposure_us": -5}})");
     EXPECT_TRUE(store.load_overrides(error).empty());
-    EXPECT_NE(error.find("camera: exposure_us -5 is outside"), std::string::npos) << error;
+    EXPECT_NE(error.find("camera: exposure_us: expected a whole number from 0 to 100000000, found -5"), std::string::npos)
+        << error;
+    // Numbers past int are refused, never wrapped into range.
+    for (const char* text : {R"({"zones": [], "camera": {"exposure_us": 4294967297}})",
+                             R"({"zones": [], "camera": {"exposure_us": 1e10}})",
+                             R"({"zones": [], "objects": [{"name": "t", "hsv_min": [4294967296, 0, 0], "hsv_max": [10, 255, 255], "size_m": 0.2}]})"}) {
+        SCOPED_TRACE(text);
+        write_text(root_ / "settings.json", text);
+        std::string err;
+        EXPECT_TRUE(store.load_overrides(err).empty());
+        EXPECT_NE(err.find("expected a whole number"), std::string::npos) << err;
+    }
 }

@@ -51,6 +51,60 @@ void FrameProcessor::apply_overrides(const Overrides& saved) {
     }
 }
 
+void FrameProcessor::check_overrides_against(cv::Size frame) {
+    auto zones = control_.zones();
+    auto lines = control_.lines();
+    std::string why;
+    bool stereo_region = false;
+    for (size_t k = 0; k < zones_.size() && k < zones.size(); ++k) {
+        const ZoneConfig& file = config_.zones[k];
+        if (zones[k].region_px == file.region_px) continue;
+        const auto problem = region_problem(zones[k].region_px, frame.width, frame.height);
+        if (!problem) continue;
+        why += (why.empty() ? "" : "; ") + ("zone " + file.name + ": the saved region_px: " + *problem);
+        zones[k].region_px = file.region_px;
+        zones_[k].set_region(file.region_px);
+        live_.zones[k].region_px = file.region_px;
+        stereo_region = stereo_region || file.source == ZoneSource::Stereo;
+        for (auto& o : overrides_.zones)
+            if (o.name == file.name) o.region_px = file.region_px, o.config_region_px.reset();
+    }
+    for (size_t k = 0; k < config_.lines.size() && k < lines.size(); ++k) {
+        const LineConfig& file = config_.lines[k];
+        if (lines[k].from_px == file.from_px && lines[k].to_px == file.to_px) continue;
+        const auto problem = line_problem(lines[k].from_px, lines[k].to_px, frame.width, frame.height);
+        if (!problem) continue;
+        why += (why.empty() ? "" : "; ") + ("line " + file.name + ": the saved end points: " + *problem);
+        lines[k].from_px = file.from_px, lines[k].to_px = file.to_px;
+        live_.lines[k] = file;
+        if (motion_) motion_->set_line(k, file.from_px, file.to_px);
+        overrides_.lines.erase(std::remove_if(overrides_.lines.begin(), overrides_.lines.end(),
+                                              [&](const LineSetting& o) { return o.name == file.name; }),
+                               overrides_.lines.end());
+    }
+    if (why.empty()) return;
+    // A region or line drawn on frames of another size (the camera's size changed since): the config's apply,
+    // as a write of it now would be refused, and the fault says so until the next write.
+    const uint64_t version = control_.version();
+    control_.reset(zones, lines, control_.classes());
+    applied_version_ = version;
+    overrides_.zones.erase(std::remove_if(overrides_.zones.begin(), overrides_.zones.end(),
+                                          [&](const ZoneSetting& o) {
+                                              for (const auto& z : config_.zones)
+                                                  if (z.name == o.name)
+                                                      return !o.config_region_px && o.distance_m == z.distance_m &&
+                                                             o.hysteresis_m == z.hysteresis_m;
+                                              return false;
+                                          }),
+                           overrides_.zones.end());
+    log::error(why + " (frames are " + std::to_string(frame.width) + "x" + std::to_string(frame.height) +
+               "); the config's apply (fault state_invalid until the next write)");
+    save_overrides();
+    settings_refused_ = true;
+    settings_refused_why_ = why;
+    if (stereo_region) rebuild_ranging("a saved stereo region outside the frames");
+}
+
 std::vector<ObjectClass> FrameProcessor::classes_with(const std::vector<ClassSetting>& taught) const {
     std::vector<ObjectClass> out = config_.objects;
     for (const auto& t : taught) {
@@ -61,7 +115,7 @@ std::vector<ObjectClass> FrameProcessor::classes_with(const std::vector<ClassSet
     return out;
 }
 
-void FrameProcessor::rebuild_ranging(const std::string& why) {
+bool FrameProcessor::rebuild_ranging(const std::string& why) {
     Config next = live_;
     next.objects = classes_with(applied_classes_);
     for (size_t k = 0; k < zones_.size(); ++k) {
@@ -75,13 +129,14 @@ void FrameProcessor::rebuild_ranging(const std::string& why) {
     } catch (const std::exception& e) {
         // What start-up accepted cannot fail here but for a file gone since (a calibration): keep what runs.
         log::error("ranging not rebuilt for " + why + ": " + e.what() + "; the ranging in force stays");
-        return;
+        return false;
     }
     live_ = next;
     for (size_t k = 0; k < zones_.size(); ++k)
         ranged_thresholds_[k] = {next.zones[k].distance_m, next.zones[k].hysteresis_m};
     first_frame_done_ = false;
     log::info("ranging rebuilt for " + why + ": " + std::to_string(next.objects.size()) + " object class(es)");
+    return true;
 }
 
 namespace {
@@ -190,6 +245,8 @@ void FrameProcessor::apply_commands() {
                 motion_->set_line(k, l.from_px, l.to_px);
             live_.lines[k] = l;
         }
+        // The version before the reset: a write arriving from here on is a new one, applied on the next frame.
+        const uint64_t version = control_.version();
         control_.reset(from_config, lines);
         std::string also;
         if (!overrides_.lines.empty())
@@ -207,7 +264,7 @@ void FrameProcessor::apply_commands() {
             applied_classes_.clear();
             rebuild_ranging("the overrides cleared");
         }
-        applied_version_ = control_.version();
+        applied_version_ = version;
         save_overrides();
     }
     // Values changed at run time go one way: checked by the write rules where they arrive, applied here at a
@@ -294,6 +351,7 @@ void FrameProcessor::apply_commands() {
                       fixed(c.size_m, 3) + " (taught by " + c.origin +
                       (c.config_class ? "; over the config's class)" : "; a class the config does not have)"));
         }
+        const std::vector<ClassSetting> before_classes = applied_classes_;
         if (taught) applied_classes_ = classes;
         std::optional<CameraSetting> camera;
         if (CameraSetting c = control_.camera(); !c.empty()) {
@@ -302,8 +360,13 @@ void FrameProcessor::apply_commands() {
             c.time_utc = same && !old->time_utc.empty() ? old->time_utc : utc_now();
             camera = c;
         }
+        if ((taught || stereo_region) && !rebuild_ranging(taught ? "a class taught" : "a stereo zone redrawn") && taught) {
+            // Not in force, so neither kept nor shown: the classes stay those the ranging runs with.
+            applied_classes_ = before_classes;
+            control_.reset_classes(before_classes);
+            applied_version_ = control_.version();
+        }
         overrides_ = {std::move(overrides), std::move(line_overrides), applied_classes_, camera};
-        if (taught || stereo_region) rebuild_ranging(taught ? "a class taught" : "a stereo zone redrawn");
         save_overrides();
     }
     for (int line : control_.take_count_resets()) {
@@ -325,6 +388,10 @@ Report FrameProcessor::process(const Frame& frame, const FrameContext& context) 
     r.time_s = frame.time_s;
     r.image = frame.image;
     r.right = frame.right;
+    if (!overrides_checked_) {
+        overrides_checked_ = true;
+        check_overrides_against(frame.image.size());
+    }
     if (!first_frame_done_) {
         first_frame_done_ = true;
         ranging_->first_frame(frame);

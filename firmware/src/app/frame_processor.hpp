@@ -67,7 +67,12 @@ private:
     // The classes in effect: the config's with the taught ones over them (by name) or added.
     std::vector<ObjectClass> classes_with(const std::vector<ClassSetting>& taught) const;
     // A new ranging for the classes and zone regions in effect (a class taught, a stereo zone redrawn).
-    void rebuild_ranging(const std::string& why);
+    // False (and the ranging in force kept) when the new one cannot be made.
+    bool rebuild_ranging(const std::string& why);
+    // The restored regions and lines against the first frame's size: one outside it is dropped (fault
+    // state_invalid), as a write would have been refused.
+    void check_overrides_against(cv::Size frame);
+    bool overrides_checked_ = false;
     Overrides overrides_;
     std::vector<ClassSetting> applied_classes_;
     Config live_;  // the config in effect: the file's with the overrides (regions, lines, classes) applied

@@ -150,8 +150,9 @@ Overrides Session::restore_settings(const Config& config, std::vector<ZoneSettin
         // port, a recording given on the command line) runs with the URI's values, and the override is dropped.
         const std::string said = from(saved.camera->origin, saved.camera->time_utc);
         if (!start_error_.empty()) {
-            log::warn("camera: exposure and gain override" + said + " not applied: the camera is not there yet; dropped");
-            dropped = true;
+            // Kept: the capture thread sets it on the camera when it comes (as after any re-open).
+            applied.camera = saved.camera;
+            log::info("camera: exposure and gain override" + said + ", set when the camera is there");
         } else if (auto why = source_->set_controls({saved.camera->exposure_us, saved.camera->gain})) {
             log::warn("camera: exposure and gain override" + said + " not applied: " + *why + "; dropped");
             dropped = true;

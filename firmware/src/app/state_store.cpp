@@ -185,9 +185,17 @@ DetectMethod method_from(const std::string& s) {
     if (s == "marker") return DetectMethod::Marker;
     throw std::runtime_error("method: expected hsv, difference or marker, found \"" + s + "\"");
 }
+// A whole number from 0 to `top` (a float, a negative or a huge number is refused, never wrapped).
+int whole(const json& j, int64_t top, const std::string& what) {
+    if (!j.is_number_integer() || (j.is_number_unsigned() ? j.get<uint64_t>() > static_cast<uint64_t>(top)
+                                                            : (j.get<int64_t>() < 0 || j.get<int64_t>() > top)))
+        throw std::runtime_error(what + ": expected a whole number from 0 to " + std::to_string(top) + ", found " + j.dump());
+    return static_cast<int>(j.get<int64_t>());
+}
+
 std::array<int, 3> hsv_from(const json& j) {
     if (!j.is_array() || j.size() != 3) throw std::runtime_error("expected [h, s, v], found " + j.dump());
-    return {j[0].get<int>(), j[1].get<int>(), j[2].get<int>()};
+    return {whole(j[0], 255, "h"), whole(j[1], 255, "s"), whole(j[2], 255, "v")};
 }
 
 // The taught keys of a class as the file keeps them (the config's class an override replaced).
@@ -205,7 +213,13 @@ ObjectClass taught_from(const json& j) {
     c.hsv_max = hsv_from(j.at("hsv_max"));
     c.size_m = j.at("size_m").get<double>();
     c.shape = shape_from(j.value("shape", std::string("any")));
-    if (j.contains("hsv_ranges")) c.extra_ranges = j.at("hsv_ranges").get<std::vector<std::array<int, 6>>>();
+    if (j.contains("hsv_ranges"))
+        for (const auto& r : j.at("hsv_ranges")) {
+            if (!r.is_array() || r.size() != 6) throw std::runtime_error("hsv_ranges: expected [h, s, v, h, s, v] each");
+            std::array<int, 6> a{};
+            for (size_t i = 0; i < 6; ++i) a[i] = whole(r[i], 255, "hsv_ranges");
+            c.extra_ranges.push_back(a);
+        }
     if (j.contains("other_size_m")) c.other_size_m = j.at("other_size_m").get<double>();
     return c;
 }
@@ -274,7 +288,7 @@ Overrides StateStore::parse_overrides(const std::string& text, const std::string
         if (j.contains("camera")) {
             const auto& c = j.at("camera");
             CameraSetting s;
-            if (c.contains("exposure_us")) s.exposure_us = c.at("exposure_us").get<int>();
+            if (c.contains("exposure_us")) s.exposure_us = whole(c.at("exposure_us"), 100000000, "camera: exposure_us");
             if (c.contains("gain")) s.gain = c.at("gain").get<double>();
             s.origin = c.value("origin", std::string());
             s.time_utc = c.value("time", std::string());

@@ -123,6 +123,14 @@ void CaptureThread::reopen() {
             // camera_lost stays until the first good frame is delivered: an open camera is not yet
             // a working one.
             log::info(source_.describe() + ": camera back; re-opened");
+            // Exposure and gain set at run time (or restored at start for a camera not there then) hold for
+            // the camera that comes back too.
+            if (control_) {
+                const CameraSetting c = control_->camera();
+                if (!c.empty())
+                    if (auto why = source_.set_controls({c.exposure_us, c.gain}))
+                        log::warn("camera: exposure and gain from " + c.origin + " not set again: " + *why);
+            }
             return;
         }
         if (error != last_error) log::warn("re-open failed: " + error);

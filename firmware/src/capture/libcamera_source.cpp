@@ -241,8 +241,10 @@ std::optional<std::string> LibcameraSource::controls_problem(const CameraControl
 
 void LibcameraSource::add_controls(libcamera::ControlList& list, const CameraControls& c) const {
     using namespace libcamera;
-    // Manual values need the automatic loops off: AeEnable up to libcamera 0.4, one mode per control since 0.5.
-#if LIBCAMERA_VERSION_MAJOR > 0 || LIBCAMERA_VERSION_MINOR >= 5
+    // Manual values need the automatic loops off: one mode per control where libcamera has them (it says so with
+    // its LIBCAMERA_HAS_ macros; 0.5 dropped AeEnable), AeEnable before (bookworm's 0.0.3).
+#if defined(LIBCAMERA_HAS_LIBCAMERA_VENDOR_CONTROLS_EXPOSURE_TIME_MODE) || LIBCAMERA_VERSION_MAJOR > 0 || \
+    LIBCAMERA_VERSION_MINOR >= 5
     if (c.exposure_us) list.set(controls::ExposureTimeMode, controls::ExposureTimeModeManual);
     if (c.gain) list.set(controls::AnalogueGainMode, controls::AnalogueGainModeManual);
 #else
@@ -252,10 +254,14 @@ void LibcameraSource::add_controls(libcamera::ControlList& list, const CameraCon
     if (c.gain) list.set(controls::AnalogueGain, static_cast<float>(*c.gain));
 }
 
-std::optional<std::string> LibcameraSource::set_controls(const CameraControls& c) {
+std::optional<std::string> LibcameraSource::check_controls(const CameraControls& c) {
     if (!camera_ || !started_) return describe() + ": the camera is not open now (fault camera_lost); try again when it is back";
     if (c.gain && !(*c.gain >= 1.0 && *c.gain <= 64.0)) return "gain: a libcamera camera takes an analogue gain, 1.0 to 64";
-    if (auto why = controls_problem(c)) return why;
+    return controls_problem(c);
+}
+
+std::optional<std::string> LibcameraSource::set_controls(const CameraControls& c) {
+    if (auto why = check_controls(c)) return why;
     CameraControls next = pending_.value_or(CameraControls{});
     if (c.exposure_us) next.exposure_us = c.exposure_us, opt_.exposure_us = c.exposure_us;
     if (c.gain) next.gain = c.gain, opt_.gain = c.gain;

@@ -59,6 +59,7 @@ public:
     double fps() const override { return opt_.fps; }
     std::string describe() const override;
     std::optional<std::string> set_controls(const CameraControls& controls) override;
+    std::optional<std::string> check_controls(const CameraControls& controls) override;
     uint64_t driver_drops() const override { return drops_; }
 
 private:

@@ -23,7 +23,15 @@ public:
     double fps() const override { return left_->fps(); }
     std::string describe() const override { return "pair(" + left_->describe() + ", " + right_->describe() + ")"; }
     // Both cameras alike, so the pair's images stay matched in brightness (block matching compares them).
+    // Both are checked before either is set: one camera changed and the other refused would leave the pair
+    // unmatched.
+    std::optional<std::string> check_controls(const CameraControls& c) override {
+        if (auto why = left_->check_controls(c)) return "left: " + *why;
+        if (auto why = right_->check_controls(c)) return "right: " + *why;
+        return std::nullopt;
+    }
     std::optional<std::string> set_controls(const CameraControls& c) override {
+        if (auto why = check_controls(c)) return why;
         if (auto why = left_->set_controls(c)) return "left: " + *why;
         if (auto why = right_->set_controls(c)) return "right: " + *why;
         return std::nullopt;

@@ -18,6 +18,7 @@ public:
     double fps() const override { return inner_->fps(); }
     std::string describe() const override { return "sbs:" + inner_->describe(); }
     std::optional<std::string> set_controls(const CameraControls& c) override { return inner_->set_controls(c); }
+    std::optional<std::string> check_controls(const CameraControls& c) override { return inner_->check_controls(c); }
     std::string failure() const override { return inner_->failure(); }
     bool absent() const override { return inner_->absent(); }
 

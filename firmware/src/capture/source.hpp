@@ -48,7 +48,9 @@ public:
     virtual std::string failure() const { return {}; }
     // Sets exposure and gain now, between reads (the capture thread calls it); a camera that is opened again
     // keeps them. The reason when it cannot (no such control, out of the camera's range, not a camera).
-    virtual std::optional<std::string> set_controls(const CameraControls& /*controls*/) {
+    virtual std::optional<std::string> set_controls(const CameraControls& controls) { return check_controls(controls); }
+    // Whether set_controls would take them, changing nothing: a pair checks both cameras before it sets either.
+    virtual std::optional<std::string> check_controls(const CameraControls& /*controls*/) {
         return describe() + " has no exposure or gain control: a recording plays as it was recorded";
     }
 };

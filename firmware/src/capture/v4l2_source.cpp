@@ -101,6 +101,21 @@ void V4l2Source::close() {
     fd_ = -1;
 }
 
+bool V4l2Source::check_control(uint32_t id, const char* name, int64_t value, std::string& error) {
+    v4l2_queryctrl qc{};
+    qc.id = id;
+    if (xioctl(fd_, VIDIOC_QUERYCTRL, &qc) != 0 || (qc.flags & V4L2_CTRL_FLAG_DISABLED)) {
+        error = opt_.device + ": the camera has no " + name + " control";
+        return false;
+    }
+    if (value < qc.minimum || value > qc.maximum) {
+        error = opt_.device + ": " + name + " " + std::to_string(value) + " is outside the camera's range " +
+                std::to_string(qc.minimum) + " to " + std::to_string(qc.maximum);
+        return false;
+    }
+    return true;
+}
+
 bool V4l2Source::set_control(uint32_t id, const char* name, int64_t value, std::string& error) {
     v4l2_queryctrl qc{};
     qc.id = id;
@@ -141,11 +156,24 @@ bool V4l2Source::apply_exposure_and_gain(std::string& error) {
     return true;
 }
 
-std::optional<std::string> V4l2Source::set_controls(const CameraControls& c) {
+std::optional<std::string> V4l2Source::check_controls(const CameraControls& c) {
     if (fd_ < 0) return opt_.device + ": the camera is not open now (fault camera_lost); try again when it is back";
     if (c.gain && (*c.gain != std::floor(*c.gain) || *c.gain < 0 || *c.gain > 1e6))
         return "gain: a V4L2 camera takes a whole number in the driver's units, 0 to 1000000";
     if (c.exposure_us && (*c.exposure_us < 1 || *c.exposure_us > 10000000)) return "exposure_us: 1 to 10000000";
+    // Every control checked before any is set: exposure switched to manual and then a gain refused would
+    // leave the camera other than the daemon says.
+    std::string error;
+    if (c.exposure_us && (!check_control(V4L2_CID_EXPOSURE_AUTO, "exposure_auto", V4L2_EXPOSURE_MANUAL, error) ||
+                          !check_control(V4L2_CID_EXPOSURE_ABSOLUTE, "exposure_absolute",
+                                         std::max(1, *c.exposure_us / 100), error)))
+        return error;
+    if (c.gain && !check_control(V4L2_CID_GAIN, "gain", static_cast<int64_t>(*c.gain), error)) return error;
+    return std::nullopt;
+}
+
+std::optional<std::string> V4l2Source::set_controls(const CameraControls& c) {
+    if (auto why = check_controls(c)) return why;
     V4l2Options before = opt_;
     if (c.exposure_us) opt_.exposure_us = c.exposure_us;
     if (c.gain) opt_.gain = static_cast<int>(*c.gain);

@@ -45,11 +45,14 @@ public:
     double fps() const override { return fps_; }
     std::string describe() const override;
     std::optional<std::string> set_controls(const CameraControls& controls) override;
+    std::optional<std::string> check_controls(const CameraControls& controls) override;
     uint64_t driver_drops() const override { return driver_drops_; }
     bool absent() const override { return absent_; }
 
 private:
     bool set_control(uint32_t id, const char* name, int64_t value, std::string& error);
+    // The camera has the control and the value is in its range (nothing is set).
+    bool check_control(uint32_t id, const char* name, int64_t value, std::string& error);
     bool apply_exposure_and_gain(std::string& error);
     bool decode(const uint8_t* data, size_t bytes, cv::Mat& out) const;
 

@@ -59,7 +59,12 @@ std::string uri_with_camera_setting(const std::string& uri, const CameraSetting&
         }
     }
     if (c.exposure_us) keep.push_back("exposure_us=" + std::to_string(*c.exposure_us));
-    if (c.gain) keep.push_back("gain=" + metres(*c.gain));
+    // A whole gain as a whole number (V4L2's option takes only those; %g would write 1e+06).
+    if (c.gain) {
+        char b[32];
+        std::snprintf(b, sizeof b, *c.gain == std::floor(*c.gain) ? "%.0f" : "%g", *c.gain);
+        keep.push_back(std::string("gain=") + b);
+    }
     for (const auto& kv : keep) out += (out.empty() ? "?" : "&") + kv;
     return head + out;
 }

@@ -1,6 +1,7 @@
 // Settings and commands that arrive from outside (Modbus writes, reset inputs) and the frame loop applies.
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <chrono>
 #include <condition_variable>
@@ -165,7 +166,14 @@ public:
     // waits for the answer (the camera may refuse: no such control, out of its range).
     uint64_t request_camera(const CameraSetting& c) {
         std::lock_guard<std::mutex> lock(mutex_);
-        camera_request_ = c;
+        // Requests not taken yet are merged: each waiting write gets the one answer of the merged request.
+        if (camera_request_) {
+            if (c.exposure_us) camera_request_->exposure_us = c.exposure_us;
+            if (c.gain) camera_request_->gain = c.gain;
+            camera_request_->origin = c.origin;
+        } else {
+            camera_request_ = c;
+        }
         return ++camera_ticket_;
     }
     // The capture thread's side: the newest request not answered yet.
@@ -180,7 +188,8 @@ public:
     void answer_camera(uint64_t ticket, std::optional<std::string> error, const CameraSetting& asked) {
         {
             std::lock_guard<std::mutex> lock(mutex_);
-            camera_answers_[ticket % kAnswers] = {ticket, error};
+            camera_answered_ = std::max(camera_answered_, ticket);  // it answers every ticket merged into it
+            camera_error_ = error;
             if (!error) {
                 if (asked.exposure_us) camera_.exposure_us = asked.exposure_us;
                 if (asked.gain) camera_.gain = asked.gain;
@@ -195,9 +204,9 @@ public:
     // The answer to `ticket`: nullopt when none came within `timeout`; else the camera's refusal, or none.
     std::optional<std::optional<std::string>> wait_camera_answer(uint64_t ticket, std::chrono::milliseconds timeout) {
         std::unique_lock<std::mutex> lock(mutex_);
-        const auto& slot = camera_answers_[ticket % kAnswers];
-        if (!camera_cv_.wait_for(lock, timeout, [&] { return slot.first == ticket; })) return std::nullopt;
-        return slot.second;
+        if (!camera_cv_.wait_for(lock, timeout, [&] { return camera_answered_ >= ticket; })) return std::nullopt;
+        // A later request merged with this one may have been answered since: its answer is this one's too.
+        return camera_error_;
     }
     CameraSetting camera() const {
         std::lock_guard<std::mutex> lock(mutex_);
@@ -207,6 +216,11 @@ public:
     void reset_camera(const CameraSetting& c) {
         std::lock_guard<std::mutex> lock(mutex_);
         camera_ = c;
+        ++settings_changes_;
+    }
+    void reset_classes(const std::vector<ClassSetting>& classes) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        classes_ = classes;
         ++settings_changes_;
     }
     void reset_zones(const std::vector<ZoneSetting>& zones) {
@@ -255,8 +269,8 @@ private:
     CameraSetting camera_;
     std::optional<CameraSetting> camera_request_;
     uint64_t camera_ticket_ = 0;
-    static constexpr size_t kAnswers = 8;
-    std::pair<uint64_t, std::optional<std::string>> camera_answers_[kAnswers];
+    uint64_t camera_answered_ = 0;
+    std::optional<std::string> camera_error_;
     std::condition_variable camera_cv_;
     uint64_t version_ = 0;
     uint64_t settings_changes_ = 0;

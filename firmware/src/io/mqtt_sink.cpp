@@ -104,7 +104,8 @@ MqttSink::MqttSink(const MqttConfig& config, ControlState& control, std::vector<
     mosquitto_message_callback_set(mosq_, &MqttSink::on_message);
     // The zones as they are in effect (the config, with the overrides restored at start applied).
     settings_seen_ = control_.settings_changes();
-    config_json_ = effective_config(std::move(config_json_), control_, false);
+    file_json_ = config_json_;  // the effective config is made from the file's each time, never from itself
+    config_json_ = effective_config(file_json_, control_, false);
     pending_.config = config_json_.dump();
     stats_.failed = config_.required;  // until the first connection
     stats_.why = "not connected to " + config_.broker + " yet";
@@ -195,7 +196,7 @@ void MqttSink::stage(const Report& r, bool force_record) {
     }
     if (settings != settings_seen_) {
         settings_seen_ = settings;
-        config_json_ = effective_config(std::move(config_json_), control_, false);
+        config_json_ = effective_config(file_json_, control_, false);
         pending_.config = config_json_.dump();
     }
     wake_.notify_one();

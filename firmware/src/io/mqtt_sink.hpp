@@ -72,6 +72,7 @@ private:
     ControlState& control_;
     std::vector<std::string> zone_names_, line_names_;
     nlohmann::ordered_json config_json_;
+    nlohmann::ordered_json file_json_;  // the config file as JSON, as read: the effective one is made from it
     std::string password_;
     mosquitto* mosq_ = nullptr;
 
