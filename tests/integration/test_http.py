@@ -431,6 +431,31 @@ def test_exposure_and_gain_set_from_the_page_are_the_camera_uris_options_to_rang
     assert f"source = {want}" in cfg.read_text() and "# the line camera" in cfg.read_text()
 
 
+def test_a_saved_region_outside_the_frames_is_dropped_with_a_fault(approach, tmp_path: Path) -> None:
+    """A region drawn on frames of another size (the camera's size changed since): the config's region applies
+    from the first frame, and fault state_invalid says why until the next write."""
+    state = tmp_path / "state"
+    state.mkdir()
+    big = [[700, 0], [1200, 0], [1200, 700], [700, 700]]
+    (state / "settings.json").write_text(json.dumps({"zones": [{
+        "name": "stop", "distance_m": 0.8, "hysteresis_m": 0.05, "region_px": big, "origin": "http (10.0.0.9)",
+        "config": {"distance_m": 0.8, "hysteresis_m": 0.05, "region_px": []}}]}))
+    d = Daemon(tmp_path, approach, write_enable=True)
+    try:
+        status = wait_for(lambda: (lambda s: s if "state_invalid" in s["faults"] else None)(
+            json.loads(d.get("/api/status")[1])), DEADLINE_S, "fault state_invalid", d.proc)
+        assert "zone stop: the saved region_px: point [700, 0] lies outside the 640x480 image" in \
+            status["fault_causes"]["state_invalid"], status
+        assert "region_px" not in json.loads(d.get("/api/config")[1])["zone"][0]
+        # The next write is the operator's acknowledgement: the fault clears.
+        assert d.post("/api/zones/stop", json.dumps({"distance_m": 0.7}).encode(), WRITE)[0] == 200
+        wait_for(lambda: json.loads(d.get("/api/status")[1])["faults"] == [] or None, DEADLINE_S,
+                 "the fault cleared by a write", d.proc)
+    finally:
+        log = d.stop()
+    assert "the config's apply (fault state_invalid until the next write)" in log, log
+
+
 def test_idle_and_slow_clients_stall_nothing(approach, tmp_path: Path) -> None:
     d = Daemon(tmp_path, approach, write_enable=False)
     idle = []
