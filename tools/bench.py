@@ -348,6 +348,25 @@ def outline_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     return rows
 
 
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait_listening(port: int, tries: int) -> None:
+    """Until the daemon accepts on port (tries x 20 ms at most; the client then finds out)."""
+    import socket
+
+    for _ in range(tries):
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.02)
+
+
 def _poll_clients(port: int, n: int, seconds: float, rtts: list[float]) -> None:
     import socket
     import struct
@@ -380,24 +399,17 @@ def _poll_clients(port: int, n: int, seconds: float, rtts: list[float]) -> None:
 
 def modbus_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     import re
-    import socket
 
     info = recording(cache, "demo")
     rows = ["| clients polling at 100 Hz | requests | RTT median ms | RTT p99 ms | frame loop median ms | "
             "frame loop p99 ms |", "| --- | --- | --- | --- | --- | --- |"]
     for n in (0, 1, 8):
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            port = s.getsockname()[1]
+        port = _free_port()
         cfg = config_for(tmp, info, True)
         cfg.write_text(cfg.read_text() + f'\n[outputs.modbus]\ntcp = "127.0.0.1:{port}"\n')
         daemon = subprocess.Popen(pinned([str(build / "ranged"), "-c", str(cfg), "--frames", "300"]),
                                   stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        for _ in range(200):
-            with socket.socket() as s:
-                if s.connect_ex(("127.0.0.1", port)) == 0:
-                    break
-            time.sleep(0.02)
+        _wait_listening(port, 200)
         rtts: list[float] = []
         if n:
             _poll_clients(port, n, 8.0, rtts)
@@ -438,7 +450,6 @@ def _viewers(port: int, n: int, running, latencies_ms: list[float], frames: list
 
 
 def http_table(build: Path, cache: Path, tmp: Path, rounds: int = 3) -> list[str]:
-    import socket
     import statistics
 
     info = recording(cache, "demo")
@@ -450,9 +461,7 @@ def http_table(build: Path, cache: Path, tmp: Path, rounds: int = 3) -> list[str
     # Rounds interleave the viewer counts, so that a drift of the machine (its clock, other load) falls on all.
     for k in range(rounds):
         for n in counts:
-            with socket.socket() as s:
-                s.bind(("127.0.0.1", 0))
-                port = s.getsockname()[1]
+            port = _free_port()
             cfg = config_for(tmp, info, True)
             cfg.write_text(cfg.read_text() + f'\n[outputs.http]\nlisten = "127.0.0.1:{port}"\n')
             summary = tmp / f"http-summary-{n}-{k}.json"
@@ -462,11 +471,7 @@ def http_table(build: Path, cache: Path, tmp: Path, rounds: int = 3) -> list[str
             daemon = subprocess.Popen([str(build / "ranged"), "-c", str(cfg), "--fast", "--loop", "--frames", "3000",
                                        "--summary-json", str(summary)],
                                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-            for _ in range(300):
-                with socket.socket() as s:
-                    if s.connect_ex(("127.0.0.1", port)) == 0:
-                        break
-                time.sleep(0.02)
+            _wait_listening(port, 300)
             got: list[int] = []
             if n:
                 _viewers(port, n, lambda d=daemon: d.poll() is None, runs[n]["lat"], got)
@@ -492,7 +497,6 @@ def http_table(build: Path, cache: Path, tmp: Path, rounds: int = 3) -> list[str
 
 def modbus_attack_table(build: Path, cache: Path, tmp: Path, baseline: Path | None) -> list[str]:
     """A PLC polling every 50 ms (1 s timeout) while each attack of tools/modbus_attacks.py runs."""
-    import socket
 
     import modbus_attacks
 
@@ -502,18 +506,12 @@ def modbus_attack_table(build: Path, cache: Path, tmp: Path, baseline: Path | No
             "| --- | --- | --- | --- | --- | --- |"]
     for name in modbus_attacks.ATTACKS:
         for label, binary in binaries:
-            with socket.socket() as s:
-                s.bind(("127.0.0.1", 0))
-                port = s.getsockname()[1]
+            port = _free_port()
             cfg = config_for(tmp, info, False)
             cfg.write_text(cfg.read_text() + f'\n[outputs.modbus]\ntcp = "127.0.0.1:{port}"\n')
             daemon = subprocess.Popen(pinned([str(binary), "-c", str(cfg)]), stdout=subprocess.DEVNULL,
                                       stderr=subprocess.DEVNULL)
-            for _ in range(200):
-                with socket.socket() as s:
-                    if s.connect_ex(("127.0.0.1", port)) == 0:
-                        break
-                time.sleep(0.02)
+            _wait_listening(port, 200)
             with modbus_attacks.attack(name, port):
                 time.sleep(modbus_attacks.WARMUP_S)
                 rtts = modbus_attacks.plc_reads(port, seconds=5.0)

@@ -242,39 +242,31 @@ def overrides(path: str, doc: tomlkit.TOMLDocument) -> tuple[Path | None, list[d
         found.append({"key": key, "value": value, "config": config, "origin": o.get("origin", "modbus"),
                       "time": o.get("time", "unknown"), **extra})
 
-    zones = {str(z.get("name")): z for z in _tables(doc, "zone", path)}
+    def keyed(kind: str, entries: list[dict], config_of) -> None:
+        """Zone and line overrides: ignored for a table the config lacks, dropped when the config changed under
+        them, else each key that differs from the config's."""
+        tables = {str(t.get("name")): t for t in _tables(doc, kind, path)}
+        for o in entries:
+            name = o["name"]
+            target = tables.get(name)
+            if target is None:
+                notes.append(f"{kind} {name}: in {settings} but not in the config (ignored)")
+                continue
+            cfg = config_of(target)
+            was = o.get("config", {}) if isinstance(o.get("config"), dict) else {}
+            if any(k in was and was[k] != cfg[k] for k in cfg):
+                dropped(f"{kind} {name}", o)
+                continue
+            for key, value in cfg.items():
+                if key in o and o[key] != value:
+                    add(f"{kind}.{name}.{key}", o[key], value, o)
+
     spec = cfgcheck.schema()["tables"]["zone"]
-    for o in saved["zones"]:
-        name = o["name"]
-        target = zones.get(name)
-        if target is None:
-            notes.append(f"zone {name}: in {settings} but not in the config (ignored)")
-            continue
-        # The config's values, its schema's defaults where a key is left out (as the daemon reads them).
-        cfg = {k: cfgcheck._get(target, spec, k) for k in ("distance_m", "hysteresis_m")}
-        cfg["region_px"] = cfgcheck._get(target, spec, "region_px") or []
-        was = o.get("config", {}) if isinstance(o.get("config"), dict) else {}
-        if any(k in was and was[k] != cfg[k] for k in cfg):
-            dropped(f"zone {name}", o)
-            continue
-        for key in ("distance_m", "hysteresis_m", "region_px"):
-            if key in o and o[key] != cfg[key]:
-                add(f"zone.{name}.{key}", o[key], cfg[key], o)
-    lines = {str(t.get("name")): t for t in _tables(doc, "line", path)}
-    for o in saved["lines"]:
-        name = o["name"]
-        target = lines.get(name)
-        if target is None:
-            notes.append(f"line {name}: in {settings} but not in the config (ignored)")
-            continue
-        cfg = {k: target.get(k) for k in ("from_px", "to_px")}
-        was = o.get("config", {}) if isinstance(o.get("config"), dict) else {}
-        if any(k in was and was[k] != cfg[k] for k in cfg):
-            dropped(f"line {name}", o)
-            continue
-        for key in ("from_px", "to_px"):
-            if key in o and o[key] != cfg[key]:
-                add(f"line.{name}.{key}", o[key], cfg[key], o)
+    # The config's values, its schema's defaults where a key is left out (as the daemon reads them).
+    keyed("zone", saved["zones"], lambda t: {"distance_m": cfgcheck._get(t, spec, "distance_m"),
+                                             "hysteresis_m": cfgcheck._get(t, spec, "hysteresis_m"),
+                                             "region_px": cfgcheck._get(t, spec, "region_px") or []})
+    keyed("line", saved["lines"], lambda t: {"from_px": t.get("from_px"), "to_px": t.get("to_px")})
     objects = {str(t.get("name")): t for t in _tables(doc, "object", path)}
     for o in saved["objects"]:
         name = o["name"]

@@ -51,7 +51,7 @@ int run_propose_class(const Options& opt, int argc, char** argv) {
         nlohmann::ordered_json c = {{"name", p.cls.name}, {"method", "hsv"}, {"hsv_min", p.cls.hsv_min},
                                     {"hsv_max", p.cls.hsv_max}, {"size_m", p.cls.size_m}};
         if (p.cls.other_size_m) c["other_size_m"] = *p.cls.other_size_m;
-        if (p.cls.shape != ObjectShape::Any) c["shape"] = p.cls.shape == ObjectShape::Rectangle ? "rectangle" : "ellipse";
+        if (p.cls.shape != ObjectShape::Any) c["shape"] = shape_name(p.cls.shape);
         nlohmann::ordered_json det = nlohmann::ordered_json::array();
         for (const auto& d : p.detected) {
             nlohmann::ordered_json j = {{"bbox", rect_json(d.bbox)}, {"iou", d.iou}};

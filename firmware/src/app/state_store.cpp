@@ -167,9 +167,6 @@ ordered_json region_json(const std::vector<PointPx>& r) {
     return out;
 }
 
-const char* shape_name(ObjectShape s) {
-    return s == ObjectShape::Rectangle ? "rectangle" : s == ObjectShape::Ellipse ? "ellipse" : "any";
-}
 ObjectShape shape_from(const std::string& s) {
     if (s == "rectangle") return ObjectShape::Rectangle;
     if (s == "ellipse") return ObjectShape::Ellipse;

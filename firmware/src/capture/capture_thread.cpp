@@ -5,6 +5,7 @@
 #include <cstdio>
 
 #include "common/log.hpp"
+#include "common/text.hpp"
 
 namespace ranged {
 
@@ -77,14 +78,6 @@ void CaptureThread::run() {
 // A live camera that is gone (unplugged, driver reset) is re-opened with backoff: 0.25 s doubling to
 // 4 s, so a camera that returns is back within 4 s and a missing one costs little CPU. The frame loop
 // meanwhile raises camera_lost and stale_frames and keeps every output in its safe state.
-namespace {
-std::string shortest(double v) {
-    char b[32];
-    std::snprintf(b, sizeof b, "%g", v);
-    return b;
-}
-}  // namespace
-
 void CaptureThread::serve_controls() {
     // Between reads, on this thread: the source's device is never touched by two threads at once, and a
     // camera being re-opened is not changed under the re-open.

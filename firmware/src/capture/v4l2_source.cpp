@@ -117,17 +117,7 @@ bool V4l2Source::check_control(uint32_t id, const char* name, int64_t value, std
 }
 
 bool V4l2Source::set_control(uint32_t id, const char* name, int64_t value, std::string& error) {
-    v4l2_queryctrl qc{};
-    qc.id = id;
-    if (xioctl(fd_, VIDIOC_QUERYCTRL, &qc) != 0 || (qc.flags & V4L2_CTRL_FLAG_DISABLED)) {
-        error = opt_.device + ": the camera has no " + name + " control";
-        return false;
-    }
-    if (value < qc.minimum || value > qc.maximum) {
-        error = opt_.device + ": " + name + " " + std::to_string(value) + " is outside the camera's range " +
-                std::to_string(qc.minimum) + " to " + std::to_string(qc.maximum);
-        return false;
-    }
+    if (!check_control(id, name, value, error)) return false;
     v4l2_control c{};
     c.id = id;
     c.value = static_cast<int32_t>(value);

@@ -1,35 +1,29 @@
 #include "common/control.hpp"
 
+#include "common/text.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 
 namespace ranged {
 
-namespace {
-std::string metres(double v) {
-    char b[32];
-    std::snprintf(b, sizeof b, "%g", v);
-    return b;
-}
-}  // namespace
-
 std::optional<std::string> zone_setting_problem(const ZoneSetting& s) {
     if (!std::isfinite(s.distance_m) || s.distance_m < kZoneSettingDistanceMinM || s.distance_m > kZoneSettingDistanceMaxM)
-        return "distance_m " + metres(s.distance_m) + " is outside " + metres(kZoneSettingDistanceMinM) + " to " +
-               metres(kZoneSettingDistanceMaxM) + " m";
+        return "distance_m " + shortest(s.distance_m) + " is outside " + shortest(kZoneSettingDistanceMinM) + " to " +
+               shortest(kZoneSettingDistanceMaxM) + " m";
     if (!std::isfinite(s.hysteresis_m) || s.hysteresis_m < 0 || s.hysteresis_m > kZoneSettingHysteresisMaxM)
-        return "hysteresis_m " + metres(s.hysteresis_m) + " is outside 0 to " + metres(kZoneSettingHysteresisMaxM) + " m";
+        return "hysteresis_m " + shortest(s.hysteresis_m) + " is outside 0 to " + shortest(kZoneSettingHysteresisMaxM) + " m";
     return std::nullopt;
 }
 
 namespace {
-std::string point_text(const PointPx& p) { return "[" + metres(p.x) + ", " + metres(p.y) + "]"; }
+std::string point_text(const PointPx& p) { return "[" + shortest(p.x) + ", " + shortest(p.y) + "]"; }
 
 std::optional<std::string> outside(const PointPx& p, int w, int h) {
     if (!std::isfinite(p.x) || !std::isfinite(p.y) || p.x < 0 || p.y < 0 || p.x > w || p.y > h)
-        return "point " + point_text(p) + " lies outside the " + std::to_string(w) + "x" + std::to_string(h) +
-               " image; x runs 0 to " + std::to_string(w) + ", y 0 to " + std::to_string(h);
+        return "point " + point_text(p) + " lies outside the " + size_text(w, h) + " image; x runs 0 to " +
+               std::to_string(w) + ", y 0 to " + std::to_string(h);
     return std::nullopt;
 }
 }  // namespace
@@ -39,7 +33,7 @@ std::optional<std::string> camera_setting_problem(const CameraSetting& c) {
     if (c.exposure_us && (*c.exposure_us < 1 || *c.exposure_us > 10000000))
         return "exposure_us " + std::to_string(*c.exposure_us) + " is outside 1 to 10000000";
     if (c.gain && (!std::isfinite(*c.gain) || *c.gain < 0 || *c.gain > 1000000))
-        return "gain " + metres(*c.gain) + " is outside 0 to 1000000";
+        return "gain " + shortest(*c.gain) + " is outside 0 to 1000000";
     return std::nullopt;
 }
 
@@ -81,7 +75,7 @@ std::optional<std::string> region_problem(const std::vector<PointPx>& region, in
     }
     // A polygon whose points lie on one line, or that folds over itself to nothing, watches nothing.
     const double area = std::abs(twice_area) / 2;
-    if (area < 16) return "the region encloses " + metres(area) + " px²; at least 16 are needed";
+    if (area < 16) return "the region encloses " + shortest(area) + " px²; at least 16 are needed";
     return std::nullopt;
 }
 
@@ -107,9 +101,9 @@ std::optional<std::string> class_setting_problem(const ClassSetting& c) {
                    " is above max " + std::to_string(c.hsv_max[i]);
     }
     auto size_ok = [](double v) { return std::isfinite(v) && v >= 0.001 && v <= 100; };
-    if (!size_ok(c.size_m)) return "size_m " + metres(c.size_m) + " is outside 0.001 to 100 m";
+    if (!size_ok(c.size_m)) return "size_m " + shortest(c.size_m) + " is outside 0.001 to 100 m";
     if (c.other_size_m && !size_ok(*c.other_size_m))
-        return "other_size_m " + metres(*c.other_size_m) + " is outside 0.001 to 100 m";
+        return "other_size_m " + shortest(*c.other_size_m) + " is outside 0.001 to 100 m";
     if (c.shape != ObjectShape::Any && !c.other_size_m) return "shape rectangle or ellipse needs other_size_m";
     return std::nullopt;
 }

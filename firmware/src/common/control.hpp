@@ -223,11 +223,6 @@ public:
         classes_ = classes;
         ++settings_changes_;
     }
-    void reset_zones(const std::vector<ZoneSetting>& zones) {
-        std::lock_guard<std::mutex> lock(mutex_);
-        zones_ = zones;
-        ++settings_changes_;
-    }
     void request_clear_overrides(const std::string& origin) {
         std::lock_guard<std::mutex> lock(mutex_);
         clear_overrides_ = origin;

@@ -12,6 +12,13 @@ inline std::string fixed(double x, int digits) {
     return b;
 }
 
+// The shortest form (%g): 0.05, 16, 2.5.
+inline std::string shortest(double x) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%g", x);
+    return b;
+}
+
 inline std::string size_text(int width, int height) { return std::to_string(width) + "x" + std::to_string(height); }
 // Any size with width and height (cv::Size), without this header needing OpenCV.
 template <class Size>

@@ -50,6 +50,10 @@ struct StereoConfig {
 enum class Dimension { Width, Height, Max };
 enum class DetectMethod { Hsv, Difference, Marker };
 enum class ObjectShape { Any, Rectangle, Ellipse };
+// As the config, the state folder and the web page write it.
+inline const char* shape_name(ObjectShape s) {
+    return s == ObjectShape::Rectangle ? "rectangle" : s == ObjectShape::Ellipse ? "ellipse" : "any";
+}
 
 struct ObjectClass {
     std::string name;

@@ -66,7 +66,7 @@ ordered_json with_zone_settings(ordered_json config, const std::vector<ZoneSetti
         o["size_m"] = c.size_m;
         if (c.other_size_m) o["other_size_m"] = *c.other_size_m;
         else o.erase("other_size_m");
-        o["shape"] = c.shape == ObjectShape::Rectangle ? "rectangle" : c.shape == ObjectShape::Ellipse ? "ellipse" : "any";
+        o["shape"] = shape_name(c.shape);
         if (annotate_overrides) o["override"] = override_note(c.origin, c.time_utc);
     }
     return config;

@@ -408,9 +408,6 @@ void HttpSink::routes() {
 
 namespace {
 ordered_json rect_json(const cv::Rect& r) { return ordered_json::array({r.x, r.y, r.width, r.height}); }
-const char* shape_text(ObjectShape s) {
-    return s == ObjectShape::Rectangle ? "rectangle" : s == ObjectShape::Ellipse ? "ellipse" : "any";
-}
 void refuse(httplib::Response& res, const WriteRefusal& r) { json_reply(res, r.status, {{"error", r.message}}); }
 }  // namespace
 
@@ -472,7 +469,7 @@ void HttpSink::post_propose(const httplib::Request& req, httplib::Response& res)
         return json_reply(res, 422, {{"error", std::string("the proposal failed on this frame: ") + e.what()}});
     }
     ordered_json cls = {{"name", p.cls.name}, {"method", "hsv"}, {"hsv_min", p.cls.hsv_min}, {"hsv_max", p.cls.hsv_max},
-                        {"size_m", p.cls.size_m}, {"shape", shape_text(p.cls.shape)}};
+                        {"size_m", p.cls.size_m}, {"shape", shape_name(p.cls.shape)}};
     if (p.cls.other_size_m) cls["other_size_m"] = *p.cls.other_size_m;
     ordered_json det = ordered_json::array();
     for (const auto& d : p.detected) det.push_back({{"bbox", rect_json(d.bbox)}, {"iou", d.iou}});

@@ -252,7 +252,7 @@ std::string proposal_toml(const ClassProposal& p, const std::string& command_lin
     s += "[[object]]\nname = \"" + c.name + "\"\nmethod = \"hsv\"\nhsv_min = " + triple(c.hsv_min) +
          "\nhsv_max = " + triple(c.hsv_max) + "\nsize_m = " + fixed(c.size_m, 4) + "\n";
     if (c.other_size_m) s += "other_size_m = " + fixed(*c.other_size_m, 4) + "\n";
-    if (c.shape != ObjectShape::Any) s += std::string("shape = \"") + (c.shape == ObjectShape::Rectangle ? "rectangle" : "ellipse") + "\"\n";
+    if (c.shape != ObjectShape::Any) s += std::string("shape = \"") + shape_name(c.shape) + "\"\n";
     return s;
 }
 
