@@ -255,7 +255,11 @@ std::vector<uint8_t> HttpSink::draw_and_encode(const cv::Mat& image, const Repor
         if (r.last_event && r.last_event->line == static_cast<int>(i))
             label += " (last: " + std::string(r.last_event->in ? "in" : "out") + " at frame " +
                      std::to_string(r.last_event->frame) + ")";
-        cv::putText(view, label, (a + b) / 2 + cv::Point(4, -6), cv::FONT_HERSHEY_SIMPLEX, font, cv::Scalar(255, 0, 255), 2);
+        // Kept inside the view: a horizontal line's midpoint leaves half the width, less than its label needs.
+        cv::Point at = (a + b) / 2 + cv::Point(4, -6);
+        const int text_w = cv::getTextSize(label, cv::FONT_HERSHEY_SIMPLEX, font, 2, nullptr).width;
+        at.x = std::max(2, std::min(at.x, view.cols - text_w - 2));
+        cv::putText(view, label, at, cv::FONT_HERSHEY_SIMPLEX, font, cv::Scalar(255, 0, 255), 2);
     }
     // A fault banner with each fault's cause.
     if (faulted) {
