@@ -230,7 +230,10 @@ def methods_table(build: Path, cache: Path, tmp: Path) -> list[str]:
             "| p99 |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     box = red_box(v_min=40)
     colour = {"hsv": box, "difference": {"name": "red_box", "method": "difference", "channel": "red",
-                                         "size_m": box["size_m"]}}
+                                         "size_m": box["size_m"]},
+              # The box's face is square: edges knows it by that shape alone, not by its paint.
+              "edges": {"name": "red_box", "method": "edges", "size_m": box["size_m"], "other_size_m": box["size_m"],
+                        "shape": "rectangle"}}
     tag = {"name": "tag", "method": "marker", "marker_id": 7, "size_m": 0.15}
     for exposure in (1.0, 0.25, 4.0):
         for scene, classes in (("distances", colour), ("marker", {"marker": tag})):
@@ -303,7 +306,9 @@ def outline_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     box = red_box(size_m=synth.OUTLINE_BOX_M[0], v_min=40)
     variants = {"ours": box, "ours + other_size_m": {**box, "other_size_m": synth.OUTLINE_BOX_M[1]},
                 "ours, method difference": {"name": "red_box", "method": "difference", "channel": "red",
-                                            "size_m": synth.OUTLINE_BOX_M[0], "other_size_m": synth.OUTLINE_BOX_M[1]}}
+                                            "size_m": synth.OUTLINE_BOX_M[0], "other_size_m": synth.OUTLINE_BOX_M[1]},
+                "ours, method edges": {"name": "red_box", "method": "edges", "size_m": synth.OUTLINE_BOX_M[0],
+                                       "other_size_m": synth.OUTLINE_BOX_M[1], "shape": "rectangle"}}
     names = [*variants, "plain outline (OpenCV minAreaRect)", "paper"]
     head = " | ".join(f"{n}: measured % / median % / p90 %" for n in names)
     rows = [f"| exposure | turn deg | frames | {head} |",

@@ -174,12 +174,16 @@ ObjectShape shape_from(const std::string& s) {
     throw std::runtime_error("shape: expected rectangle, ellipse or any, found \"" + s + "\"");
 }
 const char* method_name(DetectMethod m) {
-    return m == DetectMethod::Difference ? "difference" : m == DetectMethod::Marker ? "marker" : "hsv";
+    return m == DetectMethod::Difference ? "difference"
+           : m == DetectMethod::Marker   ? "marker"
+           : m == DetectMethod::Edges    ? "edges"
+                                         : "hsv";
 }
 DetectMethod method_from(const std::string& s) {
     if (s == "hsv") return DetectMethod::Hsv;
     if (s == "difference") return DetectMethod::Difference;
     if (s == "marker") return DetectMethod::Marker;
+    if (s == "edges") return DetectMethod::Edges;
     throw std::runtime_error("method: expected hsv, difference or marker, found \"" + s + "\"");
 }
 // A whole number from 0 to `top` (a float, a negative or a huge number is refused, never wrapped).

@@ -48,7 +48,7 @@ struct StereoConfig {
 };
 
 enum class Dimension { Width, Height, Max };
-enum class DetectMethod { Hsv, Difference, Marker };
+enum class DetectMethod { Hsv, Difference, Marker, Edges };
 enum class ObjectShape { Any, Rectangle, Ellipse };
 // As the config, the state folder and the web page write it.
 inline const char* shape_name(ObjectShape s) {

@@ -799,6 +799,7 @@ LoadResult load_from(const std::string& text, const std::string& file) {
         const std::string method = v.str("method");
         o.method = method == "difference" ? DetectMethod::Difference
                    : method == "marker"   ? DetectMethod::Marker
+                   : method == "edges"    ? DetectMethod::Edges
                                           : DetectMethod::Hsv;
         o.marker_dictionary = v.str("marker_dictionary");
         o.marker_id = v.opt_int("marker_id");

@@ -10,6 +10,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "common/region.hpp"
+#include "vision/edge_outline.hpp"
 
 namespace ranged {
 
@@ -65,6 +66,30 @@ std::optional<double> area_edge(const cv::Vec3f* p, int n, int edge, bool rising
     }
     // Sample i spans [i - 0.5, i + 0.5]; a rising edge at e covers (b + 0.5 - e) of the window.
     return rising ? (b + 0.5 - covered) : (a - 0.5 + covered);
+}
+
+// Sub-pixel edge along one profile by the gradient's peak: the local maximum of |d colour / d sample| nearest
+// `near` (within 4 samples), refined by a parabola through it and its neighbours. Method edges knows neither the
+// object's colour nor which side is the object, so the area method cannot be used; the gradient's peak is the
+// edge of a symmetrically blurred step. The step across the peak (3 samples each way) must reach `min_contrast`.
+std::optional<double> gradient_edge(const cv::Vec3f* p, int n, int near, double min_contrast) {
+    constexpr int kSearch = 4;
+    // In colour: |p(i + 1) - p(i - 1)| / 2 over the three channels (a red box on grey-green has its edge in red).
+    auto step = [&](int a, int b) { return static_cast<double>(cv::norm(p[b] - p[a])); };
+    auto grad = [&](int i) { return step(i - 1, i + 1) / 2; };
+    if (near - kSearch - 4 < 0 || near + kSearch + 4 >= n) return std::nullopt;
+    int best = -1;
+    for (int i = near - kSearch; i <= near + kSearch; ++i) {
+        const double g = grad(i);
+        if (g < grad(i - 1) || g < grad(i + 1)) continue;  // not a local maximum
+        if (step(i - 3, i + 3) < min_contrast) continue;
+        if (best < 0 || std::abs(i - near) < std::abs(best - near)) best = i;
+    }
+    if (best < 0) return std::nullopt;
+    const double gm = grad(best - 1), g0 = grad(best), gp = grad(best + 1);
+    const double den = gm - 2 * g0 + gp;
+    const double off = den < 0 ? std::clamp(0.5 * (gm - gp) / den, -0.5, 0.5) : 0.0;
+    return best + off;
 }
 
 }  // namespace
@@ -127,7 +152,7 @@ void hsv_range_mask(const cv::Mat& hsv, const std::array<int, 3>& lo, const std:
 }
 
 void MonoRanger::class_mask(const ObjectClass& c, const cv::Mat& bgr, const cv::Mat& hsv, cv::Mat& mask) const {
-    if (c.method == DetectMethod::Marker) {  // found by its pattern (find_markers), not by a colour
+    if (c.method == DetectMethod::Marker || c.method == DetectMethod::Edges) {  // found by find_markers, find_edges
         mask = cv::Mat::zeros(bgr.size(), CV_8U);
         return;
     }
@@ -157,7 +182,8 @@ void MonoRanger::build_masks(const cv::Mat& small_bgr, const cv::Mat& small_hsv,
     masks.resize(classes_.size());
     static const cv::Mat kernel = cv::getStructuringElement(cv::MORPH_RECT, {3, 3});
     for (size_t i = 0; i < classes_.size(); ++i) {
-        if (classes_[i].method == DetectMethod::Marker) continue;  // no colour mask: found by find_markers
+        // No colour mask: found by find_markers or find_edges.
+        if (classes_[i].method == DetectMethod::Marker || classes_[i].method == DetectMethod::Edges) continue;
         class_mask(classes_[i], small_bgr, small_hsv, masks[i]);
         // Opening removes isolated noise pixels (the papers' median + morphology, at 1/16 of the cost).
         cv::morphologyEx(masks[i], masks[i], cv::MORPH_OPEN, kernel);
@@ -324,13 +350,24 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure(size_t ci, const cv::Ma
         if (!part) return std::nullopt;
         outline = std::move(*part);
     }
+    return measure_outline(ci, patch, roi.tl(), outline, mask, bgr.size(), EdgeLocator::Area);
+}
+
+std::optional<MonoRanger::Candidate> MonoRanger::measure_outline(size_t ci, const cv::Mat& patch, cv::Point patch_tl,
+                                                                 const std::vector<cv::Point>& outline,
+                                                                 const cv::Mat& mask, cv::Size image,
+                                                                 EdgeLocator locator) const {
+    const ObjectClass& c = classes_[ci];
     const cv::Rect box = cv::boundingRect(outline);
+    const cv::Point roi_tl = patch_tl;
 
     Candidate cand;
     cand.class_index = ci;
-    cand.bbox = box + roi.tl();
-    const bool touch_x = cand.bbox.x <= 0 || cand.bbox.x + cand.bbox.width >= bgr.cols;
-    const bool touch_y = cand.bbox.y <= 0 || cand.bbox.y + cand.bbox.height >= bgr.rows;
+    cand.bbox = box + roi_tl;
+    // Method edges sees no edges in the image's outermost 3 pixels (edge_outlines), so its outline stops short.
+    const int border = locator == EdgeLocator::Gradient ? 4 : 0;
+    const bool touch_x = cand.bbox.x <= border || cand.bbox.x + cand.bbox.width >= image.width - border;
+    const bool touch_y = cand.bbox.y <= border || cand.bbox.y + cand.bbox.height >= image.height - border;
     // With other_size_m either side may be the one measured, so any border cuts it.
     cand.cut_off = (c.dimension == Dimension::Width && touch_x) || (c.dimension == Dimension::Height && touch_y) ||
                    ((c.dimension == Dimension::Max || c.other_size_m) && (touch_x || touch_y));
@@ -394,10 +431,13 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure(size_t ci, const cv::Ma
                 count_set(o, start - kReach, start - 2) > 1 || count_set(o, end + 2, end + kReach) > 1)
                 continue;
             const auto* line = colours.ptr<cv::Vec3f>(r);
-            auto e1 = area_edge(line, len, start, true, levels_.contrast_min);
-            auto e2 = area_edge(line, len, end, false, levels_.contrast_min);
+            const bool by_area = locator == EdgeLocator::Area;
+            auto e1 = by_area ? area_edge(line, len, start, true, levels_.contrast_min)
+                              : gradient_edge(line, len, start + 1, levels_.contrast_min);
+            auto e2 = by_area ? area_edge(line, len, end, false, levels_.contrast_min)
+                              : gradient_edge(line, len, end - 1, levels_.contrast_min);
             if (!e1 || !e2) continue;
-            const cv::Point2d base = ax.centre + offsets[static_cast<size_t>(r)] * b + cv::Point2d(roi.tl());
+            const cv::Point2d base = ax.centre + offsets[static_cast<size_t>(r)] * b + cv::Point2d(roi_tl);
             first.push_back(base + (t0 + *e1) * a);
             second.push_back(base + (t0 + *e2) * a);
         }
@@ -696,6 +736,54 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure_marker(size_t ci, const
     return cand;
 }
 
+void MonoRanger::find_edges(const cv::Mat& bgr, std::vector<Candidate>& cands) const {
+    const cv::Rect image(0, 0, bgr.cols, bgr.rows);
+    for (size_t ci = 0; ci < classes_.size(); ++ci) {
+        const ObjectClass& c = classes_[ci];
+        if (c.method != DetectMethod::Edges) continue;
+        // Only the region's box is searched: edges elsewhere can neither be the object nor join its outline.
+        cv::Rect roi = image;
+        if (!c.region_px.empty()) {
+            std::vector<cv::Point> pts;
+            for (const auto& p : c.region_px) pts.emplace_back(static_cast<int>(std::lround(p.x)), static_cast<int>(std::lround(p.y)));
+            roi = cv::boundingRect(pts) & image;
+        }
+        if (roi.width < 16 || roi.height < 16) continue;
+        EdgeOutlineParams params;
+        // A step at the least measurable contrast makes a Sobel L1 magnitude of about four times it.
+        params.min_high = 4 * levels_.contrast_min;
+        params.max_outlines = static_cast<size_t>(c.max_count);
+        // A region 960 pixels wide or more is searched at half resolution (Sobel and Canny in colour cost about
+        // 4 ms per 100,000 pixels here); its outlines are then good to a pixel or two, and their sides are
+        // measured at full resolution (measure_outline searches 4 pixels either side). Below that, a half
+        // resolution merges a thin frame round an object with what lies beyond it.
+        const int scale = roi.width >= 960 ? 2 : 1;
+        cv::Mat search = bgr(roi);
+        if (scale > 1) cv::resize(search, search, cv::Size(roi.width / scale, roi.height / scale), 0, 0, cv::INTER_AREA);
+        params.min_area_px = c.min_area_px / (scale * scale);
+        params.max_area_px = static_cast<double>(c.max_area_px) / (scale * scale);
+        auto outlines = edge_outlines(search, params, [&](const std::vector<cv::Point>& o) { return shape_fits(c, o); });
+        for (auto& o : outlines)
+            for (auto& p : o) p = p * scale + cv::Point(scale / 2, scale / 2);
+        std::vector<Candidate> mine;
+        for (const auto& o : outlines) {
+            if (static_cast<int>(mine.size()) >= c.max_count) break;
+            const cv::Rect b = cv::boundingRect(o) + roi.tl();
+            if (!box_in_region(c.region_px, b)) continue;
+            const int margin = kEdgeWindowPx + 8;
+            const cv::Rect pr = cv::Rect(b.x - margin, b.y - margin, b.width + 2 * margin, b.height + 2 * margin) & image;
+            std::vector<cv::Point> shifted(o.size());
+            const cv::Point shift = roi.tl() - pr.tl();
+            for (size_t k = 0; k < o.size(); ++k) shifted[k] = o[k] + shift;
+            cv::Mat filled = cv::Mat::zeros(pr.size(), CV_8U);
+            cv::drawContours(filled, std::vector<std::vector<cv::Point>>{shifted}, 0, cv::Scalar(255), cv::FILLED);
+            auto cand = measure_outline(ci, bgr(pr), pr.tl(), shifted, filled, bgr.size(), EdgeLocator::Gradient);
+            if (cand) mine.push_back(*cand);
+        }
+        cands.insert(cands.end(), mine.begin(), mine.end());
+    }
+}
+
 std::vector<ObjectReport> MonoRanger::track(std::vector<Candidate>& cands) {
     for (auto& t : tracks_) ++t.missed;
     std::vector<ObjectReport> out;
@@ -821,6 +909,19 @@ void MonoRanger::measure_levels(const cv::Mat& bgr, const cv::Mat& small) {
 std::string MonoRanger::visibility(const ObjectClass& c) const {
     const Levels& l = levels_;
     const std::string name = "class '" + c.name + "': ";
+    if (c.method == DetectMethod::Edges) {
+        // An outline needs edges: a frame blown out or too dark has none strong enough to be measured.
+        if (l.white_fraction > 0.9)
+            return name + "too bright: " + std::to_string(static_cast<int>(std::lround(100 * l.white_fraction))) +
+                   " % of the frame is blown out to white, where an object's edges are lost";
+        if (l.grey_span < 3)
+            return name + "too flat: the frame's grey levels span " + std::to_string(l.grey_span) +
+                   " (1st to 99th percentile): no picture; fogged, covered or a constant frame";
+        if (l.value_top < 4 * l.contrast_min)
+            return name + "too dark: the brightest 0.1 % of the frame is at " + std::to_string(l.value_top) +
+                   ", too near the noise for an object's edges to be measured";
+        return {};
+    }
     if (c.method == DetectMethod::Marker) {
         // A marker is black on white: it needs the two told apart, not a colour.
         if (l.white_fraction > 0.9)
@@ -912,6 +1013,7 @@ std::vector<ObjectReport> MonoRanger::process(const cv::Mat& bgr, MonoTimings* t
     const auto t1 = Clock::now();
     std::vector<Candidate> cands;
     find_markers(bgr, cands);
+    find_edges(bgr, cands);
     ++marker_frames_;
     not_visible_.clear();
     for (size_t ci = 0; ci < classes_.size(); ++ci) {
