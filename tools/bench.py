@@ -226,8 +226,9 @@ def methods_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     """Mono per method on synthesized holds: hsv and difference on the 0.20 m red box (distances preset), marker on
     a 0.15 m ArUco marker facing the camera and turned 45 degrees (marker preset), beside OpenCV's own marker
     pipeline with its corner refinements; measured %, median and p90 absolute error, ms per frame on one core."""
-    rows = ["| method | scene | exposure | frames | measured % | median abs error % | p90 % | ms per frame median "
-            "| p99 |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    rows = ["| method | scene | exposure | distance band m | frames | measured % | median abs error % | p90 % "
+            "| ms per frame median | p99 |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    bands = ((0.0, 1.0), (1.0, 3.0), (3.0, 5.0))
     box = red_box(v_min=40)
     colour = {"hsv": box, "difference": {"name": "red_box", "method": "difference", "channel": "red",
                                          "size_m": box["size_m"]},
@@ -256,10 +257,43 @@ def methods_table(build: Path, cache: Path, tmp: Path) -> list[str]:
                     results[f"OpenCV ArucoDetector ({refine.lower()}) + solvePnP IPPE_SQUARE"] = (
                         z, statistics.median(ms), ms[min(len(ms) - 1, int(0.99 * len(ms)))])
             for name, (measured, med_ms, p99_ms) in results.items():
-                m, e = _errors(truth, idx, measured)
-                med = f"{statistics.median(e):.2f}" if e else "-"
-                rows.append(f"| {name} | {scene} | {exposure}x | {len(idx)} | {m:.0f} | {med} | {_q(e, 0.9)} | "
-                            f"{med_ms:.2f} | {p99_ms:.2f} |")
+                for lo, hi in bands:
+                    band = [i for i in idx if lo < truth[i]["objects"][0]["distance_m"] <= hi + 1e-9]
+                    if not band:
+                        continue
+                    m, e = _errors(truth, band, measured)
+                    med = f"{statistics.median(e):.2f}" if e else "-"
+                    rows.append(f"| {name} | {scene} | {exposure}x | {lo:g}-{hi:g} | {len(band)} | {m:.0f} | {med} | "
+                                f"{_q(e, 0.9)} | {med_ms:.2f} | {p99_ms:.2f} |")
+    return rows
+
+
+def chessboard_table(build: Path, tmp: Path) -> list[str]:
+    """The board of OpenCV's real chessboard photos ranged by method edges, by a colour class for its white paper,
+    and by the plain outline method on the same colour mask (tools/chessboard_views.py)."""
+    import chessboard_views as cbv
+
+    data = ROOT.parent / "shared" / "data" / "opencv-stereo-calib"
+    if not data.is_dir():
+        return [f"(skipped: {data} not found)"]
+    results = {m: cbv.range_views(build / "ranged", m, data, tmp) for m in ("edges", "hsv")}
+    calib = data / "left_intrinsics.yml"
+    plain = _plain_outline([data / r.view.file for r in results["hsv"]], calib, cbv.CLASSES["hsv"])
+    results["plain outline (OpenCV minAreaRect, same colour mask)"] = [
+        cbv.Result(r.view, d, False, 0, 0.0) for r, d in zip(results["hsv"], plain, strict=True)]
+    rows = cbv.table(results)
+    rows.append("")
+    rows.append("| method | views found (of 13) | within 20 deg found (of 4) | median abs error vs pinhole % "
+                "| median abs error vs z % (within 20 deg) | ms per photo median |")
+    rows.append("| --- | --- | --- | --- | --- | --- |")
+    for m, rs in results.items():
+        found = [r for r in rs if r.distance_m is not None]
+        frontal = [r for r in found if r.view.tilt_deg <= cbv.FRONTAL_DEG]
+        ph = [abs(r.error_pct(r.view.pinhole_m)) for r in found]
+        zz = [abs(r.error_pct(r.view.z_m)) for r in frontal]
+        ms = statistics.median(r.ms for r in rs) if rs[0].ms else float("nan")
+        rows.append(f"| {m} | {len(found)} | {len(frontal)} | {statistics.median(ph) if ph else float('nan'):.2f} "
+                    f"| {statistics.median(zz) if zz else float('nan'):.2f} | {ms:.2f} |")
     return rows
 
 
@@ -1125,6 +1159,12 @@ def main() -> int:
                   "pipeline in Python, one thread, detection and pose, with PyPI's OpenCV "
                   f"{__import__('cv2').__version__}: its times are of another OpenCV version)\n")
             print("\n".join(methods_table(build, cache, tmp)))
+            print()
+            print("## Mono on real photos: OpenCV's 13 chessboard views (640x480 webcam), the board's white paper "
+                  "(232.4 x 179.5 mm) ranged with the reference calibration; truth z_m from the board's pose, "
+                  "pinhole_m what a perfect D = f L / w measurement reads at the view's tilt; * within 20 degrees "
+                  "of frontal\n")
+            print("\n".join(chessboard_table(build, tmp)))
             print()
         if args.only in (None, "outline"):
             print("## Mono on printed, turned boxes (0.30 x 0.18 m, a dark label band and a white logo inside; 0.6 to "

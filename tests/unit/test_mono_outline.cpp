@@ -230,3 +230,59 @@ TEST(MonoShape, AClassLooksOnlyInItsRegion) {
     c.region_px = {{400, 0}, {640, 0}, {640, 480}, {400, 480}};
     EXPECT_TRUE(range_once(c, img).has_value());
 }
+
+namespace {
+
+ObjectClass edges_class() {
+    ObjectClass c = red_class(DetectMethod::Edges);
+    c.shape = ObjectShape::Rectangle;
+    c.other_size_m = 0.18;
+    return c;
+}
+
+}  // namespace
+
+TEST(MonoEdges, AnObjectIsItsOutlineOfEdgesWithPrintInsideAndTurned) {
+    // No colour is known to method edges: the outline of strong edges, with print inside it, is the object.
+    const ObjectClass c = edges_class();
+    for (double angle : {0.0, 25.0, -40.0, 70.0}) {
+        const auto d = range_once(c, render({{320.4, 210.7}, 200, 120, angle}));
+        ASSERT_TRUE(d.has_value()) << angle;
+        EXPECT_NEAR(*d / truth_m(c, 200) - 1, 0, 0.01) << angle;
+    }
+}
+
+TEST(MonoEdges, ADimSceneStillHasItsOutline) {
+    const ObjectClass c = edges_class();
+    std::string why;
+    const auto d = range_once(c, render({{300, 210}, 180, 108, 10}, 0.25, 1.5), &why);
+    ASSERT_TRUE(d.has_value()) << why;
+    EXPECT_NEAR(*d / truth_m(c, 180) - 1, 0, 0.02);
+    EXPECT_EQ(why, "");
+}
+
+TEST(MonoEdges, AThinThingTouchingTheObjectIsNotPartOfIt) {
+    // A cable across the background runs into the box's side: its edges join the box's outline, which is then
+    // no rectangle until the opening takes the cable off.
+    const ObjectClass c = edges_class();
+    const Shape s{{320, 220}, 200, 120, 0};
+    cv::Mat img = render(s);
+    cv::line(img, {0, 100}, {221, 230}, cv::Scalar(20, 20, 20), 3);
+    const auto d = range_once(c, img);
+    ASSERT_TRUE(d.has_value());
+    EXPECT_NEAR(*d / truth_m(c, 200) - 1, 0, 0.01);
+}
+
+TEST(MonoEdges, NoShapeNoObject) {
+    // A disc and an empty scene are not a 0.30 x 0.18 m rectangle.
+    const ObjectClass c = edges_class();
+    cv::Mat scene = render({{320, 240}, 150, 90, 0}, 1.0, 2.0, false);
+    cv::rectangle(scene, cv::Rect(200, 150, 260, 180), kBackground, cv::FILLED);
+    EXPECT_FALSE(range_once(c, scene).has_value());
+    cv::circle(scene, {320, 240}, 70, kRed, cv::FILLED);
+    EXPECT_FALSE(range_once(c, scene).has_value());
+    // A scene with no picture says so.
+    std::string why;
+    range_once(c, cv::Mat(kHeight, kWidth, CV_8UC3, cv::Scalar(128, 128, 128)), &why);
+    EXPECT_NE(why.find("too flat"), std::string::npos) << why;
+}
