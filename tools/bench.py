@@ -227,7 +227,8 @@ def methods_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     a 0.15 m ArUco marker facing the camera and turned 45 degrees (marker preset), beside OpenCV's own marker
     pipeline with its corner refinements; measured %, median and p90 absolute error, ms per frame on one core."""
     rows = ["| method | scene | exposure | distance band m | frames | measured % | median abs error % | p90 % "
-            "| ms per frame median | p99 |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+            "| extra objects | ms per frame median | p99 |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     bands = ((0.0, 1.0), (1.0, 3.0), (3.0, 5.0))
     box = red_box(v_min=40)
     colour = {"hsv": box, "difference": {"name": "red_box", "method": "difference", "channel": "red",
@@ -243,6 +244,7 @@ def methods_table(build: Path, cache: Path, tmp: Path) -> list[str]:
             idx = [i for i, t in enumerate(truth) if t["objects"] and t["objects"][0]["in_full_view"]
                    and t["objects"][0]["distance_m"] <= 5.0 + 1e-9 and _settled(truth, i)]
             results: dict[str, tuple[list[float | None], float, float]] = {}
+            extra: dict[str, list[int]] = {}  # per frame, the objects beyond the one object in the scene
             for name, obj in classes.items():
                 cfg = tmp / "method.toml"
                 cfg.write_text(f'[camera]\nsource = "{info["source"]}"\ncalibration = "{info["calibration"]}"\n\n'
@@ -250,6 +252,7 @@ def methods_table(build: Path, cache: Path, tmp: Path) -> list[str]:
                 recs, summ = daemon_run(build, cfg, tmp, pin=True)
                 results[f"ours, {name}"] = ([r["objects"][0]["distance_m"] if r["objects"] else None for r in recs],
                                             summ["processing_ms"]["median"], summ["processing_ms"]["p99"])
+                extra[f"ours, {name}"] = [max(0, len(r["objects"]) - 1) for r in recs]
             if scene == "marker":
                 for refine in ("SUBPIX", "APRILTAG"):
                     z, ms = _opencv_marker_peer(info, refine, tag["size_m"])
@@ -263,8 +266,9 @@ def methods_table(build: Path, cache: Path, tmp: Path) -> list[str]:
                         continue
                     m, e = _errors(truth, band, measured)
                     med = f"{statistics.median(e):.2f}" if e else "-"
+                    more = str(sum(extra[name][i] for i in band)) if name in extra else "-"
                     rows.append(f"| {name} | {scene} | {exposure}x | {lo:g}-{hi:g} | {len(band)} | {m:.0f} | {med} | "
-                                f"{_q(e, 0.9)} | {med_ms:.2f} | {p99_ms:.2f} |")
+                                f"{_q(e, 0.9)} | {more} | {med_ms:.2f} | {p99_ms:.2f} |")
     return rows
 
 
@@ -276,7 +280,7 @@ def chessboard_table(build: Path, tmp: Path) -> list[str]:
     data = ROOT.parent / "shared" / "data" / "opencv-stereo-calib"
     if not data.is_dir():
         return [f"(skipped: {data} not found)"]
-    results = {m: cbv.range_views(build / "ranged", m, data, tmp) for m in ("edges", "hsv")}
+    results = {m: cbv.range_views(build / "ranged", m, data, tmp) for m in cbv.CLASSES}
     calib = data / "left_intrinsics.yml"
     plain = _plain_outline([data / r.view.file for r in results["hsv"]], calib, cbv.CLASSES["hsv"])
     results["plain outline (OpenCV minAreaRect, same colour mask)"] = [
@@ -284,16 +288,18 @@ def chessboard_table(build: Path, tmp: Path) -> list[str]:
     rows = cbv.table(results)
     rows.append("")
     rows.append("| method | views found (of 13) | within 20 deg found (of 4) | median abs error vs pinhole % "
-                "| median abs error vs z % (within 20 deg) | ms per photo median |")
+                "| median abs error vs z % (within 20 deg) | ms per photo (one cold frame; steady ms above) |")
     rows.append("| --- | --- | --- | --- | --- | --- |")
     for m, rs in results.items():
         found = [r for r in rs if r.distance_m is not None]
         frontal = [r for r in found if r.view.tilt_deg <= cbv.FRONTAL_DEG]
         ph = [abs(r.error_pct(r.view.pinhole_m)) for r in found]
         zz = [abs(r.error_pct(r.view.z_m)) for r in frontal]
-        ms = statistics.median(r.ms for r in rs) if rs[0].ms else float("nan")
-        rows.append(f"| {m} | {len(found)} | {len(frontal)} | {statistics.median(ph) if ph else float('nan'):.2f} "
-                    f"| {statistics.median(zz) if zz else float('nan'):.2f} | {ms:.2f} |")
+        def med(v: list[float]) -> str:
+            return f"{statistics.median(v):.2f}" if v else "-"
+
+        ms = med([r.ms for r in rs]) if rs[0].ms else "-"
+        rows.append(f"| {m} | {len(found)} | {len(frontal)} | {med(ph)} | {med(zz)} | {ms} |")
     return rows
 
 

@@ -35,6 +35,11 @@ CLASSES: dict[str, dict] = {
               "shape": "rectangle", "filter_frames": 1},
     "hsv": {"name": "board", "method": "hsv", "hsv_min": [0, 0, 170], "hsv_max": [179, 60, 255],
             "size_m": PAPER_M[0], "other_size_m": PAPER_M[1], "shape": "rectangle", "filter_frames": 1},
+    # The first paper's colour-minus-grey and a marker class, for the table: grey photos have no colour to
+    # subtract, and the board carries no marker, so neither can see it.
+    "difference": {"name": "board", "method": "difference", "channel": "red", "size_m": PAPER_M[0],
+                   "other_size_m": PAPER_M[1], "shape": "rectangle", "filter_frames": 1},
+    "marker": {"name": "board", "method": "marker", "size_m": PAPER_M[0], "filter_frames": 1},
 }
 
 

@@ -778,7 +778,9 @@ void MonoRanger::find_edges(const cv::Mat& bgr, std::vector<Candidate>& cands) c
             cv::Mat filled = cv::Mat::zeros(pr.size(), CV_8U);
             cv::drawContours(filled, std::vector<std::vector<cv::Point>>{shifted}, 0, cv::Scalar(255), cv::FILLED);
             auto cand = measure_outline(ci, bgr(pr), pr.tl(), shifted, filled, bgr.size(), EdgeLocator::Gradient);
-            if (cand) mine.push_back(*cand);
+            // Calibrated, an outline whose sides could not be measured is no object: nothing but its edges says
+            // it is one (a speck of texture closes a small rectangle too).
+            if (cand && (!calibration_ || cand->raw_m)) mine.push_back(*cand);
         }
         cands.insert(cands.end(), mine.begin(), mine.end());
     }
