@@ -116,6 +116,19 @@ def speed_table(build: Path, cache: Path, tmp: Path) -> list[str]:
                         f"{a['median_ms']:.3f} | {a['p99_ms']:.3f} | {a['fps']:.0f} | {a['peak_rss_mb']:.0f} | "
                         f"{base_name} | {b['median_ms']:.3f} | {b['p99_ms']:.3f} | "
                         f"{b['median_ms'] / max(a['median_ms'], 1e-9):.2f}x |")
+            if ours == "mono":
+                # Method edges on the same frames, the box as a square outline (it is opt-in, per class).
+                edges = {"name": "red_box", "method": "edges", "size_m": red_box()["size_m"],
+                         "other_size_m": red_box()["size_m"], "shape": "rectangle"}
+                ecfg = tmp / "cfg-edges.toml"
+                ecfg.write_text(cfg.read_text().replace(MONO_OBJECT, object_toml(edges)))
+                e = run_bench(build, ours, info, ecfg)
+                stages = ", ".join(f"{k} {v['median_ms']:.2f}/{v['p99_ms']:.2f}" for k, v in e["stages"].items())
+                rows.append(f"| mono, method edges (colour Sobel, Canny at up to 3 levels, outlines, shape check, "
+                            f"gradient-peak edges); stages median/p99 ms: {stages} | {size} | {e['median_ms']:.3f} | "
+                            f"{e['p99_ms']:.3f} | {e['fps']:.0f} | {e['peak_rss_mb']:.0f} | {base_name} | "
+                            f"{b['median_ms']:.3f} | {b['p99_ms']:.3f} | "
+                            f"{b['median_ms'] / max(e['median_ms'], 1e-9):.2f}x |")
     return rows
 
 

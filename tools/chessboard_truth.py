@@ -369,6 +369,45 @@ def visible_extent(image: Path, cam: Camera) -> dict[str, float | None]:
     return out
 
 
+def paper_extent(image: Path, cam: Camera) -> dict[str, float | None]:
+    """Where the white paper inside the card's grey frame ends, per side, in squares beyond the outer inner-corner
+    line: on profiles along the board's own axes through the middle of each border square that is white, going
+    outward, where the grey first falls below halfway to the darkest level beyond (the frame, or what lies behind
+    the card). The median over a side's white border squares. The outline an edge or colour method finds."""
+    img = cv2.imread(str(image), cv2.IMREAD_GRAYSCALE).astype(np.float32)
+    rvec, tvec = solve_pose(find_corners(image), cam)
+    u = np.linspace(-1.6, -0.1, 601)  # squares outward (-) of the inner-corner line
+    nx, ny = PATTERN[0] - 1, PATTERN[1] - 1
+    sides = {"left": lambda m: np.stack([u, np.full_like(u, m)], 1),
+             "right": lambda m: np.stack([nx - u, np.full_like(u, m)], 1),
+             "top": lambda m: np.stack([np.full_like(u, m), u], 1),
+             "bottom": lambda m: np.stack([np.full_like(u, m), ny - u], 1)}
+    out: dict[str, float | None] = {}
+    for side, path in sides.items():
+        found = []
+        across = range(-1, ny + 1) if side in ("left", "right") else range(-1, nx + 1)
+        for r in across:
+            board = path(r + 0.5) * SQUARE_M
+            pts = project(np.hstack([board, np.zeros((len(u), 1))]), rvec, tvec, cam).reshape(-1, 2).astype(np.float32)
+            if not ((pts[:, 0] >= 0) & (pts[:, 0] < img.shape[1] - 1) & (pts[:, 1] >= 0) &
+                    (pts[:, 1] < img.shape[0] - 1)).all():
+                continue
+            v = cv2.remap(img, pts[:, :1].copy(), pts[:, 1:].copy(), cv2.INTER_LINEAR).ravel()
+            inner = float(v[-40:].mean())
+            if inner < 150:  # a black border square
+                continue
+            outward = v[::-1]
+            mid = (inner + float(outward.min())) / 2
+            below = np.where(outward < mid)[0]
+            if not len(below):
+                continue
+            k = len(v) - 1 - int(below[0])
+            frac = (mid - v[k]) / (v[k + 1] - v[k]) if v[k + 1] != v[k] else 0.0
+            found.append(-(u[k] + frac * (u[k + 1] - u[k])))
+        out[side] = float(np.median(found)) if found else None
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", type=Path, default=DATA, help=f"the photos and intrinsics (default {DATA})")
@@ -378,6 +417,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--accuracy", action="store_true", help="print the truth's own accuracy estimate")
     ap.add_argument("--visible", action="store_true",
                     help="print where the photographed pattern's outer edges lie (the mount hides part of the border)")
+    ap.add_argument("--paper", action="store_true",
+                    help="print where the white paper inside the card's frame ends (the outline methods see)")
     args = ap.parse_args(argv)
     ref = left_camera(args.data)
     rows = [measure(p, ref) for p in views(args.data, "left")]
@@ -407,6 +448,20 @@ def main(argv: list[str] | None = None) -> int:
         h = (PATTERN[1] - 1 + med["top"] + med["bottom"]) * SQUARE_M
         print(f"the visible pattern: {1000 * w:.1f} x {1000 * h:.1f} mm (a whole board: "
               f"{1000 * BOARD_W_M:.0f} x {1000 * BOARD_H_M:.0f} mm)")
+    if args.paper:
+        print("\nwhite paper edge, squares beyond the outer inner-corner line")
+        sides: dict[str, list[float]] = {}
+        for p in views(args.data, "left"):
+            e = paper_extent(p, ref)
+            print(p.name, " ".join(f"{k} {v:.3f}" if v is not None else f"{k} -" for k, v in e.items()))
+            for k, v in e.items():
+                if v is not None:
+                    sides.setdefault(k, []).append(v)
+        med = {k: float(np.median(v)) for k, v in sides.items()}
+        print("median", " ".join(f"{k} {med[k]:.3f} (sd {float(np.std(sides[k])):.3f})" for k in med))
+        w = (PATTERN[0] - 1 + med["left"] + med["right"]) * SQUARE_M
+        h = (PATTERN[1] - 1 + med["top"] + med["bottom"]) * SQUARE_M
+        print(f"the white paper: {1000 * w:.1f} x {1000 * h:.1f} mm")
     return 0
 
 
