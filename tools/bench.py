@@ -37,6 +37,10 @@ MONO_OBJECT = object_toml(red_box(v_min=40))
 # recording needs); the stereo rows here render at 1x, where the box clears the demo's floors as well.
 STEREO_OBJECT = object_toml(red_box(name="red", s_min=100, v_min=40))
 
+# The demo box found by method edges instead: its face is square, and that shape is all edges knows of it.
+EDGES_BOX = {"name": "red_box", "method": "edges", "size_m": red_box()["size_m"], "other_size_m": red_box()["size_m"],
+             "shape": "rectangle"}
+
 # (The object tables have no braces: these stay format templates.)
 MONO_CONFIG = """
 [camera]
@@ -118,10 +122,12 @@ def speed_table(build: Path, cache: Path, tmp: Path) -> list[str]:
                         f"{b['median_ms'] / max(a['median_ms'], 1e-9):.2f}x |")
             if ours == "mono":
                 # Method edges on the same frames, the box as a square outline (it is opt-in, per class).
-                edges = {"name": "red_box", "method": "edges", "size_m": red_box()["size_m"],
-                         "other_size_m": red_box()["size_m"], "shape": "rectangle"}
+                edges = EDGES_BOX
                 ecfg = tmp / "cfg-edges.toml"
-                ecfg.write_text(cfg.read_text().replace(MONO_OBJECT, object_toml(edges)))
+                text = cfg.read_text()
+                if MONO_OBJECT not in text:
+                    raise SystemExit(f"bench: {cfg} has no demo class to replace with method edges")
+                ecfg.write_text(text.replace(MONO_OBJECT, object_toml(edges)))
                 e = run_bench(build, ours, info, ecfg)
                 stages = ", ".join(f"{k} {v['median_ms']:.2f}/{v['p99_ms']:.2f}" for k, v in e["stages"].items())
                 rows.append(f"| mono, method edges (colour Sobel, Canny at up to 3 levels, outlines, shape check, "
@@ -198,6 +204,11 @@ def accuracy_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     false_objects = sum(len(r["objects"]) for r in recs)
     rows.append("")
     rows.append(f"Empty noisy scene with 3 % lighting flicker: {false_objects} false objects in {len(recs)} frames.")
+    ecfg = tmp / "empty-edges.toml"
+    ecfg.write_text(cfg.read_text().replace(MONO_OBJECT, object_toml(EDGES_BOX)))
+    erecs = daemon_records(build, ecfg, tmp)
+    rows.append(f"The same with method edges (the box as a square outline): "
+                f"{sum(len(r['objects']) for r in erecs)} false objects in {len(erecs)} frames.")
     return rows
 
 
@@ -246,9 +257,7 @@ def methods_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     box = red_box(v_min=40)
     colour = {"hsv": box, "difference": {"name": "red_box", "method": "difference", "channel": "red",
                                          "size_m": box["size_m"]},
-              # The box's face is square: edges knows it by that shape alone, not by its paint.
-              "edges": {"name": "red_box", "method": "edges", "size_m": box["size_m"], "other_size_m": box["size_m"],
-                        "shape": "rectangle"}}
+              "edges": EDGES_BOX}
     tag = {"name": "tag", "method": "marker", "marker_id": 7, "size_m": 0.15}
     for exposure in (1.0, 0.25, 4.0):
         for scene, classes in (("distances", colour), ("marker", {"marker": tag})):
@@ -285,12 +294,16 @@ def methods_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     return rows
 
 
+def _median_cell(v: list[float]) -> str:
+    return f"{statistics.median(v):.2f}" if v else "-"
+
+
 def chessboard_table(build: Path, tmp: Path) -> list[str]:
     """The board of OpenCV's real chessboard photos ranged by method edges, by a colour class for its white paper,
     and by the plain outline method on the same colour mask (tools/chessboard_views.py)."""
     import chessboard_views as cbv
 
-    data = ROOT.parent / "shared" / "data" / "opencv-stereo-calib"
+    data = Path(os.environ.get("RANGED_SHARED_DATA", ROOT.parent / "shared" / "data")) / "opencv-stereo-calib"
     if not data.is_dir():
         return [f"(skipped: {data} not found)"]
     results = {m: cbv.range_views(build / "ranged", m, data, tmp) for m in cbv.CLASSES}
@@ -308,11 +321,8 @@ def chessboard_table(build: Path, tmp: Path) -> list[str]:
         frontal = [r for r in found if r.view.tilt_deg <= cbv.FRONTAL_DEG]
         ph = [abs(r.error_pct(r.view.pinhole_m)) for r in found]
         zz = [abs(r.error_pct(r.view.z_m)) for r in frontal]
-        def med(v: list[float]) -> str:
-            return f"{statistics.median(v):.2f}" if v else "-"
-
-        ms = med([r.ms for r in rs]) if rs[0].ms else "-"
-        rows.append(f"| {m} | {len(found)} | {len(frontal)} | {med(ph)} | {med(zz)} | {ms} |")
+        ms = _median_cell([r.ms for r in rs]) if rs[0].ms else "-"
+        rows.append(f"| {m} | {len(found)} | {len(frontal)} | {_median_cell(ph)} | {_median_cell(zz)} | {ms} |")
     return rows
 
 

@@ -399,7 +399,7 @@ def paper_extent(image: Path, cam: Camera) -> dict[str, float | None]:
             outward = v[::-1]
             mid = (inner + float(outward.min())) / 2
             below = np.where(outward < mid)[0]
-            if not len(below):
+            if not len(below) or below[0] == 0:  # none, or already below at the profile's outer end
                 continue
             k = len(v) - 1 - int(below[0])
             frac = (mid - v[k]) / (v[k + 1] - v[k]) if v[k + 1] != v[k] else 0.0
@@ -459,6 +459,9 @@ def main(argv: list[str] | None = None) -> int:
                     sides.setdefault(k, []).append(v)
         med = {k: float(np.median(v)) for k, v in sides.items()}
         print("median", " ".join(f"{k} {med[k]:.3f} (sd {float(np.std(sides[k])):.3f})" for k in med))
+        if len(med) < 4:
+            print("the white paper: not every side was measured")
+            return 0
         w = (PATTERN[0] - 1 + med["left"] + med["right"]) * SQUARE_M
         h = (PATTERN[1] - 1 + med["top"] + med["bottom"]) * SQUARE_M
         print(f"the white paper: {1000 * w:.1f} x {1000 * h:.1f} mm")

@@ -4,8 +4,9 @@ an object of known size, by method edges and by a colour class, and each view is
 The object either method sees is the board's white paper inside its grey card frame: its outline is the one
 closed strong edge round the pattern. Measured on all 13 views along the board's own axes from the PnP pose
 (the white's edge found going outward from the middle of each white border square), the paper inside the frame
-is 9.296 x 7.180 squares, i.e. 232.4 x 179.5 mm (sd under 0.01 squares view to view). The photographed black
-pattern is smaller (224.1 x 171.6 mm, the truth's README).
+is 9.296 x 7.180 squares, i.e. 232.4 x 179.5 mm (sd 0.006 to 0.033 squares per side, view to view;
+tools/chessboard_truth.py --paper). The photographed black pattern is smaller (224.1 x 171.6 mm, the truth's
+README).
 
 D = f L / w assumes the object faces the camera; a board tilted by t is foreshortened, so even a perfect
 measurement of the paper's width reads long by up to 1 / cos t. `pinhole_m` is what a perfect pinhole
@@ -30,7 +31,7 @@ FRONTAL_DEG = 20.0
 # The two classes a user would write for the board. Edges: the paper's outline, a 232.4 x 179.5 mm rectangle.
 # Colour: the white paper (every pixel is grey in these photos, so V and S are all there is); the black squares
 # are print inside it.
-CLASSES: dict[str, dict] = {
+CLASSES: dict[str, dict[str, object]] = {
     "edges": {"name": "board", "method": "edges", "size_m": PAPER_M[0], "other_size_m": PAPER_M[1],
               "shape": "rectangle", "filter_frames": 1},
     "hsv": {"name": "board", "method": "hsv", "hsv_min": [0, 0, 170], "hsv_max": [179, 60, 255],
@@ -89,8 +90,11 @@ class Result:
     others: int  # objects of the class that are not the board
     ms: float
 
-    def error_pct(self, ref_m: float) -> float | None:
-        return None if self.distance_m is None else 100 * (self.distance_m / ref_m - 1)
+    def error_pct(self, ref_m: float) -> float:
+        """The measured distance's error against ref_m, %; only for a result with a distance."""
+        if self.distance_m is None:
+            raise ValueError(f"{self.view.file}: not measured")
+        return 100 * (self.distance_m / ref_m - 1)
 
 
 def range_views(ranged: Path, method: str, data: Path, tmp: Path) -> list[Result]:
@@ -109,11 +113,15 @@ def range_views(ranged: Path, method: str, data: Path, tmp: Path) -> list[Result
                             "--summary-json", str(summ)], capture_output=True, text=True, timeout=120, check=False)
         if r.returncode != 0:
             raise RuntimeError(f"ranged failed on {v.file}:\n{r.stderr}")
-        objs = json.loads(rec.read_text(encoding="utf-8").splitlines()[0])["objects"]
+        lines = rec.read_text(encoding="utf-8").splitlines()
+        if not lines:
+            raise RuntimeError(f"ranged wrote no record for {v.file}:\n{r.stderr}")
+        objs = json.loads(lines[0])["objects"]
         board = [o for o in objs if _overlap(tuple(o["bbox"]), v.bbox) > 0.5 and o["bbox"][2] * o["bbox"][3] >
                  0.25 * v.bbox[2] * v.bbox[3]]
         best = max(board, key=lambda o: o["bbox"][2] * o["bbox"][3]) if board else None
-        d = fx * cls["size_m"] / best["extent_px"] if best and best.get("extent_px") else None
+        size_m = float(cls["size_m"])  # type: ignore[arg-type]
+        d = fx * size_m / best["extent_px"] if best and best.get("extent_px") else None
         out.append(Result(v, d, bool(best and best.get("cut_off")), len(objs) - (1 if best else 0),
                           json.loads(summ.read_text(encoding="utf-8"))["processing_ms"]["median"]))
     return out

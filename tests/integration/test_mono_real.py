@@ -3,6 +3,7 @@ distances are known independently from the board's pose (tests/data/chessboard-v
 ranged by method edges and by a colour class through the daemon, with the reference calibration and defaults."""
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -10,16 +11,14 @@ from conftest import shared_data
 from ranged_test import RANGED
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
-import chessboard_views as cv  # noqa: E402
+import chessboard_views as cbv  # noqa: E402
 
 
 def test_edges_ranges_the_near_frontal_views_to_their_pose(tmp_path: Path) -> None:
-    results = cv.range_views(RANGED, "edges", shared_data("opencv-stereo-calib"), tmp_path)
-    print("\n".join(cv.table({"edges": results})))
-    frontal = [r for r in results if r.view.tilt_deg <= cv.FRONTAL_DEG]
+    results = cbv.range_views(RANGED, "edges", shared_data("opencv-stereo-calib"), tmp_path)
+    print("\n".join(cbv.table({"edges": results})))
+    frontal = [r for r in results if r.view.tilt_deg <= cbv.FRONTAL_DEG]
     assert len(frontal) == 4
-    import math
-
     for r in frontal:
         assert r.distance_m is not None, r.view.file
         # The measurement itself: within 1.5 % of what a perfect pinhole measurement reads at this tilt.
@@ -37,9 +36,9 @@ def test_edges_ranges_the_near_frontal_views_to_their_pose(tmp_path: Path) -> No
 
 
 def test_a_colour_class_for_the_white_paper_ranges_the_level_views(tmp_path: Path) -> None:
-    results = cv.range_views(RANGED, "hsv", shared_data("opencv-stereo-calib"), tmp_path)
-    print("\n".join(cv.table({"hsv": results})))
-    frontal = [r for r in results if r.view.tilt_deg <= cv.FRONTAL_DEG]
+    results = cbv.range_views(RANGED, "hsv", shared_data("opencv-stereo-calib"), tmp_path)
+    print("\n".join(cbv.table({"hsv": results})))
+    frontal = [r for r in results if r.view.tilt_deg <= cbv.FRONTAL_DEG]
     # Views whose board is level (roll near 0): the paper's white is one region; measured to 2 % of the pinhole
     # ideal. (left07, turned 71 degrees, has its white squares cut apart by the black ones along a margin
     # under a pixel wide: no colour class sees it as one object; method edges does.)

@@ -286,3 +286,38 @@ TEST(MonoEdges, NoShapeNoObject) {
     range_once(c, cv::Mat(kHeight, kWidth, CV_8UC3, cv::Scalar(128, 128, 128)), &why);
     EXPECT_NE(why.find("too flat"), std::string::npos) << why;
 }
+
+TEST(MonoEdges, AnOutlineCutByTheSearchedAreaIsSaid) {
+    // A grey card on a darker wall, 1280x720 (searched at half resolution), running off the image's left edge; then
+    // whole in the image but cut by the class's region.
+    ObjectClass c = edges_class();
+    c.size_m = 0.30, c.other_size_m = 0.20;
+    auto scene = [](cv::Rect card) {
+        cv::Mat img(720, 1280, CV_8UC3, cv::Scalar(70, 72, 68));
+        cv::rectangle(img, card, cv::Scalar(170, 170, 170), cv::FILLED);
+        cv::GaussianBlur(img, img, cv::Size(0, 0), 0.8);
+        cv::Mat n(img.size(), CV_8UC3);
+        cv::randn(n, 0, 2);
+        img += n;
+        return img;
+    };
+    auto objects = [&](const ObjectClass& cls, const cv::Mat& img) {
+        MonoRanger r({cls});
+        r.set_calibration(focal_only_calibration(kFocalPx, {img.cols, img.rows}));
+        return r.process(img);
+    };
+    // 300 x 200 px with 40 px of its left side beyond the edge: still a 1.5 : 1 rectangle within 30 %.
+    auto cut = objects(c, scene({-40, 260, 300, 200}));
+    ASSERT_EQ(cut.size(), 1u);
+    EXPECT_TRUE(cut[0].cut_off);
+    auto whole = objects(c, scene({400, 260, 300, 200}));
+    ASSERT_EQ(whole.size(), 1u);
+    EXPECT_FALSE(whole[0].cut_off);
+    ASSERT_TRUE(whole[0].distance_m.has_value());
+    EXPECT_NEAR(*whole[0].distance_m / (kFocalPx * 0.30 / 300) - 1, 0, 0.01);
+    // The region's box ends 30 px inside the card's right side: what is searched holds a cut card.
+    c.region_px = {{0, 0}, {670, 0}, {670, 719}, {0, 719}};
+    auto in_region = objects(c, scene({400, 260, 300, 200}));
+    ASSERT_EQ(in_region.size(), 1u);
+    EXPECT_TRUE(in_region[0].cut_off);
+}

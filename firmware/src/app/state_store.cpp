@@ -184,7 +184,7 @@ DetectMethod method_from(const std::string& s) {
     if (s == "difference") return DetectMethod::Difference;
     if (s == "marker") return DetectMethod::Marker;
     if (s == "edges") return DetectMethod::Edges;
-    throw std::runtime_error("method: expected hsv, difference or marker, found \"" + s + "\"");
+    throw std::runtime_error("method: expected hsv, difference, marker or edges, found \"" + s + "\"");
 }
 // A whole number from 0 to `top` (a float, a negative or a huge number is refused, never wrapped).
 int whole(const json& j, int64_t top, const std::string& what) {

@@ -136,8 +136,9 @@ bool propose_class(const cv::Mat& bgr, const ProposalRequest& rq, ClassProposal&
     out.paint_fraction = static_cast<double>(dh.size()) / object_px;
     if (out.paint_fraction < 0.3) {
         error = "the object in --box is not coloured enough for a colour class: " + fixed(100 * out.paint_fraction, 0) +
-                " % of it has one hue with saturation 50 or more (grey, white and black objects need a coloured "
-                "marker on them)";
+                " % of it has one hue with saturation 50 or more (a grey, white or black object is found by its "
+                "outline instead: method = \"edges\" with shape = \"rectangle\" or \"ellipse\" and other_size_m; or "
+                "give it a coloured or printed marker)";
         return false;
     }
 

@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <array>
+#include <climits>
 #include <cmath>
+#include <cstdint>
 
 #include <opencv2/imgproc.hpp>
 
@@ -52,11 +54,44 @@ double magnitude_percentile(const cv::Mat& mag, double fraction) {
     return 4.0 * 1024;
 }
 
+// An object cut off by the image's edge has no edge along it: its outline is open there. Each set of edges that
+// reaches the border band is closed along the band's inner row or column, from its first touch to its last, as
+// if the image's edge were the object's.
+void close_at_border(cv::Mat& edges) {
+    const int b = kBorderPx;
+    const int last_x = edges.cols - 1 - b, last_y = edges.rows - 1 - b;
+    bool any = false;
+    for (int x = b; x <= last_x && !any; ++x) any = edges.at<uchar>(b, x) || edges.at<uchar>(last_y, x);
+    for (int y = b; y <= last_y && !any; ++y) any = edges.at<uchar>(y, b) || edges.at<uchar>(y, last_x);
+    if (!any) return;
+    cv::Mat labels;
+    const int n = cv::connectedComponents(edges, labels, 8, CV_32S);
+    // Per side, per set: the first and last touch along the side.
+    std::vector<std::array<int, 2>> span(static_cast<size_t>(n));
+    auto close_side = [&](bool row, int at, int from, int to) {
+        for (auto& sp : span) sp = {INT32_MAX, -1};
+        for (int i = from; i <= to; ++i) {
+            const int l = row ? labels.at<int>(at, i) : labels.at<int>(i, at);
+            if (l <= 0) continue;
+            auto& sp = span[static_cast<size_t>(l)];
+            sp[0] = std::min(sp[0], i), sp[1] = std::max(sp[1], i);
+        }
+        for (const auto& sp : span) {
+            if (sp[1] <= sp[0]) continue;
+            if (row) edges(cv::Range(at, at + 1), cv::Range(sp[0], sp[1] + 1)).setTo(255);
+            else edges(cv::Range(sp[0], sp[1] + 1), cv::Range(at, at + 1)).setTo(255);
+        }
+    };
+    close_side(true, b, b, last_x);
+    close_side(true, last_y, b, last_x);
+    close_side(false, b, b, last_y);
+    close_side(false, last_x, b, last_y);
+}
+
 }  // namespace
 
 std::vector<std::vector<cv::Point>> edge_outlines(const cv::Mat& image, const EdgeOutlineParams& params,
-                                                  const std::function<bool(const std::vector<cv::Point>&)>& fits,
-                                                  double* high_used) {
+                                                  const std::function<bool(const std::vector<cv::Point>&)>& fits) {
     std::vector<std::vector<cv::Point>> out;
     if (image.cols < 4 * kBorderPx || image.rows < 4 * kBorderPx) return out;
     cv::Mat dx, dy;
@@ -84,13 +119,12 @@ std::vector<std::vector<cv::Point>> edge_outlines(const cv::Mat& image, const Ed
     auto enough = [&] { return out.size() >= params.max_outlines; };
     // From the strongest edges down to the noise floor: an object with a strong outline is closed, and alone,
     // at a high threshold; a weaker one at a lower threshold, where texture may touch it (the opening below).
-    bool first = true;
+    double last_high = 0;
     for (double level : {0.5, 0.3, 0.18}) {
         if (enough()) break;
         const double high = std::max(floor_high, level * top);
-        if (!first && high <= floor_high) break;
-        if (first && high_used) *high_used = high;
-        first = false;
+        if (last_high > 0 && high >= last_high) break;  // at the floor already: no lower level to try
+        last_high = high;
         cv::Mat edges;
         cv::Canny(dx, dy, edges, std::max(high / 2, 2 * noise), high);
         edges.rowRange(0, kBorderPx).setTo(0);
@@ -99,6 +133,7 @@ std::vector<std::vector<cv::Point>> edge_outlines(const cv::Mat& image, const Ed
         edges.colRange(edges.cols - kBorderPx, edges.cols).setTo(0);
         // A 3x3 dilation closes the one-pixel gaps Canny leaves at corners and junctions.
         cv::dilate(edges, edges, cv::getStructuringElement(cv::MORPH_RECT, {3, 3}));
+        close_at_border(edges);
         std::vector<std::vector<cv::Point>> comps;
         cv::findContours(edges, comps, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_SIMPLE);
         std::vector<std::pair<double, size_t>> order;

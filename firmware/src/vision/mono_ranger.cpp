@@ -350,13 +350,13 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure(size_t ci, const cv::Ma
         if (!part) return std::nullopt;
         outline = std::move(*part);
     }
-    return measure_outline(ci, patch, roi.tl(), outline, mask, bgr.size(), EdgeLocator::Area);
+    return measure_outline(ci, patch, roi.tl(), outline, mask, image, 0, EdgeLocator::Area);
 }
 
 std::optional<MonoRanger::Candidate> MonoRanger::measure_outline(size_t ci, const cv::Mat& patch, cv::Point patch_tl,
                                                                  const std::vector<cv::Point>& outline,
-                                                                 const cv::Mat& mask, cv::Size image,
-                                                                 EdgeLocator locator) const {
+                                                                 const cv::Mat& mask, cv::Rect searched,
+                                                                 int border_px, EdgeLocator locator) const {
     const ObjectClass& c = classes_[ci];
     const cv::Rect box = cv::boundingRect(outline);
     const cv::Point roi_tl = patch_tl;
@@ -364,10 +364,8 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure_outline(size_t ci, cons
     Candidate cand;
     cand.class_index = ci;
     cand.bbox = box + roi_tl;
-    // Method edges sees no edges in the image's outermost 3 pixels (edge_outlines), so its outline stops short.
-    const int border = locator == EdgeLocator::Gradient ? 4 : 0;
-    const bool touch_x = cand.bbox.x <= border || cand.bbox.x + cand.bbox.width >= image.width - border;
-    const bool touch_y = cand.bbox.y <= border || cand.bbox.y + cand.bbox.height >= image.height - border;
+    const bool touch_x = cand.bbox.x <= searched.x + border_px || cand.bbox.br().x >= searched.br().x - border_px;
+    const bool touch_y = cand.bbox.y <= searched.y + border_px || cand.bbox.br().y >= searched.br().y - border_px;
     // With other_size_m either side may be the one measured, so any border cuts it.
     cand.cut_off = (c.dimension == Dimension::Width && touch_x) || (c.dimension == Dimension::Height && touch_y) ||
                    ((c.dimension == Dimension::Max || c.other_size_m) && (touch_x || touch_y));
@@ -752,7 +750,8 @@ void MonoRanger::find_edges(const cv::Mat& bgr, std::vector<Candidate>& cands) c
         EdgeOutlineParams params;
         // A step at the least measurable contrast makes a Sobel L1 magnitude of about four times it.
         params.min_high = 4 * levels_.contrast_min;
-        params.max_outlines = static_cast<size_t>(c.max_count);
+        // More outlines than max_count are asked for: some may be dropped below (no measurable sides).
+        params.max_outlines = static_cast<size_t>(4 * c.max_count);
         // A region 960 pixels wide or more is searched at half resolution (Sobel and Canny in colour cost about
         // 4 ms per 100,000 pixels here); its outlines are then good to a pixel or two, and their sides are
         // measured at full resolution (measure_outline searches 4 pixels either side). Below that, a half
@@ -760,16 +759,22 @@ void MonoRanger::find_edges(const cv::Mat& bgr, std::vector<Candidate>& cands) c
         const int scale = roi.width >= 960 ? 2 : 1;
         cv::Mat search = bgr(roi);
         if (scale > 1) cv::resize(search, search, cv::Size(roi.width / scale, roi.height / scale), 0, 0, cv::INTER_AREA);
-        params.min_area_px = c.min_area_px / (scale * scale);
+        params.min_area_px = static_cast<double>(c.min_area_px) / (scale * scale);
         params.max_area_px = static_cast<double>(c.max_area_px) / (scale * scale);
-        auto outlines = edge_outlines(search, params, [&](const std::vector<cv::Point>& o) { return shape_fits(c, o); });
+        auto in_region = [&](const std::vector<cv::Point>& o) {
+            const cv::Rect b = cv::boundingRect(o);
+            return box_in_region(c.region_px, cv::Rect(b.x * scale, b.y * scale, b.width * scale, b.height * scale) + roi.tl());
+        };
+        auto outlines = edge_outlines(search, params,
+                                      [&](const std::vector<cv::Point>& o) { return in_region(o) && shape_fits(c, o); });
         for (auto& o : outlines)
             for (auto& p : o) p = p * scale + cv::Point(scale / 2, scale / 2);
+        // No edges are seen in the search image's outermost 3 pixels (edge_outlines): an outline there was cut by
+        // the searched area's edge.
+        const int border_px = 4 * scale + 1;
         std::vector<Candidate> mine;
         for (const auto& o : outlines) {
-            if (static_cast<int>(mine.size()) >= c.max_count) break;
             const cv::Rect b = cv::boundingRect(o) + roi.tl();
-            if (!box_in_region(c.region_px, b)) continue;
             const int margin = kEdgeWindowPx + 8;
             const cv::Rect pr = cv::Rect(b.x - margin, b.y - margin, b.width + 2 * margin, b.height + 2 * margin) & image;
             std::vector<cv::Point> shifted(o.size());
@@ -777,11 +782,18 @@ void MonoRanger::find_edges(const cv::Mat& bgr, std::vector<Candidate>& cands) c
             for (size_t k = 0; k < o.size(); ++k) shifted[k] = o[k] + shift;
             cv::Mat filled = cv::Mat::zeros(pr.size(), CV_8U);
             cv::drawContours(filled, std::vector<std::vector<cv::Point>>{shifted}, 0, cv::Scalar(255), cv::FILLED);
-            auto cand = measure_outline(ci, bgr(pr), pr.tl(), shifted, filled, bgr.size(), EdgeLocator::Gradient);
+            auto cand = measure_outline(ci, bgr(pr), pr.tl(), shifted, filled, roi, border_px, EdgeLocator::Gradient);
             // Calibrated, an outline whose sides could not be measured is no object: nothing but its edges says
-            // it is one (a speck of texture closes a small rectangle too).
-            if (cand && (!calibration_ || cand->raw_m)) mine.push_back(*cand);
+            // it is one (a speck of texture closes a small rectangle too). One cut off by the searched area's edge
+            // is kept unmeasured: it may be near, and a zone takes a cut-off object as in it.
+            // (A speck cut off at the border closes there too: a cut-off outline is kept from 24 px a side, the
+            // least that the sides of a whole one are measured at, with their edge windows.)
+            const bool big = std::min(b.width, b.height) >= 24;
+            if (cand && (!calibration_ || cand->raw_m || (cand->cut_off && big))) mine.push_back(*cand);
         }
+        // The largest first, as for blobs: max_count keeps the nearest-looking.
+        std::sort(mine.begin(), mine.end(), [](const Candidate& a, const Candidate& b) { return a.bbox.area() > b.bbox.area(); });
+        if (static_cast<int>(mine.size()) > c.max_count) mine.resize(static_cast<size_t>(c.max_count));
         cands.insert(cands.end(), mine.begin(), mine.end());
     }
 }
@@ -988,7 +1000,7 @@ std::vector<ObjectReport> MonoRanger::process(const cv::Mat& bgr, MonoTimings* t
     std::vector<Blob> blobs;
     const int s2 = scale_ * scale_;
     for (size_t ci = 0; ci < classes_.size(); ++ci) {
-        if (masks[ci].empty()) continue;  // a marker class
+        if (masks[ci].empty()) continue;  // a marker or edges class: found without a colour mask
         std::vector<std::vector<cv::Point>> contours;
         cv::findContours(masks[ci], contours, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_SIMPLE);
         std::vector<Blob> found;

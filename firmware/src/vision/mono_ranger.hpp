@@ -86,13 +86,15 @@ private:
                                                           const cv::Mat& mask) const;
     std::optional<Candidate> measure(size_t class_index, const cv::Mat& bgr, cv::Rect roi) const;
     // How an outline's sides are located to a fraction of a pixel: by the area method from the class's colour and
-    // the background's (colour methods), or by the grey gradient's peak (method edges: no colour is known).
+    // the background's (colour methods), or by the colour gradient's peak (method edges: no colour is known).
     enum class EdgeLocator { Area, Gradient };
     // Measures an object whose outline (in `patch` coordinates; the patch's top left is `patch_tl` in the image)
     // is known: its box, cut_off and, calibrated, its extent along the outline's own axes and its distance.
+    // `searched`: the part of the image the outline was looked for in; an outline within `border_px` of its
+    // edge may run on beyond it (cut_off).
     std::optional<Candidate> measure_outline(size_t class_index, const cv::Mat& patch, cv::Point patch_tl,
                                              const std::vector<cv::Point>& outline, const cv::Mat& mask,
-                                             cv::Size image, EdgeLocator locator) const;
+                                             cv::Rect searched, int border_px, EdgeLocator locator) const;
     // Method edges: the class's objects as closed outlines of strong edges inside its region (edge_outline).
     void find_edges(const cv::Mat& bgr, std::vector<Candidate>& candidates) const;
     std::optional<Candidate> measure_marker(size_t class_index, const MarkerSighting& sighting, const cv::Mat& grey) const;
