@@ -313,14 +313,16 @@ def chessboard_table(build: Path, tmp: Path) -> list[str]:
         cbv.Result(r.view, d, False, 0, 0.0) for r, d in zip(results["hsv"], plain, strict=True)]
     rows = cbv.table(results)
     rows.append("")
-    rows.append("| method | views found (of 13) | within 20 deg found (of 4) | median abs error vs pinhole % "
-                "| median abs error vs z % (within 20 deg) | ms per photo (one cold frame; steady ms above) |")
+    rows.append("| method | views found (of 13) | within 20 deg found (of 4) | median abs error vs pinhole %, whole "
+                "views | median abs error vs z %, whole views within 20 deg | ms per photo (one cold frame; steady "
+                "ms above) |")
     rows.append("| --- | --- | --- | --- | --- | --- |")
     for m, rs in results.items():
         found = [r for r in rs if r.distance_m is not None]
         frontal = [r for r in found if r.view.tilt_deg <= cbv.FRONTAL_DEG]
-        ph = [abs(r.error_pct(r.view.pinhole_m)) for r in found]
-        zz = [abs(r.error_pct(r.view.z_m)) for r in frontal]
+        # Errors only where the whole board is in the photo: a cut-off one is measured from what is seen.
+        ph = [abs(r.error_pct(r.view.pinhole_m)) for r in found if r.view.inside]
+        zz = [abs(r.error_pct(r.view.z_m)) for r in frontal if r.view.inside]
         ms = _median_cell([r.ms for r in rs]) if rs[0].ms else "-"
         rows.append(f"| {m} | {len(found)} | {len(frontal)} | {_median_cell(ph)} | {_median_cell(zz)} | {ms} |")
     return rows
