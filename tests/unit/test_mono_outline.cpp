@@ -321,3 +321,16 @@ TEST(MonoEdges, AnOutlineCutByTheSearchedAreaIsSaid) {
     ASSERT_EQ(in_region.size(), 1u);
     EXPECT_TRUE(in_region[0].cut_off);
 }
+
+TEST(MonoEdges, TheImagesOwnBorderIsNoObject) {
+    // A letterboxed frame (dark rows and columns round the picture, as hallway.mpg has): its inner edge closes
+    // against the image's edge into a rectangle of the whole frame, with an aspect within the class's. Not an object.
+    ObjectClass c = edges_class();
+    c.size_m = 0.30, c.other_size_m = 0.23;
+    cv::Mat img(kHeight, kWidth, CV_8UC3, cv::Scalar(120, 122, 118));
+    cv::rectangle(img, cv::Rect(0, 0, kWidth, kHeight), cv::Scalar(5, 5, 5), 6);
+    cv::Mat n(img.size(), CV_8UC3);
+    cv::randn(n, 0, 2);
+    img += n;
+    EXPECT_FALSE(range_once(c, img).has_value());
+}

@@ -775,6 +775,11 @@ void MonoRanger::find_edges(const cv::Mat& bgr, std::vector<Candidate>& cands) c
         std::vector<Candidate> mine;
         for (const auto& o : outlines) {
             const cv::Rect b = cv::boundingRect(o) + roi.tl();
+            // An outline that runs along three or four sides of the searched area is that area's own border (a
+            // letterbox, the sensor's dark edge rows) closed against the image's edge: the frame, not an object.
+            const int sides = (b.x <= roi.x + border_px) + (b.y <= roi.y + border_px) +
+                              (b.br().x >= roi.br().x - border_px) + (b.br().y >= roi.br().y - border_px);
+            if (sides >= 3) continue;
             const int margin = kEdgeWindowPx + 8;
             const cv::Rect pr = cv::Rect(b.x - margin, b.y - margin, b.width + 2 * margin, b.height + 2 * margin) & image;
             std::vector<cv::Point> shifted(o.size());
@@ -785,11 +790,13 @@ void MonoRanger::find_edges(const cv::Mat& bgr, std::vector<Candidate>& cands) c
             auto cand = measure_outline(ci, bgr(pr), pr.tl(), shifted, filled, roi, border_px, EdgeLocator::Gradient);
             // Calibrated, an outline whose sides could not be measured is no object: nothing but its edges says
             // it is one (a speck of texture closes a small rectangle too). One cut off by the searched area's edge
-            // is kept unmeasured: it may be near, and a zone takes a cut-off object as in it.
-            // (A speck cut off at the border closes there too: a cut-off outline is kept from 24 px a side, the
-            // least that the sides of a whole one are measured at, with their edge windows.)
+            // is kept unmeasured: it may be near, and a zone takes a cut-off object as in it. So a cut-off outline
+            // must be at least 24 px a side (the least a whole one's sides are measured at, with their edge
+            // windows): clutter along the image's edge closes small rectangles there, and each would hold a
+            // stop zone (on the real hallway recording, a dozen a second at its top edge).
+            if (!cand) continue;
             const bool big = std::min(b.width, b.height) >= 24;
-            if (cand && (!calibration_ || cand->raw_m || (cand->cut_off && big))) mine.push_back(*cand);
+            if (cand->cut_off ? big : (!calibration_ || cand->raw_m)) mine.push_back(*cand);
         }
         // The largest first, as for blobs: max_count keeps the nearest-looking.
         std::sort(mine.begin(), mine.end(), [](const Candidate& a, const Candidate& b) { return a.bbox.area() > b.bbox.area(); });
