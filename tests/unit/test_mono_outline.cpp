@@ -315,6 +315,10 @@ TEST(MonoEdges, AnOutlineCutByTheSearchedAreaIsSaid) {
     EXPECT_FALSE(whole[0].cut_off);
     ASSERT_TRUE(whole[0].distance_m.has_value());
     EXPECT_NEAR(*whole[0].distance_m / (kFocalPx * 0.30 / 300) - 1, 0, 0.01);
+    // A small card cut by the top edge (16 x 40 px of it in view): clutter along an image's edge closes rectangles like
+    // it, and a zone would take each as in it; under 24 px a side a cut-off outline is no object.
+    auto small_cut = objects(c, scene({600, -12, 16, 52}));
+    EXPECT_TRUE(small_cut.empty());
     // The region's box ends 30 px inside the card's right side: what is searched holds a cut card.
     c.region_px = {{0, 0}, {670, 0}, {670, 719}, {0, 719}};
     auto in_region = objects(c, scene({400, 260, 300, 200}));
