@@ -24,4 +24,13 @@ inline bool box_in_region(const std::vector<PointPx>& region, const cv::Rect& b)
     return false;
 }
 
+// The region's bounding box within the image; the whole image for an empty region.
+inline cv::Rect region_box(const std::vector<PointPx>& region, const cv::Rect& image) {
+    if (region.empty()) return image;
+    std::vector<cv::Point> pts;
+    pts.reserve(region.size());
+    for (const auto& p : region) pts.emplace_back(static_cast<int>(p.x), static_cast<int>(p.y));
+    return cv::boundingRect(pts) & image;
+}
+
 }  // namespace ranged

@@ -5,6 +5,7 @@
 #include <climits>
 #include <cmath>
 #include <cstdint>
+#include <optional>
 
 #include <opencv2/imgproc.hpp>
 
@@ -88,6 +89,37 @@ void close_at_border(cv::Mat& edges) {
     close_side(false, last_x, b, last_y);
 }
 
+// The parts of a candidate's filled outline (`filled`, its bounding box's pixels, whose top left is `tl` in the
+// image; `side` its turned rectangle's smaller side) left by an opening with a disc of `frac` of that side, largest
+// first; nullopt when the disc is as large as the candidate. A large disc is applied at a reduced scale (its cost
+// grows with its size), and the parts found there are cut back out of the full-resolution outline, so they keep
+// its pixels.
+std::optional<std::vector<std::vector<cv::Point>>> opened_parts(const cv::Mat& filled, cv::Point tl, double side,
+                                                                double frac) {
+    const int k = std::max(5, static_cast<int>(frac * side));
+    if (k * 2 >= std::min(filled.cols, filled.rows)) return std::nullopt;
+    const int f = std::max(1, k / kOpenDiscPx);
+    cv::Mat small, opened;
+    if (f > 1) {
+        cv::resize(filled, small, cv::Size(std::max(1, filled.cols / f), std::max(1, filled.rows / f)), 0, 0,
+                   cv::INTER_AREA);
+        cv::threshold(small, small, 127, 255, cv::THRESH_BINARY);
+    } else {
+        small = filled;
+    }
+    const int ks = std::max(3, k / f) | 1;
+    cv::morphologyEx(small, opened, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_ELLIPSE, {ks, ks}));
+    if (f > 1) {
+        cv::resize(opened, opened, filled.size(), 0, 0, cv::INTER_NEAREST);
+        cv::dilate(opened, opened, cv::getStructuringElement(cv::MORPH_RECT, {2 * f + 1, 2 * f + 1}));
+        opened &= filled;
+    }
+    std::vector<std::vector<cv::Point>> parts;
+    cv::findContours(opened, parts, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_SIMPLE, tl);
+    std::sort(parts.begin(), parts.end(), [](const auto& a, const auto& b) { return cv::contourArea(a) > cv::contourArea(b); });
+    return parts;
+}
+
 }  // namespace
 
 std::vector<std::vector<cv::Point>> edge_outlines(const cv::Mat& image, const EdgeOutlineParams& params,
@@ -110,10 +142,10 @@ std::vector<std::vector<cv::Point>> edge_outlines(const cv::Mat& image, const Ed
                               static_cast<float>(b.y) + static_cast<float>(b.height) / 2);
         return std::any_of(out.begin(), out.end(), [&](const auto& o) { return cv::pointPolygonTest(o, mid, false) >= 0; });
     };
-    auto accept = [&](std::vector<cv::Point> c) {
+    auto accept = [&](const std::vector<cv::Point>& c) {
         const double a = cv::contourArea(c);
         if (a < params.min_area_px || a > params.max_area_px || inside_another(c) || !fits(c)) return false;
-        out.push_back(std::move(c));
+        out.push_back(c);
         return true;
     };
     auto enough = [&] { return out.size() >= params.max_outlines; };
@@ -147,46 +179,19 @@ std::vector<std::vector<cv::Point>> edge_outlines(const cv::Mat& image, const Ed
             if (enough()) break;
             if (inside_another(comps[i])) continue;
             if (accept(comps[i])) continue;
+            // Opened by ever larger discs until a part fits.
             const cv::RotatedRect rr = cv::minAreaRect(comps[i]);
-            const double side = std::min(rr.size.width, rr.size.height);
             const cv::Rect box = cv::boundingRect(comps[i]);
             cv::Mat filled = cv::Mat::zeros(box.size(), CV_8U);
             cv::drawContours(filled, comps, static_cast<int>(i), cv::Scalar(255), cv::FILLED, cv::LINE_8,
                              cv::noArray(), 0, -box.tl());
             for (double frac : {0.05, 0.10, 0.20}) {
-                const int k = std::max(5, static_cast<int>(frac * side));
-                if (k * 2 >= std::min(box.width, box.height)) break;
-                // A large disc is applied at a reduced scale (its cost grows with its size), the parts found there
-                // are then cut back out of the full-resolution outline, so they keep its pixels.
-                const int f = std::max(1, k / kOpenDiscPx);
-                cv::Mat small, opened;
-                if (f > 1) {
-                    cv::resize(filled, small, cv::Size(std::max(1, box.width / f), std::max(1, box.height / f)), 0, 0,
-                               cv::INTER_AREA);
-                    cv::threshold(small, small, 127, 255, cv::THRESH_BINARY);
-                } else {
-                    small = filled;
-                }
-                const int ks = std::max(3, k / f) | 1;
-                cv::morphologyEx(small, opened, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_ELLIPSE, {ks, ks}));
-                if (f > 1) {
-                    cv::resize(opened, opened, filled.size(), 0, 0, cv::INTER_NEAREST);
-                    cv::dilate(opened, opened, cv::getStructuringElement(cv::MORPH_RECT, {2 * f + 1, 2 * f + 1}));
-                    opened &= filled;
-                }
-                std::vector<std::vector<cv::Point>> parts;
-                cv::findContours(opened, parts, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_SIMPLE, box.tl());
-                std::sort(parts.begin(), parts.end(),
-                          [](const auto& a, const auto& b) { return cv::contourArea(a) > cv::contourArea(b); });
-                bool found = false;
-                for (auto& p : parts) {
-                    if (cv::contourArea(p) < params.min_area_px) break;
-                    if (accept(std::move(p))) {
-                        found = true;
-                        break;
-                    }
-                }
-                if (found) break;
+                const auto parts = opened_parts(filled, box.tl(), std::min(rr.size.width, rr.size.height), frac);
+                if (!parts) break;  // the disc would take the whole candidate
+                const auto fitting = std::find_if(parts->begin(), parts->end(), [&](const auto& p) {
+                    return cv::contourArea(p) >= params.min_area_px && accept(p);
+                });
+                if (fitting != parts->end()) break;
             }
         }
     }

@@ -151,8 +151,17 @@ void hsv_range_mask(const cv::Mat& hsv, const std::array<int, 3>& lo, const std:
     }
 }
 
+namespace {
+
+// Classes found by their pattern (find_markers) or their outline (find_edges), not by a colour mask.
+bool found_without_colour(const ObjectClass& c) {
+    return c.method == DetectMethod::Marker || c.method == DetectMethod::Edges;
+}
+
+}  // namespace
+
 void MonoRanger::class_mask(const ObjectClass& c, const cv::Mat& bgr, const cv::Mat& hsv, cv::Mat& mask) const {
-    if (c.method == DetectMethod::Marker || c.method == DetectMethod::Edges) {  // found by find_markers, find_edges
+    if (found_without_colour(c)) {
         mask = cv::Mat::zeros(bgr.size(), CV_8U);
         return;
     }
@@ -182,8 +191,7 @@ void MonoRanger::build_masks(const cv::Mat& small_bgr, const cv::Mat& small_hsv,
     masks.resize(classes_.size());
     static const cv::Mat kernel = cv::getStructuringElement(cv::MORPH_RECT, {3, 3});
     for (size_t i = 0; i < classes_.size(); ++i) {
-        // No colour mask: found by find_markers or find_edges.
-        if (classes_[i].method == DetectMethod::Marker || classes_[i].method == DetectMethod::Edges) continue;
+        if (found_without_colour(classes_[i])) continue;
         class_mask(classes_[i], small_bgr, small_hsv, masks[i]);
         // Opening removes isolated noise pixels (the papers' median + morphology, at 1/16 of the cost).
         cv::morphologyEx(masks[i], masks[i], cv::MORPH_OPEN, kernel);
@@ -359,11 +367,10 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure_outline(size_t ci, cons
                                                                  int border_px, EdgeLocator locator) const {
     const ObjectClass& c = classes_[ci];
     const cv::Rect box = cv::boundingRect(outline);
-    const cv::Point roi_tl = patch_tl;
 
     Candidate cand;
     cand.class_index = ci;
-    cand.bbox = box + roi_tl;
+    cand.bbox = box + patch_tl;
     const bool touch_x = cand.bbox.x <= searched.x + border_px || cand.bbox.br().x >= searched.br().x - border_px;
     const bool touch_y = cand.bbox.y <= searched.y + border_px || cand.bbox.br().y >= searched.br().y - border_px;
     // With other_size_m either side may be the one measured, so any border cuts it.
@@ -435,7 +442,7 @@ std::optional<MonoRanger::Candidate> MonoRanger::measure_outline(size_t ci, cons
             auto e2 = by_area ? area_edge(line, len, end, false, levels_.contrast_min)
                               : gradient_edge(line, len, end - 1, levels_.contrast_min);
             if (!e1 || !e2) continue;
-            const cv::Point2d base = ax.centre + offsets[static_cast<size_t>(r)] * b + cv::Point2d(roi_tl);
+            const cv::Point2d base = ax.centre + offsets[static_cast<size_t>(r)] * b + cv::Point2d(patch_tl);
             first.push_back(base + (t0 + *e1) * a);
             second.push_back(base + (t0 + *e2) * a);
         }
@@ -740,12 +747,7 @@ void MonoRanger::find_edges(const cv::Mat& bgr, std::vector<Candidate>& cands) c
         const ObjectClass& c = classes_[ci];
         if (c.method != DetectMethod::Edges) continue;
         // Only the region's box is searched: edges elsewhere can neither be the object nor join its outline.
-        cv::Rect roi = image;
-        if (!c.region_px.empty()) {
-            std::vector<cv::Point> pts;
-            for (const auto& p : c.region_px) pts.emplace_back(static_cast<int>(std::lround(p.x)), static_cast<int>(std::lround(p.y)));
-            roi = cv::boundingRect(pts) & image;
-        }
+        const cv::Rect roi = region_box(c.region_px, image);
         if (roi.width < 16 || roi.height < 16) continue;
         EdgeOutlineParams params;
         // A step at the least measurable contrast makes a Sobel L1 magnitude of about four times it.
@@ -930,30 +932,20 @@ void MonoRanger::measure_levels(const cv::Mat& bgr, const cv::Mat& small) {
 std::string MonoRanger::visibility(const ObjectClass& c) const {
     const Levels& l = levels_;
     const std::string name = "class '" + c.name + "': ";
-    if (c.method == DetectMethod::Edges) {
-        // An outline needs edges: a frame blown out or too dark has none strong enough to be measured.
+    if (c.method == DetectMethod::Marker || c.method == DetectMethod::Edges) {
+        // A marker is black on white and an outline is edges: they need light and dark told apart, not a colour.
+        const bool marker = c.method == DetectMethod::Marker;
         if (l.white_fraction > 0.9)
             return name + "too bright: " + std::to_string(static_cast<int>(std::lround(100 * l.white_fraction))) +
-                   " % of the frame is blown out to white, where an object's edges are lost";
+                   " % of the frame is blown out to white, where " +
+                   (marker ? "a marker's black cells are lost" : "an object's edges are lost");
         if (l.grey_span < 3)
             return name + "too flat: the frame's grey levels span " + std::to_string(l.grey_span) +
                    " (1st to 99th percentile): no picture; fogged, covered or a constant frame";
         if (l.value_top < 4 * l.contrast_min)
             return name + "too dark: the brightest 0.1 % of the frame is at " + std::to_string(l.value_top) +
-                   ", too near the noise for an object's edges to be measured";
-        return {};
-    }
-    if (c.method == DetectMethod::Marker) {
-        // A marker is black on white: it needs the two told apart, not a colour.
-        if (l.white_fraction > 0.9)
-            return name + "too bright: " + std::to_string(static_cast<int>(std::lround(100 * l.white_fraction))) +
-                   " % of the frame is blown out to white, where a marker's black cells are lost";
-        if (l.grey_span < 3)
-            return name + "too flat: the frame's grey levels span " + std::to_string(l.grey_span) +
-                   " (1st to 99th percentile): no picture; fogged, covered or a constant frame";
-        if (l.value_top < 4 * l.contrast_min)
-            return name + "too dark: the brightest 0.1 % of the frame is at " + std::to_string(l.value_top) +
-                   ", too near the noise to tell a marker's white from its black";
+                   (marker ? ", too near the noise to tell a marker's white from its black"
+                           : ", too near the noise for an object's edges to be measured");
         return {};
     }
     const bool needs_colour = c.method == DetectMethod::Difference || c.hsv_min[1] > 0;

@@ -10,6 +10,7 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "common/region.hpp"
 #include "common/text.hpp"
 
 namespace ranged {
@@ -105,12 +106,7 @@ StereoRanger::StereoRanger(const StereoConfig& config, StereoCalibration calibra
         if (z.source != ZoneSource::Stereo) continue;
         ZonePlan p;
         p.zone = k;
-        p.rect = image;
-        if (!z.region_px.empty()) {
-            std::vector<cv::Point> pts;
-            for (const auto& q : z.region_px) pts.emplace_back(static_cast<int>(q.x), static_cast<int>(q.y));
-            p.rect = cv::boundingRect(pts) & image;
-        }
+        p.rect = region_box(z.region_px, image);
         plan_zone(p);
         plans_.push_back(p);
     }
