@@ -100,6 +100,24 @@ def run_bench(build: Path, pipeline: str, info: dict, cfg: Path) -> dict:
     return json.loads(r.stdout)
 
 
+def _edges_config(cfg: Path, out: Path) -> Path:
+    """cfg, a MONO_CONFIG, with its demo class found by method edges instead (EDGES_BOX), written to out."""
+    text = cfg.read_text()
+    if MONO_OBJECT not in text:
+        raise SystemExit(f"bench: {cfg} has no demo class to replace with method edges")
+    out.write_text(text.replace(MONO_OBJECT, object_toml(EDGES_BOX)))
+    return out
+
+
+def _speed_row(name: str, size: str, ours: dict, base_name: str, base: dict) -> str:
+    """One row of the speed table: a pipeline's ranged_bench result beside its baseline's."""
+    stages = ", ".join(f"{k} {v['median_ms']:.2f}/{v['p99_ms']:.2f}" for k, v in ours["stages"].items())
+    return (f"| {name}; stages median/p99 ms: {stages} | {size} | "
+            f"{ours['median_ms']:.3f} | {ours['p99_ms']:.3f} | {ours['fps']:.0f} | {ours['peak_rss_mb']:.0f} | "
+            f"{base_name} | {base['median_ms']:.3f} | {base['p99_ms']:.3f} | "
+            f"{base['median_ms'] / max(ours['median_ms'], 1e-9):.2f}x |")
+
+
 def speed_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     rows = ["| pipeline (stages) | size | median ms | p99 ms | fps | peak RSS MB | baseline | baseline median ms "
             "| baseline p99 ms | ratio (baseline / ours) |",
@@ -113,28 +131,14 @@ def speed_table(build: Path, cache: Path, tmp: Path) -> list[str]:
             cfg = config_for(tmp, info, motion)
             a = run_bench(build, ours, info, cfg)
             b = run_bench(build, base, info, cfg)
-            stages = ", ".join(f"{k} {v['median_ms']:.2f}/{v['p99_ms']:.2f}" for k, v in a["stages"].items())
             base_name = {"paper": "paper mono pipeline (median 3x3, R-grey, Otsu, open/close, Canny, contours, box)",
                          "mog2": "OpenCV MOG2 alone, full resolution"}[base]
-            rows.append(f"| {ours}: {stage_names[ours]}; stages median/p99 ms: {stages} | {size} | "
-                        f"{a['median_ms']:.3f} | {a['p99_ms']:.3f} | {a['fps']:.0f} | {a['peak_rss_mb']:.0f} | "
-                        f"{base_name} | {b['median_ms']:.3f} | {b['p99_ms']:.3f} | "
-                        f"{b['median_ms'] / max(a['median_ms'], 1e-9):.2f}x |")
+            rows.append(_speed_row(f"{ours}: {stage_names[ours]}", size, a, base_name, b))
             if ours == "mono":
                 # Method edges on the same frames, the box as a square outline (it is opt-in, per class).
-                edges = EDGES_BOX
-                ecfg = tmp / "cfg-edges.toml"
-                text = cfg.read_text()
-                if MONO_OBJECT not in text:
-                    raise SystemExit(f"bench: {cfg} has no demo class to replace with method edges")
-                ecfg.write_text(text.replace(MONO_OBJECT, object_toml(edges)))
-                e = run_bench(build, ours, info, ecfg)
-                stages = ", ".join(f"{k} {v['median_ms']:.2f}/{v['p99_ms']:.2f}" for k, v in e["stages"].items())
-                rows.append(f"| mono, method edges (colour Sobel, Canny at up to 3 levels, outlines, shape check, "
-                            f"gradient-peak edges); stages median/p99 ms: {stages} | {size} | {e['median_ms']:.3f} | "
-                            f"{e['p99_ms']:.3f} | {e['fps']:.0f} | {e['peak_rss_mb']:.0f} | {base_name} | "
-                            f"{b['median_ms']:.3f} | {b['p99_ms']:.3f} | "
-                            f"{b['median_ms'] / max(e['median_ms'], 1e-9):.2f}x |")
+                e = run_bench(build, ours, info, _edges_config(cfg, tmp / "cfg-edges.toml"))
+                rows.append(_speed_row("mono, method edges (colour Sobel, Canny at up to 3 levels, outlines, shape "
+                                       "check, gradient-peak edges)", size, e, base_name, b))
     return rows
 
 
@@ -172,6 +176,10 @@ def _errors(truth: list[dict], idx: list[int], measured: list[float | None]) -> 
     return 100 * len(e) / len(idx), sorted(e)
 
 
+def _median_cell(v: list[float]) -> str:
+    return f"{statistics.median(v):.2f}" if v else "-"
+
+
 def _q(e: list[float], p: float) -> str:
     return f"{e[min(len(e) - 1, int(p * len(e)))]:.2f}" if e else "-"
 
@@ -194,8 +202,7 @@ def accuracy_table(build: Path, cache: Path, tmp: Path) -> list[str]:
                 continue
             m_o, e_o = _errors(truth, idx, ours)
             m_p, e_p = _errors(truth, idx, paper)
-            med_o = f"{statistics.median(e_o):.2f}" if e_o else "-"
-            med_p = f"{statistics.median(e_p):.2f}" if e_p else "-"
+            med_o, med_p = _median_cell(e_o), _median_cell(e_p)
             rows.append(f"| {exposure}x | {lo:.1f}-{hi:.1f} | {len(idx)} | {m_o:.0f} | {med_o} | {_q(e_o, 0.9)} | "
                         f"{m_p:.0f} | {med_p} | {_q(e_p, 0.9)} |")
     empty = recording(cache, "empty")
@@ -204,9 +211,7 @@ def accuracy_table(build: Path, cache: Path, tmp: Path) -> list[str]:
     false_objects = sum(len(r["objects"]) for r in recs)
     rows.append("")
     rows.append(f"Empty noisy scene with 3 % lighting flicker: {false_objects} false objects in {len(recs)} frames.")
-    ecfg = tmp / "empty-edges.toml"
-    ecfg.write_text(cfg.read_text().replace(MONO_OBJECT, object_toml(EDGES_BOX)))
-    erecs = daemon_records(build, ecfg, tmp)
+    erecs = daemon_records(build, _edges_config(cfg, tmp / "empty-edges.toml"), tmp)
     rows.append(f"The same with method edges (the box as a square outline): "
                 f"{sum(len(r['objects']) for r in erecs)} false objects in {len(erecs)} frames.")
     return rows
@@ -287,15 +292,11 @@ def methods_table(build: Path, cache: Path, tmp: Path) -> list[str]:
                     if not band:
                         continue
                     m, e = _errors(truth, band, measured)
-                    med = f"{statistics.median(e):.2f}" if e else "-"
+                    med = _median_cell(e)
                     more = str(sum(extra[name][i] for i in band)) if name in extra else "-"
                     rows.append(f"| {name} | {scene} | {exposure}x | {lo:g}-{hi:g} | {len(band)} | {m:.0f} | {med} | "
                                 f"{_q(e, 0.9)} | {more} | {med_ms:.2f} | {p99_ms:.2f} |")
     return rows
-
-
-def _median_cell(v: list[float]) -> str:
-    return f"{statistics.median(v):.2f}" if v else "-"
 
 
 def chessboard_table(build: Path, tmp: Path) -> list[str]:

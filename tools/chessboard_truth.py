@@ -22,7 +22,7 @@ import csv
 import math
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -332,22 +332,18 @@ def accuracy(data: Path, ref: Camera, right_ref: Camera) -> None:
         f"{p.name} {100 * (a / b - 1):+.2f} %" for p, a, b in zip(right_files, zr, zc, strict=True)))
 
 
-def visible_extent(image: Path, cam: Camera) -> dict[str, float | None]:
-    """Where the photographed pattern's outer edge lies, per side, in squares beyond the outer inner-corner line
-    (1.0 for a whole border square): on profiles along the board's own axes through the middle of each border
-    square that is black (the grey at the inner-corner line is dark), the edge is where the grey, going outward,
-    first rises above halfway to the level beyond. The median over a side's black border squares."""
+def _border_profiles(image: Path, cam: Camera, u: np.ndarray) -> Iterator[tuple[str, np.ndarray]]:
+    """For each border square of the board that is wholly in the photo, (side, grey levels): the grey on a profile
+    along the board's own axes through the square's middle, at `u` squares (negative: outward) from the outer
+    inner-corner line, from outside in."""
     img = cv2.imread(str(image), cv2.IMREAD_GRAYSCALE).astype(np.float32)
     rvec, tvec = solve_pose(find_corners(image), cam)
-    u = np.linspace(-1.3, -0.1, 481)  # squares outward (-) of the inner-corner line
     nx, ny = PATTERN[0] - 1, PATTERN[1] - 1
     sides = {"left": lambda m: np.stack([u, np.full_like(u, m)], 1),
              "right": lambda m: np.stack([nx - u, np.full_like(u, m)], 1),
              "top": lambda m: np.stack([np.full_like(u, m), u], 1),
              "bottom": lambda m: np.stack([np.full_like(u, m), ny - u], 1)}
-    out: dict[str, float | None] = {}
     for side, path in sides.items():
-        found = []
         across = range(-1, ny + 1) if side in ("left", "right") else range(-1, nx + 1)
         for r in across:
             board = path(r + 0.5) * SQUARE_M
@@ -355,18 +351,31 @@ def visible_extent(image: Path, cam: Camera) -> dict[str, float | None]:
             if not ((pts[:, 0] >= 0) & (pts[:, 0] < img.shape[1] - 1) & (pts[:, 1] >= 0) &
                     (pts[:, 1] < img.shape[0] - 1)).all():
                 continue
-            v = cv2.remap(img, pts[:, :1].copy(), pts[:, 1:].copy(), cv2.INTER_LINEAR).ravel()
-            inner, outer = float(v[-40:].mean()), float(v[:20].mean())
-            if inner > 100 or outer - inner < 40:  # a white border square, or nothing bright beyond
-                continue
-            mid = (inner + outer) / 2
-            above = np.where(v[::-1] > mid)[0]
-            if not len(above):
-                continue
-            k = len(v) - 1 - int(above[0])
-            found.append(-(u[k] + (mid - v[k]) / (v[k + 1] - v[k]) * (u[k + 1] - u[k])))
-        out[side] = float(np.median(found)) if found else None
-    return out
+            yield side, cv2.remap(img, pts[:, :1].copy(), pts[:, 1:].copy(), cv2.INTER_LINEAR).ravel()
+
+
+def _medians(found: dict[str, list[float]]) -> dict[str, float | None]:
+    return {side: float(np.median(v)) if v else None for side, v in found.items()}
+
+
+def visible_extent(image: Path, cam: Camera) -> dict[str, float | None]:
+    """Where the photographed pattern's outer edge lies, per side, in squares beyond the outer inner-corner line
+    (1.0 for a whole border square): on profiles along the board's own axes through the middle of each border
+    square that is black (the grey at the inner-corner line is dark), the edge is where the grey, going outward,
+    first rises above halfway to the level beyond. The median over a side's black border squares."""
+    u = np.linspace(-1.3, -0.1, 481)  # squares outward (-) of the inner-corner line
+    found: dict[str, list[float]] = {s: [] for s in ("left", "right", "top", "bottom")}
+    for side, v in _border_profiles(image, cam, u):
+        inner, outer = float(v[-40:].mean()), float(v[:20].mean())
+        if inner > 100 or outer - inner < 40:  # a white border square, or nothing bright beyond
+            continue
+        mid = (inner + outer) / 2
+        above = np.where(v[::-1] > mid)[0]
+        if not len(above):
+            continue
+        k = len(v) - 1 - int(above[0])
+        found[side].append(-(u[k] + (mid - v[k]) / (v[k + 1] - v[k]) * (u[k + 1] - u[k])))
+    return _medians(found)
 
 
 def paper_extent(image: Path, cam: Camera) -> dict[str, float | None]:
@@ -374,38 +383,42 @@ def paper_extent(image: Path, cam: Camera) -> dict[str, float | None]:
     line: on profiles along the board's own axes through the middle of each border square that is white, going
     outward, where the grey first falls below halfway to the darkest level beyond (the frame, or what lies behind
     the card). The median over a side's white border squares. The outline an edge or colour method finds."""
-    img = cv2.imread(str(image), cv2.IMREAD_GRAYSCALE).astype(np.float32)
-    rvec, tvec = solve_pose(find_corners(image), cam)
     u = np.linspace(-1.6, -0.1, 601)  # squares outward (-) of the inner-corner line
-    nx, ny = PATTERN[0] - 1, PATTERN[1] - 1
-    sides = {"left": lambda m: np.stack([u, np.full_like(u, m)], 1),
-             "right": lambda m: np.stack([nx - u, np.full_like(u, m)], 1),
-             "top": lambda m: np.stack([np.full_like(u, m), u], 1),
-             "bottom": lambda m: np.stack([np.full_like(u, m), ny - u], 1)}
-    out: dict[str, float | None] = {}
-    for side, path in sides.items():
-        found = []
-        across = range(-1, ny + 1) if side in ("left", "right") else range(-1, nx + 1)
-        for r in across:
-            board = path(r + 0.5) * SQUARE_M
-            pts = project(np.hstack([board, np.zeros((len(u), 1))]), rvec, tvec, cam).reshape(-1, 2).astype(np.float32)
-            if not ((pts[:, 0] >= 0) & (pts[:, 0] < img.shape[1] - 1) & (pts[:, 1] >= 0) &
-                    (pts[:, 1] < img.shape[0] - 1)).all():
-                continue
-            v = cv2.remap(img, pts[:, :1].copy(), pts[:, 1:].copy(), cv2.INTER_LINEAR).ravel()
-            inner = float(v[-40:].mean())
-            if inner < 150:  # a black border square
-                continue
-            outward = v[::-1]
-            mid = (inner + float(outward.min())) / 2
-            below = np.where(outward < mid)[0]
-            if not len(below) or below[0] == 0:  # none, or already below at the profile's outer end
-                continue
-            k = len(v) - 1 - int(below[0])
-            frac = (mid - v[k]) / (v[k + 1] - v[k]) if v[k + 1] != v[k] else 0.0
-            found.append(-(u[k] + frac * (u[k + 1] - u[k])))
-        out[side] = float(np.median(found)) if found else None
-    return out
+    found: dict[str, list[float]] = {s: [] for s in ("left", "right", "top", "bottom")}
+    for side, v in _border_profiles(image, cam, u):
+        inner = float(v[-40:].mean())
+        if inner < 150:  # a black border square
+            continue
+        outward = v[::-1]
+        mid = (inner + float(outward.min())) / 2
+        below = np.where(outward < mid)[0]
+        if not len(below) or below[0] == 0:  # none, or already below at the profile's outer end
+            continue
+        k = len(v) - 1 - int(below[0])
+        frac = (mid - v[k]) / (v[k + 1] - v[k]) if v[k + 1] != v[k] else 0.0
+        found[side].append(-(u[k] + frac * (u[k + 1] - u[k])))
+    return _medians(found)
+
+
+def _report_extent(title: str, extent: Callable[[Path, Camera], dict[str, float | None]], data: Path,
+                   cam: Camera, note: str = "") -> tuple[float, float] | None:
+    """Prints an extent per view and its medians over the views; the size they make, metres, or None when a side
+    was never measured."""
+    print(f"\n{title}, squares beyond the outer inner-corner line{note}")
+    sides: dict[str, list[float]] = {}
+    for p in views(data, "left"):
+        e = extent(p, cam)
+        print(p.name, " ".join(f"{k} {v:.3f}" if v is not None else f"{k} -" for k, v in e.items()))
+        for k, v in e.items():
+            if v is not None:
+                sides.setdefault(k, []).append(v)
+    med = {k: float(np.median(v)) for k, v in sides.items()}
+    print("median", " ".join(f"{k} {med[k]:.3f} (sd {float(np.std(sides[k])):.3f})" for k in med))
+    if len(med) < 4:
+        print(f"{title}: not every side was measured")
+        return None
+    return ((PATTERN[0] - 1 + med["left"] + med["right"]) * SQUARE_M,
+            (PATTERN[1] - 1 + med["top"] + med["bottom"]) * SQUARE_M)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -433,38 +446,14 @@ def main(argv: list[str] | None = None) -> int:
         print()
         accuracy(args.data, ref, right_camera(args.data))
     if args.visible:
-        print("\nvisible pattern edge, squares beyond the outer inner-corner line (1.0: a whole border square)")
-        per_side: dict[str, list[float]] = {}
-        for p in views(args.data, "left"):
-            e = visible_extent(p, ref)
-            print(p.name, " ".join(f"{k} {v:.3f}" if v is not None else f"{k} -" for k, v in e.items()))
-            for k, v in e.items():
-                if v is not None:
-                    per_side.setdefault(k, []).append(v)
-        med = {k: float(np.median(v)) for k, v in per_side.items()}
-        sd = {k: float(np.std(v)) for k, v in per_side.items()}
-        print("median", " ".join(f"{k} {med[k]:.3f} (sd {sd[k]:.3f})" for k in med))
-        w = (PATTERN[0] - 1 + med["left"] + med["right"]) * SQUARE_M
-        h = (PATTERN[1] - 1 + med["top"] + med["bottom"]) * SQUARE_M
-        print(f"the visible pattern: {1000 * w:.1f} x {1000 * h:.1f} mm (a whole board: "
-              f"{1000 * BOARD_W_M:.0f} x {1000 * BOARD_H_M:.0f} mm)")
+        size = _report_extent("visible pattern edge", visible_extent, args.data, ref, " (1.0: a whole border square)")
+        if size:
+            print(f"the visible pattern: {1000 * size[0]:.1f} x {1000 * size[1]:.1f} mm (a whole board: "
+                  f"{1000 * BOARD_W_M:.0f} x {1000 * BOARD_H_M:.0f} mm)")
     if args.paper:
-        print("\nwhite paper edge, squares beyond the outer inner-corner line")
-        sides: dict[str, list[float]] = {}
-        for p in views(args.data, "left"):
-            e = paper_extent(p, ref)
-            print(p.name, " ".join(f"{k} {v:.3f}" if v is not None else f"{k} -" for k, v in e.items()))
-            for k, v in e.items():
-                if v is not None:
-                    sides.setdefault(k, []).append(v)
-        med = {k: float(np.median(v)) for k, v in sides.items()}
-        print("median", " ".join(f"{k} {med[k]:.3f} (sd {float(np.std(sides[k])):.3f})" for k in med))
-        if len(med) < 4:
-            print("the white paper: not every side was measured")
-            return 0
-        w = (PATTERN[0] - 1 + med["left"] + med["right"]) * SQUARE_M
-        h = (PATTERN[1] - 1 + med["top"] + med["bottom"]) * SQUARE_M
-        print(f"the white paper: {1000 * w:.1f} x {1000 * h:.1f} mm")
+        size = _report_extent("white paper edge", paper_extent, args.data, ref)
+        if size:
+            print(f"the white paper: {1000 * size[0]:.1f} x {1000 * size[1]:.1f} mm")
     return 0
 
 
