@@ -168,22 +168,11 @@ ordered_json region_json(const std::vector<PointPx>& r) {
 }
 
 ObjectShape shape_from(const std::string& s) {
-    if (s == "rectangle") return ObjectShape::Rectangle;
-    if (s == "ellipse") return ObjectShape::Ellipse;
-    if (s == "any") return ObjectShape::Any;
+    if (auto o = shape_named(s)) return *o;
     throw std::runtime_error("shape: expected rectangle, ellipse or any, found \"" + s + "\"");
 }
-const char* method_name(DetectMethod m) {
-    return m == DetectMethod::Difference ? "difference"
-           : m == DetectMethod::Marker   ? "marker"
-           : m == DetectMethod::Edges    ? "edges"
-                                         : "hsv";
-}
 DetectMethod method_from(const std::string& s) {
-    if (s == "hsv") return DetectMethod::Hsv;
-    if (s == "difference") return DetectMethod::Difference;
-    if (s == "marker") return DetectMethod::Marker;
-    if (s == "edges") return DetectMethod::Edges;
+    if (auto m = method_named(s)) return *m;
     throw std::runtime_error("method: expected hsv, difference, marker or edges, found \"" + s + "\"");
 }
 // A whole number from 0 to `top` (a float, a negative or a huge number is refused, never wrapped).

@@ -50,9 +50,25 @@ struct StereoConfig {
 enum class Dimension { Width, Height, Max };
 enum class DetectMethod { Hsv, Difference, Marker, Edges };
 enum class ObjectShape { Any, Rectangle, Ellipse };
-// As the config, the state folder and the web page write it.
+// As the config, the state folder and the web page write them; *_named reads the same names back.
+inline const char* method_name(DetectMethod m) {
+    return m == DetectMethod::Difference ? "difference"
+           : m == DetectMethod::Marker   ? "marker"
+           : m == DetectMethod::Edges    ? "edges"
+                                         : "hsv";
+}
+inline std::optional<DetectMethod> method_named(const std::string& s) {
+    for (DetectMethod m : {DetectMethod::Hsv, DetectMethod::Difference, DetectMethod::Marker, DetectMethod::Edges})
+        if (s == method_name(m)) return m;
+    return std::nullopt;
+}
 inline const char* shape_name(ObjectShape s) {
     return s == ObjectShape::Rectangle ? "rectangle" : s == ObjectShape::Ellipse ? "ellipse" : "any";
+}
+inline std::optional<ObjectShape> shape_named(const std::string& s) {
+    for (ObjectShape o : {ObjectShape::Any, ObjectShape::Rectangle, ObjectShape::Ellipse})
+        if (s == shape_name(o)) return o;
+    return std::nullopt;
 }
 
 struct ObjectClass {

@@ -797,10 +797,7 @@ LoadResult load_from(const std::string& text, const std::string& file) {
         ObjectClass o;
         o.name = v.str("name");
         const std::string method = v.str("method");
-        o.method = method == "difference" ? DetectMethod::Difference
-                   : method == "marker"   ? DetectMethod::Marker
-                   : method == "edges"    ? DetectMethod::Edges
-                                          : DetectMethod::Hsv;
+        o.method = method_named(method).value_or(DetectMethod::Hsv);  // the schema has checked the name
         o.marker_dictionary = v.str("marker_dictionary");
         o.marker_id = v.opt_int("marker_id");
         o.hsv_min = to3(v.nums("hsv_min"), o.hsv_min);
@@ -822,7 +819,7 @@ LoadResult load_from(const std::string& text, const std::string& file) {
         o.other_size_m = v.opt_num("other_size_m");
         o.max_distance_m = v.opt_num("max_distance_m");
         const std::string shape = v.str("shape");
-        o.shape = shape == "rectangle" ? ObjectShape::Rectangle : shape == "ellipse" ? ObjectShape::Ellipse : ObjectShape::Any;
+        o.shape = shape_named(shape).value_or(ObjectShape::Any);
         o.region_px = v.polygon("region_px");
         o.min_area_px = v.integer("min_area_px");
         o.max_area_px = v.integer("max_area_px");

@@ -154,9 +154,9 @@ std::optional<WriteRefusal> read_class_write(const std::string& text, const std:
     if (auto r = number(body, "other_size_m", "metres", out.other_size_m)) return r;
     if (body.contains("shape")) {
         const std::string shape = body["shape"].is_string() ? body["shape"].get<std::string>() : "";
-        if (shape == "rectangle") out.shape = ObjectShape::Rectangle;
-        else if (shape == "ellipse") out.shape = ObjectShape::Ellipse;
-        else if (shape != "any") return bad("shape: expected rectangle, ellipse or any");
+        const auto named = shape_named(shape);
+        if (!named) return bad("shape: expected rectangle, ellipse or any");
+        out.shape = *named;
     }
     if (auto why = class_setting_problem(out)) return bad(*why);
     return std::nullopt;
